@@ -1,0 +1,50 @@
+"""One hand-written autograd Function for a TS-LIF layer, shared by ``stbp`` and ``slayer``.
+
+The forward runs eq. 5 through :func:`~spikerl.backends.common.tslif_forward`; the backward is
+written by hand and records no autograd graph. What differs between the two backends is only the
+*temporal credit*: the map from ∂L/∂Oᵗ (all t) to the gradient of the layer's input current
+Iᵗ = W Oₙ₋₁ᵗ + b (all t). It is passed in as a function.
+
+Saved for the backward: the input spikes as bool (one byte each), the voltages Uᵗ and a reference
+to the weight — nothing else; output spikes are recomputed as ``U > u_th``, which is exactly how
+the forward produced them.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional
+
+import torch
+
+from spikerl.backends.common import affine_backward, affine_current, compact_spikes, tslif_forward
+from spikerl.neurons import TSLIF
+
+TemporalCredit = Callable[[torch.Tensor, torch.Tensor, TSLIF], torch.Tensor]
+"""``(grad_spikes [T,B,N], voltages [T,B,N], neuron) -> grad_input_current [T,B,N]``."""
+
+
+class TSLIFLayerFunction(torch.autograd.Function):
+    """Forward: eq. 5 over all t. Backward: ``temporal_credit`` then the affine backward (eq. 27)."""
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx,
+        spikes: torch.Tensor,
+        weight: torch.Tensor,
+        bias: Optional[torch.Tensor],
+        neuron: TSLIF,
+        temporal_credit: TemporalCredit,
+    ) -> torch.Tensor:
+        current = affine_current(spikes, weight, bias)
+        out, voltages = tslif_forward(current, neuron)
+        ctx.save_for_backward(compact_spikes(spikes), weight, voltages)
+        ctx.neuron = neuron
+        ctx.temporal_credit = temporal_credit
+        return out
+
+    @staticmethod
+    def backward(ctx, grad_spikes: torch.Tensor):  # type: ignore[override]
+        spikes_in, weight, voltages = ctx.saved_tensors
+        grad_current = ctx.temporal_credit(grad_spikes.contiguous(), voltages, ctx.neuron)
+        grad_in, grad_w, grad_b = affine_backward(grad_current, spikes_in, weight, ctx.needs_input_grad[:3])
+        return grad_in, grad_w, grad_b, None, None

@@ -1,0 +1,178 @@
+"""Spike coding: state normalization, uniform encoding, rate decoding and action maps (DESIGN §4).
+
+Conventions: spike trains are time-major ``[T, B, N]`` float tensors of 0.0/1.0; rates and
+normalized states are ``[B, N]`` in [0, 1].
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Protocol, Sequence
+
+import numpy as np
+import torch
+
+from spikerl.validation import check_finite, check_int, check_rates, check_spikes, check_tensor
+
+
+def uniform_encode(
+    normalized_state: torch.Tensor, time_steps: int, generator: Optional[torch.Generator] = None
+) -> torch.Tensor:
+    """Bernoulli-encode a ``[B, N]`` state in [0, 1] into ``[T, B, N]`` spikes (eq. 3).
+
+    A channel spikes at step t iff its value exceeds a fresh draw M[i, t] ~ U(0, 1), so its mean
+    rate equals its value. Pass a ``torch.Generator`` for a reproducible train.
+    """
+    check_int("time_steps", time_steps)
+    check_rates("normalized_state", normalized_state)
+    draws = torch.rand(
+        (time_steps, *normalized_state.shape),
+        generator=generator,
+        dtype=normalized_state.dtype,
+        device=normalized_state.device,
+    )
+    # eq. 3
+    return (normalized_state.unsqueeze(0) > draws).to(normalized_state.dtype)
+
+
+def rate_decode(spikes: torch.Tensor) -> torch.Tensor:
+    """Spike-count decoding, eq. 6: the ``[B, N]`` mean over t of ``[T, B, N]`` spikes, in [0, 1]."""
+    check_tensor("spikes", spikes, 3, layout="[T, B, N]")
+    # eq. 6
+    return spikes.mean(0)
+
+
+def bipolar(x: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
+    """Split signed values into two non-negative channels, ``[max(x,0), max(−x,0)] / scale`` (eq. 2).
+
+    For ``x`` of shape ``[..., N]`` the result is ``[..., 2N]`` with each element's positive and
+    negative channel side by side, as eq. 2 orders φ, v_yaw and v_z.
+    """
+    scaled = x / scale
+    return torch.stack((scaled.clamp(min=0), (-scaled).clamp(min=0)), dim=-1).flatten(-2)
+
+
+class BoxNormalizer:
+    """Maps observations of a bounded gymnasium ``Box`` to [0, 1] channels (eq. 2, generalised).
+
+    A dimension with symmetric bounds (−h, h) becomes two bipolar channels ``bipolar(x, h)``; any
+    other bounded dimension one channel ``(x − low)/(high − low)``. Observations outside the box
+    raise by default; ``out_of_bounds="clip"`` clips them instead (an explicit choice, never a
+    silent one).
+    """
+
+    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray, out_of_bounds: str = "raise"):
+        low_t = torch.as_tensor(np.asarray(low, dtype=np.float64).reshape(-1))
+        high_t = torch.as_tensor(np.asarray(high, dtype=np.float64).reshape(-1))
+        if low_t.shape != high_t.shape:
+            raise ValueError(f"low and high must have the same shape, got {tuple(low_t.shape)} and {tuple(high_t.shape)}")
+        unbounded = ~(torch.isfinite(low_t) & torch.isfinite(high_t))
+        if bool(unbounded.any()):
+            dims = torch.nonzero(unbounded).flatten().tolist()
+            raise ValueError(
+                f"observation space must be bounded to be normalized; dims {dims} have infinite bounds. "
+                "Pass your own normalizer for such a space."
+            )
+        if bool((high_t <= low_t).any()):
+            dims = torch.nonzero(high_t <= low_t).flatten().tolist()
+            raise ValueError(f"high must exceed low in every dim; dims {dims} do not")
+        if out_of_bounds not in ("raise", "clip"):
+            raise ValueError(f"out_of_bounds must be 'raise' or 'clip', got {out_of_bounds!r}")
+        self.low, self.high, self.out_of_bounds = low_t, high_t, out_of_bounds
+        self.symmetric = torch.isclose(low_t, -high_t, rtol=0.0, atol=1e-12 * float(high_t.abs().max()))
+        self.num_channels = int(low_t.numel() + self.symmetric.sum())
+
+    @classmethod
+    def from_space(cls, space, out_of_bounds: str = "raise") -> "BoxNormalizer":
+        """Build from a gymnasium ``Box`` (any shape; observations are flattened)."""
+        return cls(space.low, space.high, out_of_bounds)
+
+    def __call__(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """Return the ``[B, num_channels]`` normalized state for ``[B, *shape]`` observations."""
+        obs = torch.as_tensor(observation, dtype=torch.float64)
+        obs = obs.reshape(obs.shape[0], -1) if obs.dim() > 1 else obs.reshape(1, -1)
+        if obs.shape[1] != self.low.numel():
+            raise ValueError(f"observation must have {self.low.numel()} values per sample, got {obs.shape[1]}")
+        check_finite("observation", obs)
+        outside = (obs < self.low) | (obs > self.high)
+        if bool(outside.any()):
+            if self.out_of_bounds == "raise":
+                dims = torch.nonzero(outside.any(0)).flatten().tolist()
+                raise ValueError(
+                    f"observation outside its Box bounds in dims {dims}; "
+                    "use out_of_bounds='clip' if this is expected"
+                )
+            obs = torch.maximum(torch.minimum(obs, self.high), self.low)
+        channels = []
+        for i in range(obs.shape[1]):
+            column = obs[:, i : i + 1]
+            if self.symmetric[i]:
+                channels.append(bipolar(column, self.high[i]))  # eq. 2
+            else:
+                channels.append((column - self.low[i]) / (self.high[i] - self.low[i]))
+        return torch.cat(channels, dim=1).to(torch.get_default_dtype())
+
+
+class ActionMap(Protocol):
+    """Turns ``[B, channels]`` decoded rates in [0, 1] into ``[B, action_dim]`` environment actions."""
+
+    channels: int
+    low: np.ndarray
+    high: np.ndarray
+
+    def __call__(self, rates: torch.Tensor) -> torch.Tensor: ...
+
+
+class NeuroPlannerVelocityMap:
+    """The paper's eq. 7: 4 rate channels → (v_xy, v_yaw, v_z) velocity setpoints.
+
+    v_xy = α₁(a₁ + a₂) + v_min, v_yaw = α₂(a₂ − a₁), v_z = α₃(a₄ − a₃), with α = (0.225, 1.8,
+    0.18) and v_min = 0.05, so v_xy ∈ [0.05, 0.5], v_yaw ∈ [−1.8, 1.8], v_z ∈ [−0.18, 0.18].
+    """
+
+    channels = 4
+
+    def __init__(self, alpha: tuple[float, float, float] = (0.225, 1.8, 0.18), v_min: float = 0.05):
+        self.alpha, self.v_min = tuple(float(a) for a in alpha), float(v_min)
+        a1, a2, a3 = self.alpha
+        self.low = np.array([v_min, -a2, -a3], dtype=np.float32)
+        self.high = np.array([2 * a1 + v_min, a2, a3], dtype=np.float32)
+
+    def __call__(self, rates: torch.Tensor) -> torch.Tensor:
+        check_rates("rates", rates, self.channels)
+        a1, a2, a3 = self.alpha
+        # eq. 7
+        v_xy = a1 * (rates[:, 0] + rates[:, 1]) + self.v_min
+        v_yaw = a2 * (rates[:, 1] - rates[:, 0])
+        v_z = a3 * (rates[:, 3] - rates[:, 2])
+        return torch.stack((v_xy, v_yaw, v_z), dim=1)
+
+
+class BoxActionMap:
+    """A generic map onto a bounded ``Box``: two rate channels (r⁺, r⁻) per action dimension.
+
+    action = centre + half_range · (r⁺ − r⁻), so equal rates give the centre of the box — the
+    symmetric start the paper's eq. 7 is designed for — and (1, 0)/(0, 1) give high/low.
+    """
+
+    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray):
+        self.low = np.asarray(low, dtype=np.float32).reshape(-1)
+        self.high = np.asarray(high, dtype=np.float32).reshape(-1)
+        if self.low.shape != self.high.shape:
+            raise ValueError(f"low and high must have the same shape, got {self.low.shape} and {self.high.shape}")
+        if not (np.isfinite(self.low).all() and np.isfinite(self.high).all()):
+            raise ValueError("action space must be bounded: low and high must be finite")
+        if not (self.high > self.low).all():
+            raise ValueError("action space high must exceed low in every dim")
+        self.channels = 2 * self.low.size
+        self._centre = torch.as_tensor((self.high + self.low) / 2, dtype=torch.float64)
+        self._half = torch.as_tensor((self.high - self.low) / 2, dtype=torch.float64)
+
+    @classmethod
+    def from_space(cls, space) -> "BoxActionMap":
+        """Build from a gymnasium ``Box`` action space."""
+        return cls(space.low, space.high)
+
+    def __call__(self, rates: torch.Tensor) -> torch.Tensor:
+        check_rates("rates", rates, self.channels)
+        difference = rates[:, 0::2] - rates[:, 1::2]
+        return (self._centre.to(rates.dtype) + self._half.to(rates.dtype) * difference)

@@ -1,0 +1,81 @@
+"""The two-state leaky integrate-and-fire neuron (TS-LIF), paper eq. 5.
+
+This module holds the one definition of the TS-LIF update. Every backend computes its forward
+pass by calling :func:`tslif_step`, so their spikes agree bit for bit; they differ only in how the
+gradient is obtained.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple, Optional
+
+import torch
+
+from spikerl.neurons.surrogates import Rectangular, Surrogate, SurrogateLike, as_surrogate, fire
+from spikerl.validation import check_positive, check_unit_interval
+
+
+@dataclass(frozen=True)
+class TSLIF:
+    """Immutable, validated TS-LIF parameters (defaults from the paper's Table I).
+
+    Args:
+        decay_current: δc in [0, 1). δc = 0 gives the ordinary one-state LIF.
+        decay_voltage: δv in [0, 1).
+        threshold: u_th > 0; a neuron spikes iff U > u_th (H(0) = 0).
+        surrogate: the pseudo-derivative of the fire gate, a name from
+            ``spikerl.neurons.SURROGATES`` or a :class:`Surrogate`; the paper's rectangular
+            function with m = 1 (eq. 28) by default.
+    """
+
+    decay_current: float = 0.5
+    decay_voltage: float = 0.75
+    threshold: float = 0.5
+    surrogate: SurrogateLike = Rectangular()
+
+    def __post_init__(self) -> None:
+        # frozen: normalise through object.__setattr__ so the record stays hashable and exact
+        object.__setattr__(self, "decay_current", check_unit_interval("decay_current", self.decay_current))
+        object.__setattr__(self, "decay_voltage", check_unit_interval("decay_voltage", self.decay_voltage))
+        object.__setattr__(self, "threshold", check_positive("threshold", self.threshold))
+        object.__setattr__(self, "surrogate", as_surrogate(self.surrogate))
+
+    @property
+    def surrogate_fn(self) -> Surrogate:
+        """The surrogate as an object (``surrogate`` is normalised to one at construction)."""
+        return self.surrogate  # type: ignore[return-value]
+
+
+class TSLIFState(NamedTuple):
+    """Per-neuron state after a step: membrane current C, voltage U and spikes O."""
+
+    current: torch.Tensor
+    voltage: torch.Tensor
+    spikes: torch.Tensor
+
+
+def tslif_step(
+    input_current: torch.Tensor, state: Optional[TSLIFState], neuron: TSLIF
+) -> tuple[torch.Tensor, TSLIFState]:
+    """Advance a layer of TS-LIF neurons by one time step (eq. 5).
+
+    ``input_current`` is Wₙ Oₙ₋₁ᵗ + bₙ. ``state`` is the previous step's (C, U, O), or ``None``
+    for t = 1 (C⁰ = U⁰ = O⁰ = 0)::
+
+        Cᵗ = δc · Cᵗ⁻¹ + input_current
+        Uᵗ = δv · Uᵗ⁻¹ · (1 − Oᵗ⁻¹) + Cᵗ
+        Oᵗ = H(Uᵗ − u_th)
+
+    The reset gate (1 − Oᵗ⁻¹) is not detached: autograd through this function carries the
+    reset-path gradient of eqs. 21 and 24. Returns ``(spikes, new_state)``.
+    """
+    if state is None:
+        current = input_current
+        voltage = current
+    else:
+        # eq. 5
+        current = neuron.decay_current * state.current + input_current
+        voltage = neuron.decay_voltage * state.voltage * (1 - state.spikes) + current
+    spikes = fire(voltage - neuron.threshold, neuron.surrogate_fn)
+    return spikes, TSLIFState(current, voltage, spikes)
