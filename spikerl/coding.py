@@ -20,18 +20,21 @@ def uniform_encode(
     """Bernoulli-encode a ``[B, N]`` state in [0, 1] into ``[T, B, N]`` spikes (eq. 3).
 
     A channel spikes at step t iff its value exceeds a fresh draw M[i, t] ~ U(0, 1), so its mean
-    rate equals its value. Pass a ``torch.Generator`` for a reproducible train.
+    rate equals its value. Pass a ``torch.Generator`` for a reproducible train. The draws are
+    taken sample by sample (each sample's ``[T, N]`` block in turn), so encoding a batch gives
+    the same spikes as encoding its samples one after another from the same generator.
     """
     check_int("time_steps", time_steps)
     check_rates("normalized_state", normalized_state)
+    batch, channels = normalized_state.shape
     draws = torch.rand(
-        (time_steps, *normalized_state.shape),
+        (batch, time_steps, channels),
         generator=generator,
         dtype=normalized_state.dtype,
         device=normalized_state.device,
-    )
+    ).transpose(0, 1)
     # eq. 3
-    return (normalized_state.unsqueeze(0) > draws).to(normalized_state.dtype)
+    return (normalized_state.unsqueeze(0) > draws).to(normalized_state.dtype).contiguous()
 
 
 def rate_decode(spikes: torch.Tensor) -> torch.Tensor:

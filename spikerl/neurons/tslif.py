@@ -75,7 +75,7 @@ def tslif_step(
         voltage = current
     else:
         # eq. 5
-        current = neuron.decay_current * state.current + input_current
-        voltage = neuron.decay_voltage * state.voltage * (1 - state.spikes) + current
+        current = torch.add(input_current, state.current, alpha=neuron.decay_current)
+        voltage = torch.addcmul(current, state.voltage, 1 - state.spikes, value=neuron.decay_voltage)
     spikes = fire(voltage - neuron.threshold, neuron.surrogate_fn)
     return spikes, TSLIFState(current, voltage, spikes)

@@ -1,0 +1,119 @@
+"""Forward+backward time and memory of the paper's actor under each backend, against the ANN.
+
+    python benchmarks/backends.py                 # T = 5, 10, 15, 20, 25; batch 256
+    python benchmarks/backends.py --steps 5 25 --repeats 10
+
+For each T: the median time of one forward+backward of the spiking actor 21→512→512→512→4
+(uniform-encoded input spikes, rate decoding, a random upstream gradient on the rates) under
+each backend, its ratio to the same-size ANN actor (ReLU, sigmoid output) timed in the same
+process, the bytes autograd keeps for the backward, and the peak resident memory of one step
+(measured in a fresh child process per cell, so cells don't share a high-water mark).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import median_time, reset_peak_rss, rss_bytes, saved_for_backward_bytes  # noqa: E402
+
+from spikerl import SpikingMLP, mlp, rate_decode, uniform_encode  # noqa: E402
+
+SIZES = [21, 512, 512, 512, 4]
+BACKENDS = ["stbp", "bptt", "slayer"]
+
+
+def make_step(kind: str, time_steps: int, batch: int, seed: int = 0):
+    """A closure running one forward (returning the loss) and a ``step()`` doing forward+backward."""
+    generator = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)
+    state = torch.rand(batch, SIZES[0], generator=generator)
+    upstream = torch.randn(batch, SIZES[-1], generator=generator)
+    if kind == "ann":
+        net = mlp(SIZES, torch.nn.Sigmoid())
+
+        def loss() -> torch.Tensor:
+            return (net(state) * upstream).sum()
+
+    else:
+        net = SpikingMLP(SIZES, backend=kind, check_inputs=False)
+        spikes = uniform_encode(state, time_steps, generator)
+
+        def loss() -> torch.Tensor:
+            return (rate_decode(net(spikes)) * upstream).sum()
+
+    def step() -> None:
+        net.zero_grad(set_to_none=True)
+        loss().backward()
+
+    return loss, step
+
+
+def peak_rss_of_step(kind: str, time_steps: int, batch: int) -> int:
+    """Peak RSS growth (bytes) of one forward+backward, measured in this process after a warm-up."""
+    _, step = make_step(kind, time_steps, batch)
+    step()
+    reset_peak_rss()
+    before = rss_bytes("VmRSS")
+    step()
+    return rss_bytes("VmHWM") - before
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, nargs="+", default=[5, 10, 15, 20, 25], help="time steps T")
+    parser.add_argument("--batch", type=int, default=256)
+    parser.add_argument("--repeats", type=int, default=15, help="timed repeats per cell (median)")
+    parser.add_argument("--threads", type=int, default=torch.get_num_threads())
+    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    parser.add_argument("--child-peak", nargs=3, metavar=("KIND", "T", "BATCH"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    if args.child_peak:
+        kind, t, b = args.child_peak
+        print(peak_rss_of_step(kind, int(t), int(b)))
+        return
+
+    def child_peak(kind: str, t: int) -> int:
+        cmd = [sys.executable, __file__, "--threads", str(args.threads), "--child-peak", kind, str(t), str(args.batch)]
+        return int(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip())
+
+    print(f"actor {SIZES}, batch {args.batch}, {args.threads} threads, median of {args.repeats} after warm-up")
+    header = f"{'T':>3} {'backend':>7} {'fwd+bwd ms':>10} {'x ANN':>7} {'target':>7} {'saved MiB':>10} {'peak MiB':>9}"
+    print(header)
+    print("-" * len(header))
+    rows = []
+    for t in args.steps:
+        ann_loss, ann_step = make_step("ann", t, args.batch)
+        ann_ms = 1e3 * median_time(ann_step, args.repeats)
+        ann_saved = saved_for_backward_bytes(ann_loss) / 2**20
+        print(f"{t:>3} {'ANN':>7} {ann_ms:>10.2f} {1.0:>7.2f} {'':>7} {ann_saved:>10.1f} {child_peak('ann', t) / 2**20:>9.1f}")
+        for kind in BACKENDS:
+            loss, step = make_step(kind, t, args.batch)
+            ms = 1e3 * median_time(step, args.repeats)
+            saved = saved_for_backward_bytes(loss) / 2**20
+            peak = child_peak(kind, t) / 2**20
+            target = f"<={t}" if kind == "stbp" else ""
+            print(f"{t:>3} {kind:>7} {ms:>10.2f} {ms / ann_ms:>7.2f} {target:>7} {saved:>10.1f} {peak:>9.1f}")
+            rows.append(
+                {"T": t, "backend": kind, "ms": ms, "ann_ms": ann_ms, "ratio_to_ann": ms / ann_ms,
+                 "saved_mib": saved, "peak_mib": peak}
+            )
+        by = {r["backend"]: r for r in rows if r["T"] == t}
+        print(
+            f"    slayer/stbp time {by['slayer']['ms'] / by['stbp']['ms']:.2f} (target <= 1.2), "
+            f"stbp/bptt peak {by['stbp']['peak_mib'] / by['bptt']['peak_mib']:.2f}, "
+            f"saved {by['stbp']['saved_mib'] / by['bptt']['saved_mib']:.2f} (target <= 0.5 at T=25)"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,121 @@
+"""Pendulum-v1 benchmark: DDPG and HDDPG (stbp, T = 5) for 3 seeds, within 30 000 steps each.
+
+    python benchmarks/pendulum.py                       # all 6 runs, 2 at a time
+    python benchmarks/pendulum.py --agents hddpg --seeds 0 --steps 5000
+    python benchmarks/pendulum.py --table               # print the table from finished results
+
+Every run evaluates 10 deterministic episodes (fixed evaluation seeds, a fixed encoder
+generator) every ``--eval-every`` steps, checkpoints at the same points, and resumes from its
+checkpoint if it was stopped; finished runs are skipped. Per-task hyperparameters are in
+``benchmarks/configs/pendulum.json``. Results: ``benchmarks/results/pendulum/<agent>-seed<k>.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from spikerl.agents import DDPG, HDDPG, AgentConfig
+
+HERE = Path(__file__).resolve().parent
+AGENTS = {"ddpg": DDPG, "hddpg": HDDPG}
+TARGET = -200.0
+
+
+def evaluate(agent, episodes: int = 10, seed: int = 10_000) -> float:
+    """Mean return of ``episodes`` deterministic episodes on fixed seeds."""
+    env = gym.make("Pendulum-v1")
+    generator = torch.Generator().manual_seed(seed)
+    returns = []
+    for k in range(episodes):
+        obs, _ = env.reset(seed=seed + k)
+        total, done = 0.0, False
+        while not done:
+            action, _ = agent.predict(obs, deterministic=True, generator=generator)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    env.close()
+    return float(np.mean(returns))
+
+
+def run(agent_name: str, seed: int, steps: int, eval_every: int, out_dir: Path, threads: int) -> dict:
+    """Train one agent/seed to ``steps`` (resuming if a checkpoint exists); return its summary."""
+    torch.set_num_threads(threads)
+    result_path = out_dir / f"{agent_name}-seed{seed}.json"
+    checkpoint = out_dir / "checkpoints" / f"{agent_name}-seed{seed}.pt"
+    progress_path = out_dir / "checkpoints" / f"{agent_name}-seed{seed}.progress.json"
+    if result_path.exists():
+        return json.loads(result_path.read_text())
+    cls = AGENTS[agent_name]
+    env = gym.make("Pendulum-v1")
+    if checkpoint.exists():
+        agent = cls.load(checkpoint)
+        progress = json.loads(progress_path.read_text())
+    else:
+        config = AgentConfig.from_json(HERE / "configs" / "pendulum.json", agent_name).replace(seed=seed)
+        agent = cls(env.observation_space, env.action_space, config)
+        progress = {"evaluations": [], "train_seconds": 0.0}
+    while agent.num_timesteps < steps:
+        chunk = min(eval_every, steps - agent.num_timesteps)
+        start = time.perf_counter()
+        agent.learn(env, chunk, progress_bar=False, log_path=out_dir / "logs" / f"{agent_name}-seed{seed}.jsonl")
+        progress["train_seconds"] += time.perf_counter() - start
+        progress["evaluations"].append({"step": agent.num_timesteps, "mean_return": evaluate(agent)})
+        agent.save(checkpoint)
+        progress_path.write_text(json.dumps(progress))
+        print(f"{agent_name} seed {seed}: step {agent.num_timesteps}, eval {progress['evaluations'][-1]['mean_return']:.1f}, "
+              f"{progress['train_seconds']:.0f}s", flush=True)
+    evaluations = progress["evaluations"]
+    reached = next((e["step"] for e in evaluations if e["mean_return"] >= TARGET), None)
+    summary = {
+        "agent": agent_name, "seed": seed, "steps": agent.num_timesteps, "train_seconds": progress["train_seconds"],
+        "final_mean_return": evaluations[-1]["mean_return"], "first_step_reaching_target": reached,
+        "evaluations": evaluations, "config": agent.config.to_dict(), "threads": threads,
+    }
+    result_path.write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def table(out_dir: Path) -> None:
+    """Print the summary table of every finished run."""
+    rows = [json.loads(p.read_text()) for p in sorted(out_dir.glob("*-seed*.json"))]
+    print(f"{'agent':>6} {'seed':>4} {'steps':>6} {'wall s':>7} {'final return':>12} {'best return':>11} {'first >= -200':>13}")
+    for r in rows:
+        best = max(e["mean_return"] for e in r["evaluations"])
+        reached = r["first_step_reaching_target"] if r["first_step_reaching_target"] is not None else "never"
+        print(f"{r['agent']:>6} {r['seed']:>4} {r['steps']:>6} {r['train_seconds']:>7.0f} {r['final_mean_return']:>12.1f} {best:>11.1f} {reached:>13}")
+    for agent in sorted({r["agent"] for r in rows}):
+        finals = [r["final_mean_return"] for r in rows if r["agent"] == agent]
+        print(f"{agent}: final return {np.mean(finals):.1f} ± {np.std(finals):.1f} over {len(finals)} seeds; "
+              f"all >= {TARGET:.0f}: {all(f >= TARGET for f in finals)}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agents", nargs="+", default=["ddpg", "hddpg"], choices=sorted(AGENTS))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=30_000)
+    parser.add_argument("--eval-every", type=int, default=5_000)
+    parser.add_argument("--workers", type=int, default=2, help="runs in parallel, one thread each")
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "pendulum")
+    parser.add_argument("--table", action="store_true", help="only print the table of finished runs")
+    args = parser.parse_args()
+    if not args.table:
+        args.out.mkdir(parents=True, exist_ok=True)
+        jobs = [(a, s, args.steps, args.eval_every, args.out, 1) for a in args.agents for s in args.seeds]
+        with multiprocessing.get_context("spawn").Pool(args.workers) as pool:
+            pool.starmap(run, jobs)
+    table(args.out)
+
+
+if __name__ == "__main__":
+    main()

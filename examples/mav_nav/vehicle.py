@@ -1,0 +1,303 @@
+"""The quadrotor: Iris-class body parameters and a cascaded PX4-style velocity controller.
+
+The cascade follows PX4's offboard velocity mode (``mc_pos_control`` → ``mc_att_control`` →
+``mc_rate_control``), one level per function:
+
+1. velocity PID (world frame) → acceleration setpoint, limited in tilt and thrust,
+2. acceleration → desired thrust direction (body z axis) and collective thrust,
+3. attitude error (on SO(3), as Lee et al.'s geometric controller) → body-rate setpoint,
+4. body-rate P loop scaled by the inertia, plus the gyroscopic term → body torques,
+5. mixer (quad X) with PX4's priority (roll/pitch before yaw) and motor limits,
+6. first-order motor lag.
+
+Everything here is plain Python floats on purpose: the loop runs 24 times per agent step and
+small numpy arrays cost about a microsecond per operation, several times the float arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Iris-class quadrotor (PX4 SITL's ``iris.sdf``: 1.5 kg, 0.25 m arms, motor constants).
+
+    ``max_motor_thrust`` is the SDF's motorConstant·maxRotVelocity² = 5.84e-6·1100² ≈ 7.07 N, a
+    thrust-to-weight ratio of about 1.9; ``moment_constant`` is the rotor drag torque per newton
+    of thrust; the motor time constants are the SDF's spin-up/spin-down values.
+    """
+
+    mass: float = 1.5
+    arm_length: float = 0.25
+    inertia: tuple[float, float, float] = (0.029125, 0.029125, 0.055225)
+    max_motor_thrust: float = 7.07
+    moment_constant: float = 0.06
+    motor_time_constant_up: float = 0.0125
+    motor_time_constant_down: float = 0.025
+    # Collision box for resting on the floor before take-off (the only contact the body has).
+    body_half_extents: tuple[float, float, float] = (0.12, 0.12, 0.04)
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Gains and limits of the cascade, named after the PX4 parameters they stand for.
+
+    Velocity loop: PX4 defaults MPC_XY_VEL_{P,I,D}_ACC = 1.8, 0.4, 0.2 and
+    MPC_Z_VEL_{P,I,D}_ACC = 4.0, 2.0, 0.0 (accelerations per m/s of error). Attitude P:
+    MC_{ROLL,PITCH,YAW}_P = 6.5, 6.5, 2.8. The rate loop is a P term in 1/s multiplied by the
+    inertia (PX4's PID on rates; no I term because nothing here disturbs the torques), giving a
+    roll/pitch attitude response with ωn ≈ 11 rad/s, ζ ≈ 0.9. Take-off: altitude P = MPC_Z_P
+    (1.0) with the climb limited to MPC_TKO_SPEED (1.5 m/s); xy held by MPC_XY_P (0.95).
+    """
+
+    vel_p_xy: float = 1.8
+    vel_i_xy: float = 0.4
+    vel_d_xy: float = 0.2
+    vel_p_z: float = 4.0
+    vel_i_z: float = 2.0
+    vel_d_z: float = 0.0
+    integral_limit: float = 2.0  # m/s² of acceleration the integrators may hold (anti-windup)
+    max_tilt: float = math.radians(45.0)  # MPC_TILTMAX_AIR
+    max_horizontal_accel: float = 5.0  # MPC_ACC_HOR_MAX
+    min_thrust_fraction: float = 0.12  # MPC_THR_MIN: keeps attitude authority in descents
+    att_p: tuple[float, float, float] = (6.5, 6.5, 2.8)
+    max_rate: tuple[float, float, float] = (math.radians(220.0), math.radians(220.0), math.radians(200.0))
+    rate_p: tuple[float, float, float] = (20.0, 20.0, 8.0)
+    takeoff_alt_p: float = 1.0
+    takeoff_speed: float = 1.5
+    hold_xy_p: float = 0.95
+
+
+class ControllerState(NamedTuple):
+    """What the cascade remembers between updates."""
+
+    integral: tuple[float, float, float]  # ∫ velocity error (world frame), as acceleration
+    last_velocity: tuple[float, float, float]  # for the D term on the measurement
+    yaw_setpoint: float  # integrated from the yaw-rate setpoint, as PX4 does for yawspeed
+    motor_thrust: tuple[float, float, float, float]  # actual rotor thrusts after the lag (N)
+
+
+class Measurement(NamedTuple):
+    """Vehicle state as pybullet reports it (world frame; quaternion x, y, z, w)."""
+
+    position: tuple[float, float, float]
+    quaternion: tuple[float, float, float, float]
+    velocity: tuple[float, float, float]
+    angular_velocity: tuple[float, float, float]
+
+
+def initial_state(yaw: float, hover_thrust: float = 0.0) -> ControllerState:
+    """A controller at rest with heading ``yaw`` and every rotor at ``hover_thrust`` newtons."""
+    return ControllerState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw, (hover_thrust,) * 4)
+
+
+def rotation_matrix(q: tuple[float, float, float, float]) -> tuple[float, ...]:
+    """Row-major 3×3 rotation (body → world) of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = q
+    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+    return (1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy))
+
+
+def yaw_of(r: tuple[float, ...]) -> float:
+    """Heading of the body x axis projected on the floor, from a row-major rotation."""
+    return math.atan2(r[3], r[0])
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def body_velocity_setpoint(v_xy: float, v_z: float, yaw: float) -> tuple[float, float, float]:
+    """World-frame velocity setpoint for ``v_xy`` forward along heading ``yaw`` and ``v_z`` up.
+
+    Re-evaluated at every controller update with the current heading, so forward speed and yaw
+    rate together fly an arc (as the offboard body-frame setpoint of the paper's planner).
+    """
+    return (v_xy * math.cos(yaw), v_xy * math.sin(yaw), v_z)
+
+
+class Command(NamedTuple):
+    """Motor thrusts to apply for the next physics step, and the body torque and thrust they make."""
+
+    thrust: float
+    torque: tuple[float, float, float]
+    state: ControllerState
+
+
+def controller_update(
+    meas: Measurement,
+    velocity_setpoint: tuple[float, float, float],
+    yaw_rate_setpoint: float,
+    state: ControllerState,
+    dt: float,
+    params: VehicleParams,
+    gains: ControllerGains,
+) -> Command:
+    """One update of the whole cascade: velocity setpoint → collective thrust and body torques.
+
+    Returns the thrust (N, along body z) and torque (N·m, body frame) that the rotors produce
+    after the mixer limits and motor lag, with the new controller state.
+    """
+    g = gains
+    r = rotation_matrix(meas.quaternion)
+    vx, vy, vz = meas.velocity
+    # -- velocity PID → acceleration setpoint (world) ------------------------------------------
+    ex, ey, ez = velocity_setpoint[0] - vx, velocity_setpoint[1] - vy, velocity_setpoint[2] - vz
+    lim = g.integral_limit
+    ix = min(max(state.integral[0] + g.vel_i_xy * ex * dt, -lim), lim)
+    iy = min(max(state.integral[1] + g.vel_i_xy * ey * dt, -lim), lim)
+    iz = min(max(state.integral[2] + g.vel_i_z * ez * dt, -lim), lim)
+    lvx, lvy, lvz = state.last_velocity
+    # D on the measurement, not the error, so setpoint steps give no derivative kick (as PX4).
+    ax = g.vel_p_xy * ex + ix - g.vel_d_xy * (vx - lvx) / dt
+    ay = g.vel_p_xy * ey + iy - g.vel_d_xy * (vy - lvy) / dt
+    az = g.vel_p_z * ez + iz - g.vel_d_z * (vz - lvz) / dt
+    a_h = math.hypot(ax, ay)
+    if a_h > g.max_horizontal_accel:
+        ax, ay = ax * g.max_horizontal_accel / a_h, ay * g.max_horizontal_accel / a_h
+    # -- acceleration → thrust direction and magnitude -----------------------------------------
+    fz = max(az + GRAVITY, 0.1 * GRAVITY)  # never ask for a downward-pointing thrust
+    f_h = math.hypot(ax, ay)
+    max_h = fz * math.tan(g.max_tilt)
+    if f_h > max_h:  # tilt limit: keep the vertical part, shorten the horizontal one
+        ax, ay = ax * max_h / f_h, ay * max_h / f_h
+    norm = math.sqrt(ax * ax + ay * ay + fz * fz)
+    b3x, b3y, b3z = ax / norm, ay / norm, fz / norm
+    # Project on the current body z axis: thrust that is not yet aligned is not wasted sideways.
+    thrust = params.mass * (ax * r[2] + ay * r[5] + fz * r[8])
+    max_total = 4 * params.max_motor_thrust
+    thrust = min(max(thrust, g.min_thrust_fraction * max_total), max_total)
+    # -- desired attitude from thrust direction and yaw setpoint -------------------------------
+    yaw_sp = _wrap(state.yaw_setpoint + yaw_rate_setpoint * dt)
+    cx, cy = math.cos(yaw_sp), math.sin(yaw_sp)
+    # b2 = b3 × (cos ψ, sin ψ, 0), normalized; b1 = b2 × b3
+    b2x, b2y, b2z = -b3z * cy, b3z * cx, b3x * cy - b3y * cx
+    n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
+    b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
+    b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
+    # -- attitude error e_R = ½ vee(R_dᵀR − RᵀR_d) → body-rate setpoint -------------------------
+    # m = R_dᵀ R (rows of R_dᵀ are b1, b2, b3; columns of R are r[0::3], r[1::3], r[2::3])
+    m01 = b1x * r[1] + b1y * r[4] + b1z * r[7]
+    m02 = b1x * r[2] + b1y * r[5] + b1z * r[8]
+    m10 = b2x * r[0] + b2y * r[3] + b2z * r[6]
+    m12 = b2x * r[2] + b2y * r[5] + b2z * r[8]
+    m20 = b3x * r[0] + b3y * r[3] + b3z * r[6]
+    m21 = b3x * r[1] + b3y * r[4] + b3z * r[7]
+    erx, ery, erz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
+    # Yaw-rate feedforward expressed in the body frame: Rᵀ (0, 0, ψ̇_sp).
+    wx_sp = min(max(-g.att_p[0] * erx + r[6] * yaw_rate_setpoint, -g.max_rate[0]), g.max_rate[0])
+    wy_sp = min(max(-g.att_p[1] * ery + r[7] * yaw_rate_setpoint, -g.max_rate[1]), g.max_rate[1])
+    wz_sp = min(max(-g.att_p[2] * erz + r[8] * yaw_rate_setpoint, -g.max_rate[2]), g.max_rate[2])
+    # -- rate loop → body torques ---------------------------------------------------------------
+    owx, owy, owz = meas.angular_velocity
+    wx = r[0] * owx + r[3] * owy + r[6] * owz  # body rates ω_b = Rᵀ ω_world
+    wy = r[1] * owx + r[4] * owy + r[7] * owz
+    wz = r[2] * owx + r[5] * owy + r[8] * owz
+    jx, jy, jz = params.inertia
+    # τ = J K (ω_sp − ω) + ω × Jω
+    tx = jx * g.rate_p[0] * (wx_sp - wx) + (wy * jz * wz - wz * jy * wy)
+    ty = jy * g.rate_p[1] * (wy_sp - wy) + (wz * jx * wx - wx * jz * wz)
+    tz = jz * g.rate_p[2] * (wz_sp - wz) + (wx * jy * wy - wy * jx * wx)
+    # -- mixer and motors -----------------------------------------------------------------------
+    commanded = mix(thrust, tx, ty, tz, params)
+    motors = motor_lag(state.motor_thrust, commanded, dt, params)
+    total, torque = unmix(motors, params)
+    new_state = ControllerState((ix, iy, iz), (vx, vy, vz), yaw_sp, motors)
+    return Command(total, torque, new_state)
+
+
+# Quad X, body frame x forward, y left, z up. Rotor i sits at (sx_i·a, sy_i·a) with a = L/√2 and
+# spins so its drag torque about +z is spin_i · moment_constant · thrust_i.
+_SX = (1.0, -1.0, 1.0, -1.0)
+_SY = (-1.0, 1.0, 1.0, -1.0)
+_SPIN = (1.0, 1.0, -1.0, -1.0)
+
+
+def mix(thrust: float, tx: float, ty: float, tz: float, params: VehicleParams) -> tuple[float, ...]:
+    """Rotor thrusts for collective ``thrust`` and body torques, within [0, max_motor_thrust].
+
+    Like PX4's mixer without airmode: roll and pitch come first (the collective thrust gives
+    way to keep them), yaw gets what headroom is left.
+    """
+    a = params.arm_length / math.sqrt(2.0)
+    fmax = params.max_motor_thrust
+    base = thrust / 4
+    # Rotor i: roll τx = Σ y_i f_i, pitch τy = −Σ x_i f_i, yaw τz = k Σ spin_i f_i.
+    rp = [(tx * _SY[i] - ty * _SX[i]) / (4 * a) for i in range(4)]
+    lo, hi = min(rp), max(rp)
+    if hi - lo > fmax:  # not even roll/pitch fit: scale them down
+        scale = fmax / (hi - lo)
+        rp = [v * scale for v in rp]
+        lo, hi = lo * scale, hi * scale
+    base = min(max(base, -lo), fmax - hi)
+    f = [base + v for v in rp]
+    yaw = [tz * _SPIN[i] / (4 * params.moment_constant) for i in range(4)]
+    k = 1.0
+    for fi, yi in zip(f, yaw):
+        if yi > 0 and fi + yi > fmax:
+            k = min(k, (fmax - fi) / yi)
+        elif yi < 0 and fi + yi < 0:
+            k = min(k, -fi / yi)
+    k = max(k, 0.0)
+    return tuple(min(max(fi + k * yi, 0.0), fmax) for fi, yi in zip(f, yaw))
+
+
+def unmix(motors: tuple[float, ...], params: VehicleParams) -> tuple[float, tuple[float, float, float]]:
+    """Collective thrust and body torques produced by four rotor thrusts."""
+    a = params.arm_length / math.sqrt(2.0)
+    total = motors[0] + motors[1] + motors[2] + motors[3]
+    tx = a * sum(_SY[i] * motors[i] for i in range(4))
+    ty = -a * sum(_SX[i] * motors[i] for i in range(4))
+    tz = params.moment_constant * sum(_SPIN[i] * motors[i] for i in range(4))
+    return total, (tx, ty, tz)
+
+
+def motor_lag(current: tuple[float, ...], commanded: tuple[float, ...], dt: float,
+              params: VehicleParams) -> tuple[float, ...]:
+    """First-order rotor response, exact over ``dt``; spin-up faster than spin-down (as the SDF)."""
+    up = 1.0 - math.exp(-dt / params.motor_time_constant_up)
+    down = 1.0 - math.exp(-dt / params.motor_time_constant_down)
+    return tuple(c + (t - c) * (up if t > c else down) for c, t in zip(current, commanded))
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Simulation rates: physics integration, controller updates, and agent control (Hz).
+
+    Defaults: physics at 240 Hz (pybullet's default step), the whole cascade at 240 Hz (one
+    update per physics step), agent actions at 10 Hz (the paper's planner), i.e. 24 physics
+    steps per agent step. ``controller_hz`` may be a divisor of ``physics_hz``: the cascade then
+    holds its torques over several physics sub-steps (pybullet's ``numSubSteps``), trading
+    fidelity for speed.
+    """
+
+    physics_hz: int = 240
+    controller_hz: int = 240
+    control_hz: int = 10
+
+    def __post_init__(self) -> None:
+        for name in ("physics_hz", "controller_hz", "control_hz"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        if self.physics_hz % self.controller_hz:
+            raise ValueError(f"controller_hz must divide physics_hz={self.physics_hz}, got {self.controller_hz}")
+        if self.controller_hz % self.control_hz:
+            raise ValueError(f"control_hz must divide controller_hz={self.controller_hz}, got {self.control_hz}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per controller update."""
+        return self.physics_hz // self.controller_hz
+
+    @property
+    def updates_per_action(self) -> int:
+        """Controller updates per agent step."""
+        return self.controller_hz // self.control_hz

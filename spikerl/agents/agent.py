@@ -1,0 +1,418 @@
+"""One DDPG-family actor-critic with two actors: HDDPG (spiking) and DDPG (ANN), Algorithm 2.
+
+The update reads top to bottom like the paper's Algorithm 2: select an action with exploration
+noise (eq. 8), store the transition, sample a minibatch, update the critic on the TD loss
+(eq. 10), update the actor on −Q (eq. 11), soft-update both targets (eq. 12).
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from pathlib import Path
+from typing import Any, Callable, Optional
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
+from tqdm.auto import tqdm
+
+from spikerl.agents.checkpoint import atomic_save, check_architecture, load_checkpoint
+from spikerl.agents.config import AgentConfig
+from spikerl.agents.losses import actor_loss, critic_loss, soft_update_, td_target
+from spikerl.agents.metrics import MetricsLogger
+from spikerl.agents.networks import AnnActor, Critic, SpikingActor
+from spikerl.agents.replay import ReplayBuffer
+from spikerl.coding import BoxActionMap, BoxNormalizer
+
+CHECKPOINT_FORMAT = 1
+Callback = Callable[["ActorCriticAgent", dict], Optional[bool]]
+
+
+def _box_spec(space: gym.spaces.Box) -> dict:
+    return {"low": space.low.tolist(), "high": space.high.tolist(), "shape": list(space.shape), "dtype": str(space.dtype)}
+
+
+def _box_from_spec(spec: dict) -> gym.spaces.Box:
+    dtype = np.dtype(spec["dtype"])
+    return gym.spaces.Box(np.array(spec["low"], dtype=dtype), np.array(spec["high"], dtype=dtype), tuple(spec["shape"]), dtype)
+
+
+def _require_box(name: str, space: Any, who: str) -> gym.spaces.Box:
+    if not isinstance(space, gym.spaces.Box):
+        raise TypeError(f"{who} needs a gymnasium Box {name}, got {space!r}")
+    return space
+
+
+class ActorCriticAgent:
+    """The shared implementation of :class:`HDDPG` and :class:`DDPG`; use those two.
+
+    Args:
+        observation_space: a gymnasium ``Box``; it must be bounded unless ``normalizer`` is given.
+        action_space: a gymnasium ``Box``; bounded unless ``action_map`` is given.
+        config: an :class:`AgentConfig` (Table I defaults); keyword ``overrides`` replace fields.
+        normalizer: callable ``obs [B, ...] -> [B, C]`` states in [0, 1] with ``num_channels``;
+            default: :class:`~spikerl.coding.BoxNormalizer` of the observation space.
+        action_map: callable ``rates [B, K] -> actions [B, D]`` with ``channels``; default:
+            :class:`~spikerl.coding.BoxActionMap` of the action space.
+    """
+
+    spiking: bool = False
+
+    def __init__(
+        self,
+        observation_space: gym.spaces.Space,
+        action_space: gym.spaces.Space,
+        config: Optional[AgentConfig] = None,
+        *,
+        normalizer: Optional[Callable] = None,
+        action_map: Optional[Callable] = None,
+        **overrides: Any,
+    ):
+        who = type(self).__name__
+        self.observation_space = _require_box("observation space", observation_space, who)
+        self.action_space = _require_box("action space", action_space, who)
+        self.config = (config or AgentConfig()).replace(**overrides) if overrides else (config or AgentConfig())
+        try:
+            self.normalizer = normalizer or BoxNormalizer.from_space(observation_space)
+            self.action_map = action_map or BoxActionMap.from_space(action_space)
+        except ValueError as error:
+            raise ValueError(f"{who}: {error}") from None
+        if np.asarray(self.action_map.low).shape != self.action_space.shape:
+            raise ValueError(
+                f"{who}: action_map produces actions of shape {np.asarray(self.action_map.low).shape}, "
+                f"the action space has shape {self.action_space.shape}"
+            )
+        cfg = self.config
+        state_dim, rate_dim = self.normalizer.num_channels, self.action_map.channels
+        with torch.random.fork_rng(devices=[]):
+            # nn.Linear initialises from the global RNG: seed it locally so that runs repeat
+            # without touching the caller's random state.
+            torch.manual_seed(cfg.seed)
+            self.actor = self._make_actor([state_dim, *cfg.actor_hidden, rate_dim])
+            self.critic = Critic(state_dim, rate_dim, cfg.critic_hidden)
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_target = copy.deepcopy(self.critic)
+        for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
+            p.requires_grad_(False)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
+        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)
+        self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim)
+        self.generator = torch.Generator().manual_seed(cfg.seed)  # encoding, noise, exploration
+        self.predict_generator = torch.Generator().manual_seed(cfg.seed + 1)  # predict() only
+        self.rng = np.random.default_rng(cfg.seed)  # minibatches and episode seeds
+        self.num_timesteps = 0
+        self.num_updates = 0
+        self.num_episodes = 0
+
+    def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
+        raise NotImplementedError
+
+    # ----------------------------------------------------------------- acting
+    def _states(self, observations: np.ndarray) -> torch.Tensor:
+        return self.normalizer(observations).to(torch.float32)
+
+    def _explore(self, states: torch.Tensor) -> torch.Tensor:
+        """Rates to execute while training: random at first, then policy + κ (eq. 8), clipped."""
+        if self.num_timesteps < self.config.random_steps:
+            return torch.rand(states.shape[0], self.action_map.channels, generator=self.generator)
+        with torch.no_grad():
+            rates = self.actor(states, self.generator)
+        noise = torch.randn(rates.shape, generator=self.generator) * self.config.noise_at(self.num_timesteps)
+        # eq. 8
+        return (rates + noise).clamp(0.0, 1.0)
+
+    def predict(
+        self, observation: np.ndarray, deterministic: bool = True, generator: Optional[torch.Generator] = None
+    ) -> tuple[np.ndarray, None]:
+        """Actions for one observation or a batch, in Stable-Baselines3's form ``(action, None)``.
+
+        ``deterministic=True`` omits the exploration noise κ; a spiking actor's Bernoulli
+        encoder still draws from ``generator`` (default: the agent's own prediction generator),
+        so pass a seeded generator for repeatable evaluation. A batch gives the same actions as
+        its observations passed one at a time from the same generator.
+        """
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.shape == self.observation_space.shape
+        if not single and obs.shape[1:] != self.observation_space.shape:
+            raise ValueError(
+                f"observation must have shape {self.observation_space.shape} or (B, *{self.observation_space.shape}), got {obs.shape}"
+            )
+        batch = obs.reshape(1, *obs.shape) if single else obs
+        generator = generator if generator is not None else self.predict_generator
+        with torch.no_grad():
+            rates = self.actor(self._states(batch), generator)
+            if not deterministic:
+                noise = torch.randn(rates.shape, generator=generator) * self.config.noise_at(self.num_timesteps)
+                rates = (rates + noise).clamp(0.0, 1.0)
+            actions = self.action_map(rates).numpy().astype(self.action_space.dtype)
+        return (actions[0] if single else actions), None
+
+    # ----------------------------------------------------------------- learning
+    def train_step(self) -> dict:
+        """One gradient update of critic and actor on a sampled minibatch, then the soft update."""
+        cfg = self.config
+        batch = self.replay.sample(cfg.batch_size, self.rng)
+        with torch.no_grad():
+            # eq. 10: the target spiking actor sees its own encoding of s′
+            next_rates = self.actor_target(batch.next_states, self.generator)
+            target = td_target(batch.rewards, batch.terminated, self.critic_target(batch.next_states, next_rates), cfg.gamma)
+        q = self.critic(batch.states, batch.rates)
+        loss_critic = critic_loss(q, target)
+        self._check_loss("critic", loss_critic)
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        loss_critic.backward()
+        self.critic_optimizer.step()
+
+        loss_actor = actor_loss(self.critic(batch.states, self.actor(batch.states, self.generator)))
+        self._check_loss("actor", loss_actor)
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        loss_actor.backward()
+        self.actor_optimizer.step()
+
+        soft_update_(self.actor_target, self.actor, cfg.tau)
+        soft_update_(self.critic_target, self.critic, cfg.tau)
+        self.num_updates += 1
+        return {"critic_loss": loss_critic.item(), "actor_loss": loss_actor.item(), "mean_q": q.mean().item()}
+
+    def _check_loss(self, name: str, loss: torch.Tensor) -> None:
+        if not torch.isfinite(loss):
+            raise FloatingPointError(
+                f"{name} loss became {loss.item()} at update {self.num_updates + 1} "
+                f"(step {self.num_timesteps}); training stopped before the update, checkpoints on disk are untouched"
+            )
+
+    def learn(
+        self,
+        env: gym.Env | VectorEnv,
+        total_timesteps: int,
+        callback: Optional[Callback] = None,
+        log_path: Optional[str | Path] = None,
+        tensorboard_dir: Optional[str | Path] = None,
+        checkpoint_path: Optional[str | Path] = None,
+        checkpoint_every: Optional[int] = None,
+        progress_bar: bool = True,
+    ) -> "ActorCriticAgent":
+        """Train for ``total_timesteps`` more environment transitions (Algorithm 2).
+
+        ``env`` is a gymnasium env or vector env whose spaces match the agent's. A single env,
+        or a vector env with ``autoreset_mode=DISABLED``, is reset by the agent with seeds from
+        its own RNG, so a run stopped at an episode boundary and resumed from its checkpoint
+        continues exactly as if it had never stopped; with the default next-step autoreset,
+        the step that only resets a sub-env is never stored. Each call starts fresh episodes.
+
+        ``callback(agent, info)`` runs after every environment step; returning ``False`` stops
+        training. ``log_path`` receives JSON-lines metrics; ``checkpoint_path`` is rewritten
+        atomically every ``checkpoint_every`` steps and at the end.
+        """
+        from spikerl.validation import check_int
+
+        check_int("total_timesteps", total_timesteps)
+        envs, autoreset = self._as_vector_env(env)
+        n = envs.num_envs
+        cfg = self.config
+        end = self.num_timesteps + total_timesteps
+        logger = MetricsLogger(log_path, tensorboard_dir)
+        needs_reset = np.ones(n, dtype=bool)
+        is_reset_step = np.zeros(n, dtype=bool)
+        observations: Optional[np.ndarray] = None
+        episode_return, episode_length = np.zeros(n), np.zeros(n, dtype=int)
+        losses: list[dict] = []
+        next_log = self.num_timesteps + cfg.log_interval
+        next_checkpoint = self.num_timesteps + checkpoint_every if checkpoint_every else None
+        start_time = time.perf_counter()
+        bar = tqdm(total=total_timesteps, disable=not progress_bar, desc=type(self).__name__, unit="step")
+        try:
+            while self.num_timesteps < end:
+                if needs_reset.any():
+                    observations = self._reset(envs, needs_reset, observations)
+                    episode_return[needs_reset], episode_length[needs_reset] = 0.0, 0
+                    needs_reset[:] = False
+                states = self._states(observations)
+                rates = self._explore(states)
+                actions = self.action_map(rates).numpy().astype(self.action_space.dtype)
+                next_observations, rewards, terminated, truncated, _ = envs.step(actions)
+                self._check_step(next_observations, rewards)
+                stored = ~is_reset_step
+                next_states = self._states(next_observations)
+                self.replay.add(
+                    states[stored].numpy(), rates[stored].numpy(), rewards[stored],
+                    next_states[stored].numpy(), terminated[stored].astype(np.float32),
+                )
+                done = (terminated | truncated) & stored
+                episode_return[stored] += rewards[stored]
+                episode_length[stored] += 1
+                for i in np.flatnonzero(done):
+                    self.num_episodes += 1
+                    logger.log({"kind": "episode", "step": self.num_timesteps + int(stored[: i + 1].sum()),
+                                "episode": self.num_episodes, "return": float(episode_return[i]),
+                                "length": int(episode_length[i]), "terminated": bool(terminated[i])})
+                    episode_return[i], episode_length[i] = 0.0, 0
+                if autoreset == AutoresetMode.DISABLED:
+                    needs_reset = done.copy()
+                else:
+                    is_reset_step = done.copy()
+                observations = next_observations
+                new = int(stored.sum())
+                self.num_timesteps += new
+                bar.update(new)
+
+                if self.num_timesteps >= cfg.learning_starts and len(self.replay) >= cfg.batch_size:
+                    for _ in range(cfg.gradient_steps):
+                        losses.append(self.train_step())
+                if self.num_timesteps >= next_log:
+                    logger.log(self._train_row(losses, states, start_time))
+                    losses = []
+                    next_log += cfg.log_interval
+                if next_checkpoint is not None and self.num_timesteps >= next_checkpoint:
+                    self.save(checkpoint_path)
+                    next_checkpoint += checkpoint_every
+                if callback is not None and callback(self, {"step": self.num_timesteps, "rewards": rewards, "done": done}) is False:
+                    break
+        finally:
+            bar.close()
+            logger.close()
+        if checkpoint_path is not None:
+            self.save(checkpoint_path)
+        return self
+
+    def _as_vector_env(self, env: gym.Env | VectorEnv) -> tuple[VectorEnv, AutoresetMode]:
+        if isinstance(env, VectorEnv):
+            envs = env
+            obs_space, act_space = env.single_observation_space, env.single_action_space
+            mode = env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+            mode = AutoresetMode(mode) if isinstance(mode, str) else mode
+            if mode == AutoresetMode.SAME_STEP:
+                raise ValueError("env: vector envs with autoreset_mode=SAME_STEP are not supported; use NEXT_STEP or DISABLED")
+        elif isinstance(env, gym.Env):
+            obs_space, act_space = env.observation_space, env.action_space
+            envs = SyncVectorEnv([lambda: env], copy=True, autoreset_mode=AutoresetMode.DISABLED)
+            mode = AutoresetMode.DISABLED
+        else:
+            raise TypeError(f"env must be a gymnasium Env or VectorEnv, got {type(env).__name__}")
+        if obs_space.shape != self.observation_space.shape or act_space.shape != self.action_space.shape:
+            raise ValueError(
+                f"env spaces {obs_space} / {act_space} do not match the agent's "
+                f"{self.observation_space} / {self.action_space}"
+            )
+        return envs, mode
+
+    def _reset(self, envs: VectorEnv, mask: np.ndarray, observations: Optional[np.ndarray]) -> np.ndarray:
+        seeds = [int(self.rng.integers(2**31 - 1)) if m else None for m in mask]
+        if observations is None or mask.all():
+            fresh, _ = envs.reset(seed=seeds)
+            return fresh
+        fresh, _ = envs.reset(seed=seeds, options={"reset_mask": mask})
+        return fresh
+
+    def _check_step(self, observations: np.ndarray, rewards: np.ndarray) -> None:
+        for name, value in (("observation", observations), ("reward", rewards)):
+            finite = np.isfinite(np.asarray(value, dtype=np.float64))
+            if not finite.all():
+                env_index = int(np.argwhere(~finite)[0][0])
+                raise ValueError(
+                    f"environment returned a non-finite {name} at step {self.num_timesteps + 1} "
+                    f"(sub-env {env_index}): {np.asarray(value)[env_index]}"
+                )
+
+    def _train_row(self, losses: list[dict], states: torch.Tensor, start_time: float) -> dict:
+        row: dict = {"kind": "train", "step": self.num_timesteps, "updates": self.num_updates,
+                     "episodes": self.num_episodes, "noise_std": self.config.noise_at(self.num_timesteps),
+                     "wall_time": time.perf_counter() - start_time}
+        for key in ("critic_loss", "actor_loss", "mean_q"):
+            if losses:
+                row[key] = float(np.mean([loss[key] for loss in losses]))
+        # a separate generator: logging must not change the training random stream
+        row["spike_rates"] = self.actor.layer_rates(states, torch.Generator().manual_seed(self.num_timesteps))
+        return row
+
+    # ----------------------------------------------------------------- persistence
+    def _modules(self) -> dict[str, torch.nn.Module]:
+        return {"actor": self.actor, "actor_target": self.actor_target, "critic": self.critic, "critic_target": self.critic_target}
+
+    def save(self, path: str | Path, include_replay_buffer: bool = True) -> Path:
+        """Write the whole training state atomically (temp file + rename) to ``path``."""
+        if path is None:
+            raise ValueError("path must be a file path, got None")
+        for name, module in self._modules().items():
+            for key, value in module.state_dict().items():
+                if not torch.isfinite(value).all():
+                    raise FloatingPointError(f"refusing to save: {name}.{key} is not finite")
+        data = {
+            "format": CHECKPOINT_FORMAT,
+            "agent_class": type(self).__name__,
+            "config": self.config.to_dict(),
+            "observation_space": _box_spec(self.observation_space),
+            "action_space": _box_spec(self.action_space),
+            "normalizer": self.normalizer,
+            "action_map": self.action_map,
+            "modules": {name: m.state_dict() for name, m in self._modules().items()},
+            "optimizers": {"actor": self.actor_optimizer.state_dict(), "critic": self.critic_optimizer.state_dict()},
+            "generator": self.generator.get_state(),
+            "predict_generator": self.predict_generator.get_state(),
+            "rng": self.rng.bit_generator.state,
+            "counters": {"num_timesteps": self.num_timesteps, "num_updates": self.num_updates, "num_episodes": self.num_episodes},
+            "replay": self.replay.state_dict() if include_replay_buffer else None,
+        }
+        return atomic_save(data, path)
+
+    @classmethod
+    def load(cls, path: str | Path, **overrides: Any) -> "ActorCriticAgent":
+        """Rebuild an agent saved by :meth:`save`; ``overrides`` change config fields (e.g. backend).
+
+        Only the fields that do not change the architecture may be overridden.
+        """
+        data = load_checkpoint(path)
+        if data.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"{path} is not a spikerl agent checkpoint of format {CHECKPOINT_FORMAT}")
+        if data["agent_class"] != cls.__name__:
+            raise ValueError(f"{path} holds a {data['agent_class']} agent, not {cls.__name__}; use {data['agent_class']}.load")
+        config = AgentConfig.from_dict(data["config"])
+        agent = cls(
+            _box_from_spec(data["observation_space"]), _box_from_spec(data["action_space"]), config.replace(**overrides),
+            normalizer=data["normalizer"], action_map=data["action_map"],
+        )
+        agent._restore(data)
+        return agent
+
+    def load_parameters(self, path: str | Path) -> None:
+        """Load a checkpoint's full training state into this agent; the architectures must match."""
+        data = load_checkpoint(path)
+        if data["agent_class"] != type(self).__name__:
+            raise ValueError(f"{path} holds a {data['agent_class']} agent, not {type(self).__name__}")
+        self._restore(data)
+
+    def _restore(self, data: dict) -> None:
+        for name, module in self._modules().items():
+            check_architecture(name, module, data["modules"][name])
+        for name, module in self._modules().items():
+            module.load_state_dict(data["modules"][name])
+        self.actor_optimizer.load_state_dict(data["optimizers"]["actor"])
+        self.critic_optimizer.load_state_dict(data["optimizers"]["critic"])
+        self.generator.set_state(data["generator"])
+        self.predict_generator.set_state(data["predict_generator"])
+        self.rng.bit_generator.state = data["rng"]
+        counters = data["counters"]
+        self.num_timesteps, self.num_updates, self.num_episodes = (
+            counters["num_timesteps"], counters["num_updates"], counters["num_episodes"])
+        if data["replay"] is not None:
+            self.replay.load_state_dict(data["replay"])
+
+
+class HDDPG(ActorCriticAgent):
+    """Hybrid DDPG: a spiking actor (encoder → SpikingMLP on ``config.backend`` → rate decoder)
+    trained against a deep ANN critic (Neuro-Planner, Algorithm 2)."""
+
+    spiking = True
+
+    def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
+        cfg = self.config
+        return SpikingActor(sizes, cfg.neuron(), cfg.backend, cfg.time_steps, cfg.check_inputs)
+
+
+class DDPG(ActorCriticAgent):
+    """Plain DDPG with an ANN actor of the same sizes ending in a sigmoid (the paper's baseline)."""
+
+    def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
+        return AnnActor(sizes)

@@ -1,0 +1,108 @@
+"""Every hyperparameter of the actor-critic agents in one record (defaults: the paper's Table I)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from spikerl.neurons import TSLIF
+from spikerl.validation import check_int, check_positive, check_unit_interval
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Hyperparameters of :class:`~spikerl.agents.HDDPG` / :class:`~spikerl.agents.DDPG`.
+
+    Defaults follow Table I of the Neuro-Planner paper and the SDDPG reference code.
+
+    Exploration (eq. 8): Gaussian noise κ ~ N(0, σ²) is added to the actor's rates and the sum
+    clipped to [0, 1]. σ decays linearly from ``noise_std`` to ``noise_std_final`` over the first
+    ``noise_decay_steps`` environment steps and stays there.
+    """
+
+    actor_hidden: tuple[int, ...] = (512, 512, 512)
+    critic_hidden: tuple[int, ...] = (512, 512, 512)
+    buffer_size: int = 100_000
+    batch_size: int = 256
+    tau: float = 0.01  # η of eq. 12, applied after every gradient update
+    actor_lr: float = 1e-5
+    critic_lr: float = 1e-4
+    gamma: float = 0.99
+    time_steps: int = 5  # T of the spiking actor
+    backend: str = "stbp"
+    decay_current: float = 0.5
+    decay_voltage: float = 0.75
+    threshold: float = 0.5
+    surrogate: str = "rectangular"
+    noise_std: float = 0.5
+    noise_std_final: float = 0.05
+    noise_decay_steps: int = 100_000
+    random_steps: int = 0  # uniformly random rates for the first steps (0: the policy from the start)
+    learning_starts: int = 256  # environment steps before the first gradient update
+    gradient_steps: int = 1  # gradient updates per (vector) environment step
+    log_interval: int = 1000  # environment steps between metric rows
+    seed: int = 0
+    check_inputs: bool = False  # scan actor inputs for 0/1 (the agent's own encoder makes them)
+    extra: dict = field(default_factory=dict)  # free-form notes carried into checkpoints
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "actor_hidden", tuple(self.actor_hidden))
+        object.__setattr__(self, "critic_hidden", tuple(self.critic_hidden))
+        for name in ("buffer_size", "batch_size", "time_steps", "noise_decay_steps", "gradient_steps", "log_interval"):
+            check_int(name, getattr(self, name))
+        for name in ("random_steps", "learning_starts", "seed"):
+            check_int(name, getattr(self, name), minimum=0)
+        for i, h in enumerate(self.actor_hidden):
+            check_int(f"actor_hidden[{i}]", h)
+        for i, h in enumerate(self.critic_hidden):
+            check_int(f"critic_hidden[{i}]", h)
+        for name in ("actor_lr", "critic_lr"):
+            check_positive(name, getattr(self, name))
+        check_unit_interval("tau", self.tau, closed_right=True)
+        check_unit_interval("gamma", self.gamma, closed_right=True)
+        for name in ("noise_std", "noise_std_final"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value >= 0):
+                raise ValueError(f"{name} must be a number >= 0, got {value!r}")
+        self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate
+
+    def neuron(self) -> TSLIF:
+        """The TS-LIF parameters of every actor layer."""
+        return TSLIF(self.decay_current, self.decay_voltage, self.threshold, self.surrogate)
+
+    def noise_at(self, step: int) -> float:
+        """σ of the exploration noise after ``step`` environment steps (linear decay)."""
+        fraction = min(step / self.noise_decay_steps, 1.0)
+        return self.noise_std + fraction * (self.noise_std_final - self.noise_std)
+
+    def replace(self, **changes: Any) -> "AgentConfig":
+        """A copy with ``changes`` applied (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """Plain-data form (JSON-safe)."""
+        data = dataclasses.asdict(self)
+        data["actor_hidden"], data["critic_hidden"] = list(self.actor_hidden), list(self.critic_hidden)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "AgentConfig":
+        """Inverse of :meth:`to_dict`; unknown keys are refused by name."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown AgentConfig keys {unknown}; known keys: {sorted(known)}")
+        return cls(**data)
+
+    @classmethod
+    def from_json(cls, path: str | Path, section: str | None = None) -> "AgentConfig":
+        """Load from a JSON file, optionally from one named ``section`` of it."""
+        data = json.loads(Path(path).read_text())
+        if section is not None:
+            if section not in data:
+                raise KeyError(f"section {section!r} not in {path}; sections: {sorted(data)}")
+            data = data[section]
+        return cls.from_dict(data)

@@ -1,0 +1,31 @@
+"""The pure pieces of the DDPG update: TD target, losses and the soft target update."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def td_target(rewards: torch.Tensor, terminated: torch.Tensor, next_q: torch.Tensor, gamma: float) -> torch.Tensor:
+    """y = r + γ·Q′(s′, μ′(s′))·(1 − ε), eq. 10; ε is termination only (truncation bootstraps)."""
+    # eq. 10
+    return rewards + gamma * next_q * (1 - terminated)
+
+
+def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean squared TD error, eq. 10."""
+    return ((target - q) ** 2).mean()
+
+
+def actor_loss(q: torch.Tensor) -> torch.Tensor:
+    """L_Q = −Q(s, μ(s)), eq. 11, averaged over the batch."""
+    # eq. 11
+    return -q.mean()
+
+
+@torch.no_grad()
+def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """φ′ ← η·φ + (1 − η)·φ′ in place for every parameter, eq. 12."""
+    for t, s in zip(target.parameters(), source.parameters()):
+        # eq. 12
+        t.mul_(1 - tau).add_(s, alpha=tau)

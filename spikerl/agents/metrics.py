@@ -1,0 +1,52 @@
+"""Training metrics: JSON lines on disk, and TensorBoard when it is installed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+
+class MetricsLogger:
+    """Appends one JSON object per line to ``path`` (if given) and mirrors scalars to TensorBoard.
+
+    Rows carry a ``kind``: ``"episode"`` (return, length) or ``"train"`` (losses, mean Q, spike
+    rates, noise, wall time).
+    """
+
+    def __init__(self, path: Optional[str | Path] = None, tensorboard_dir: Optional[str | Path] = None):
+        self.path = Path(path) if path is not None else None
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = self.path.open("a") if self.path is not None else None
+        self._writer = None
+        if tensorboard_dir is not None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:  # TensorBoard is optional
+                SummaryWriter = None
+            if SummaryWriter is not None:
+                self._writer = SummaryWriter(str(tensorboard_dir))
+
+    def log(self, row: dict) -> None:
+        """Write ``row`` (JSON-serialisable) and its scalar entries."""
+        if self._file is not None:
+            self._file.write(json.dumps(row) + "\n")
+            self._file.flush()
+        if self._writer is not None:
+            step = row.get("step", 0)
+            for key, value in row.items():
+                if isinstance(value, (int, float)) and key != "step":
+                    self._writer.add_scalar(f"{row.get('kind', 'metrics')}/{key}", value, step)
+                elif isinstance(value, list):
+                    for i, v in enumerate(value):
+                        self._writer.add_scalar(f"{row.get('kind', 'metrics')}/{key}_{i}", v, step)
+
+    def close(self) -> None:
+        """Flush and close the file and the TensorBoard writer."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None

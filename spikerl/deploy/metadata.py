@@ -1,0 +1,181 @@
+"""Deployment metadata: how to feed a spiking actor and how to read it, as plain data.
+
+Encoders, decoders and action maps are not NIR primitives, so a NIR graph of a spiking actor
+carries them in its metadata (DESIGN §4): the number of time steps T, the input coding (eq. 3,
+with the state normalization of eq. 2), the output decoding (eq. 6) and the action map (eq. 7 or
+the generic Box map). This module builds that record from spikerl objects and keeps it in a form
+that survives ``nir.write``/``nir.read`` unchanged.
+
+NIR 1.0.8 writes metadata to HDF5 as nested groups and datasets and reads it back as numpy
+scalars and arrays, and it cannot store ``None`` or integers beyond 64 bits. So metadata is held
+to a small JSON-like vocabulary — ``str``, ``bool``, ``int``, ``float``, lists of one of those
+kinds and nested ``dict`` with ``str`` keys — checked before writing (:func:`check_metadata`) and
+turned back into plain Python after reading (:func:`plain_metadata`); the two agree exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Optional, Union
+
+import numpy as np
+
+from spikerl.coding import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap
+from spikerl.validation import check_int
+
+MetadataValue = Union[str, bool, int, float, list, dict]
+
+_INT64 = (-(2**63), 2**63 - 1)
+
+UNIFORM_ENCODING = {
+    "name": "uniform",
+    "equation": "O_in[t, i] = 1 if s[i] > M[t, i] else 0, M[t, i] ~ U(0, 1) i.i.d. (eq. 3)",
+    "input": "normalized state s in [0, 1], one value per input channel",
+}
+RATE_DECODING = {
+    "name": "rate",
+    "equation": "a[i] = (1/T) * sum_t O_out[t, i] (eq. 6), a in [0, 1]",
+}
+
+
+def _check_value(path: str, value: Any) -> MetadataValue:
+    # bool before int: bool is a subclass of int, and it must come back as a bool
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        value = int(value)
+        if not _INT64[0] <= value <= _INT64[1]:
+            raise ValueError(f"{path} must fit in 64 bits to be stored in HDF5, got {value}")
+        return value
+    if isinstance(value, (float, np.floating)):
+        return float(value)
+    if isinstance(value, str):
+        return value
+    if isinstance(value, Mapping):
+        return check_metadata(value, path)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        items = [_check_value(f"{path}[{i}]", v) for i, v in enumerate(np.asarray(value).tolist() if isinstance(value, np.ndarray) else value)]
+        kinds = {type(v) for v in items}
+        if any(k in (list, dict) for k in kinds):
+            raise TypeError(f"{path} must be a flat list (HDF5 stores it as one array), got nested {value!r}")
+        if kinds <= {int, float}:
+            # HDF5 stores one array dtype: a mixed list comes back as floats, so make it floats now
+            return [float(v) for v in items] if float in kinds else items
+        if len(kinds) > 1:
+            raise TypeError(f"{path} must hold values of one kind (numbers, bools or strings), got {sorted(k.__name__ for k in kinds)}")
+        return items
+    raise TypeError(
+        f"{path} must be a str, bool, int, float, list of those or dict, got {type(value).__name__} {value!r}"
+        " (NIR's HDF5 format cannot store it)"
+    )
+
+
+def check_metadata(metadata: Mapping[str, Any], argument: str = "metadata") -> dict[str, MetadataValue]:
+    """Return a plain copy of ``metadata`` that ``nir.write``/``nir.read`` give back unchanged.
+
+    Raises with the path of the first key or value that HDF5 cannot hold (``None``, nested lists,
+    keys with ``/``, …). Mixed int/float lists become float lists, as HDF5 would make them.
+    """
+    if not isinstance(metadata, Mapping):
+        raise TypeError(f"{argument} must be a dict, got {type(metadata).__name__} {metadata!r}")
+    checked: dict[str, MetadataValue] = {}
+    for key, value in metadata.items():
+        if not isinstance(key, str) or not key or "/" in key or key in (".",):
+            raise ValueError(f"{argument} keys must be non-empty strings without '/', got {key!r}")
+        checked[key] = _check_value(f"{argument}[{key!r}]", value)
+    return checked
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return [_plain(v) for v in value.tolist()] if value.ndim else _plain(value.item())
+    if isinstance(value, (bytes, np.bytes_)):
+        return bytes(value).decode("utf8")
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def plain_metadata(metadata: Mapping[str, Any]) -> dict[str, Any]:
+    """``metadata`` as read back by ``nir.read`` (numpy scalars, arrays, bytes) in plain Python."""
+    return _plain(metadata) if isinstance(metadata, Mapping) else {}
+
+
+def normalizer_metadata(normalizer: BoxNormalizer) -> dict[str, MetadataValue]:
+    """The record of a :class:`~spikerl.coding.BoxNormalizer` (eq. 2 generalised)."""
+    return {
+        "name": "box",
+        "low": normalizer.low.tolist(),
+        "high": normalizer.high.tolist(),
+        "out_of_bounds": normalizer.out_of_bounds,
+        "channels": normalizer.num_channels,
+        "equation": "dims with bounds (-h, h): two channels [max(x, 0)/h, max(-x, 0)/h] (eq. 2); "
+        "other dims: one channel (x - low)/(high - low)",
+    }
+
+
+def action_map_metadata(action_map: Union[NeuroPlannerVelocityMap, BoxActionMap]) -> dict[str, MetadataValue]:
+    """The record of one of spikerl's action maps (eq. 7 or the generic Box map)."""
+    if isinstance(action_map, NeuroPlannerVelocityMap):
+        return {
+            "name": "neuro_planner_velocity",
+            "alpha": list(action_map.alpha),
+            "v_min": action_map.v_min,
+            "channels": action_map.channels,
+            "equation": "v_xy = alpha[0]*(a[0] + a[1]) + v_min, v_yaw = alpha[1]*(a[1] - a[0]), "
+            "v_z = alpha[2]*(a[3] - a[2]) (eq. 7)",
+        }
+    if isinstance(action_map, BoxActionMap):
+        return {
+            "name": "box",
+            "low": action_map.low.astype(np.float64).tolist(),
+            "high": action_map.high.astype(np.float64).tolist(),
+            "channels": action_map.channels,
+            "equation": "action[k] = (high[k] + low[k])/2 + (high[k] - low[k])/2 * (a[2k] - a[2k+1])",
+        }
+    raise TypeError(
+        "action_map must be a NeuroPlannerVelocityMap, a BoxActionMap or a dict describing your own map, "
+        f"got {type(action_map).__name__}"
+    )
+
+
+def deployment_metadata(
+    time_steps: int,
+    normalizer: Optional[Union[BoxNormalizer, Mapping[str, Any]]] = None,
+    action_map: Optional[Union[NeuroPlannerVelocityMap, BoxActionMap, Mapping[str, Any]]] = None,
+) -> dict[str, MetadataValue]:
+    """The metadata a deployment needs to feed a spiking actor and read its action.
+
+    Args:
+        time_steps: T, the number of simulation steps per observation.
+        normalizer: how an observation becomes the [0, 1] state the encoder takes: a
+            :class:`~spikerl.coding.BoxNormalizer` or a dict describing your own (omitted if None).
+        action_map: how decoded rates become actions: a
+            :class:`~spikerl.coding.NeuroPlannerVelocityMap`, a :class:`~spikerl.coding.BoxActionMap`
+            or a dict describing your own (omitted if None).
+
+    Returns ``{"time_steps", "encoding", "decoding"[, "action_map"]}``, ready for
+    ``to_nir(net, dt, metadata=...)``; the normalizer sits inside ``"encoding"``.
+    """
+    check_int("time_steps", time_steps)
+    encoding: dict[str, Any] = dict(UNIFORM_ENCODING)
+    if normalizer is not None:
+        if isinstance(normalizer, BoxNormalizer):
+            encoding["normalizer"] = normalizer_metadata(normalizer)
+        elif isinstance(normalizer, Mapping):
+            encoding["normalizer"] = dict(normalizer)
+        else:
+            raise TypeError(f"normalizer must be a BoxNormalizer or a dict, got {type(normalizer).__name__}")
+    record: dict[str, Any] = {"time_steps": time_steps, "encoding": encoding, "decoding": dict(RATE_DECODING)}
+    if action_map is not None:
+        record["action_map"] = dict(action_map) if isinstance(action_map, Mapping) else action_map_metadata(action_map)
+    return check_metadata(record)
+
+
+def is_finite_number(value: Any) -> bool:
+    """True for a real number (not a bool) that is finite."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)) and math.isfinite(float(value))

@@ -1,0 +1,249 @@
+"""HDDPG / DDPG: reproducibility, exact resume, the update's pieces, refusals and failure modes."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from spikerl.agents import DDPG, HDDPG, AgentConfig, actor_loss, critic_loss, soft_update_, td_target
+from spikerl.backends import available
+
+TINY = dict(actor_hidden=(16,), critic_hidden=(16,), batch_size=16, learning_starts=32, log_interval=25,
+            time_steps=3, actor_lr=1e-3, critic_lr=1e-3, buffer_size=1000)
+
+
+def pendulum(steps: int = 25) -> gym.Env:
+    return gym.make("Pendulum-v1", max_episode_steps=steps)
+
+
+class CounterEnv(gym.Env):
+    """obs = t/length; an episode ends after ``length`` steps, by termination or by truncation."""
+
+    def __init__(self, length: int = 5, terminate: bool = False, bad: str | None = None, bad_at: int = 3):
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.length, self.terminate, self.bad, self.bad_at = length, terminate, bad, bad_at
+        self.t = 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.array([0.0], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        obs = np.array([self.t / self.length], np.float32)
+        reward = 1.0
+        if self.bad == "obs" and self.t == self.bad_at:
+            obs[0] = np.nan
+        if self.bad == "reward" and self.t == self.bad_at:
+            reward = float("inf")
+        end = self.t >= self.length
+        return obs, reward, end and self.terminate, end and not self.terminate, {}
+
+
+def make(cls, env, **kw):
+    return cls(env.observation_space, env.action_space, AgentConfig(**{**TINY, **kw}))
+
+
+def rows(path, kind):
+    return [r for r in map(json.loads, open(path)) if r["kind"] == kind]
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_same_seed_gives_identical_losses(cls, tmp_path):
+    for name in ("a", "b"):
+        make(cls, pendulum(), seed=3).learn(pendulum(), 150, log_path=tmp_path / f"{name}.jsonl", progress_bar=False)
+    a, b = rows(tmp_path / "a.jsonl", "train"), rows(tmp_path / "b.jsonl", "train")
+    assert len(a) >= 3 and "critic_loss" in a[-1]
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        assert ra.get("critic_loss") == rb.get("critic_loss") and ra.get("actor_loss") == rb.get("actor_loss")
+    make(cls, pendulum(), seed=4).learn(pendulum(), 150, log_path=tmp_path / "c.jsonl", progress_bar=False)
+    assert rows(tmp_path / "c.jsonl", "train")[-1]["critic_loss"] != a[-1]["critic_loss"]
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_resume_equals_uninterrupted_run(cls, tmp_path):
+    whole = make(cls, pendulum(), seed=1).learn(pendulum(), 100, progress_bar=False)
+    first = make(cls, pendulum(), seed=1).learn(pendulum(), 50, progress_bar=False)
+    first.save(tmp_path / "ckpt.pt")
+    resumed = cls.load(tmp_path / "ckpt.pt").learn(pendulum(), 50, progress_bar=False)
+    assert resumed.num_timesteps == whole.num_timesteps == 100
+    assert resumed.num_updates == whole.num_updates > 0
+    for name, module in whole._modules().items():
+        for (key, p), q in zip(module.state_dict().items(), resumed._modules()[name].state_dict().values()):
+            assert torch.equal(p, q), f"{name}.{key} differs after resume"
+
+
+def test_td_target_terminated_and_truncated():
+    rewards = torch.tensor([1.0, 2.0, -1.0])
+    terminated = torch.tensor([0.0, 1.0, 0.0])  # the third is a truncated step: it bootstraps
+    next_q = torch.tensor([10.0, 10.0, 4.0])
+    assert torch.allclose(td_target(rewards, terminated, next_q, 0.5), torch.tensor([6.0, 2.0, 1.0]))
+
+
+def test_losses_on_hand_numbers():
+    q, target = torch.tensor([1.0, 3.0]), torch.tensor([2.0, 0.0])
+    assert critic_loss(q, target).item() == pytest.approx((1 + 9) / 2)
+    assert actor_loss(torch.tensor([2.0, 4.0])).item() == pytest.approx(-3.0)
+
+
+def test_soft_update_on_hand_numbers():
+    target, source = torch.nn.Linear(1, 1), torch.nn.Linear(1, 1)
+    with torch.no_grad():
+        target.weight.fill_(1.0), target.bias.fill_(0.0), source.weight.fill_(3.0), source.bias.fill_(10.0)
+    soft_update_(target, source, 0.25)
+    assert target.weight.item() == pytest.approx(1.5) and target.bias.item() == pytest.approx(2.5)
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_batched_predict_equals_per_sample(cls):
+    env = pendulum()
+    agent = make(cls, env)
+    obs = np.stack([env.observation_space.sample() for _ in range(6)])
+    batched, _ = agent.predict(obs, generator=torch.Generator().manual_seed(5))
+    gen = torch.Generator().manual_seed(5)
+    single = np.stack([agent.predict(o, generator=gen)[0] for o in obs])
+    assert batched.shape == (6, 1) and single.shape == (6, 1)
+    # a batched matmul rounds differently from six single-row ones; the encoder draws are identical
+    np.testing.assert_allclose(batched, single, rtol=0, atol=1e-5)
+    assert env.action_space.contains(single[0])
+
+
+@pytest.mark.parametrize("backend", available())
+def test_hddpg_trains_with_every_backend(backend, tmp_path):
+    agent = make(HDDPG, pendulum(), backend=backend)
+    before = [p.clone() for p in agent.actor.parameters()]
+    agent.learn(pendulum(), 60, log_path=tmp_path / "m.jsonl", progress_bar=False)
+    assert agent.num_updates > 0
+    assert any(not torch.equal(a, b) for a, b in zip(before, agent.actor.parameters()))
+    train = rows(tmp_path / "m.jsonl", "train")
+    assert len(train[-1]["spike_rates"]) == 2 and all(0 <= r <= 1 for r in train[-1]["spike_rates"])
+
+
+@pytest.mark.parametrize("terminate", [False, True])
+def test_next_step_autoreset_never_stores_across_a_reset(terminate):
+    envs = SyncVectorEnv([lambda: CounterEnv(5, terminate) for _ in range(2)], autoreset_mode=AutoresetMode.NEXT_STEP)
+    agent = make(DDPG, CounterEnv(), learning_starts=10_000)
+    agent.learn(envs, 40, progress_bar=False)
+    n = len(agent.replay)
+    assert n == 40
+    steps = agent.replay.next_states[:n, 0] - agent.replay.states[:n, 0]
+    np.testing.assert_allclose(steps, 0.2, atol=1e-6)  # a transition across a reset would go back to 0
+    ends = agent.replay.next_states[:n, 0] > 0.99
+    assert ends.sum() == 8
+    np.testing.assert_array_equal(agent.replay.terminated[:n], ends.astype(np.float32) * terminate)
+
+
+def test_gradient_steps_per_env_step():
+    envs = SyncVectorEnv([lambda: CounterEnv() for _ in range(2)], autoreset_mode=AutoresetMode.DISABLED)
+    agent = make(DDPG, CounterEnv(), learning_starts=20, gradient_steps=3)
+    agent.learn(envs, 40, progress_bar=False)
+    assert agent.num_timesteps == 40 and agent.num_updates == 3 * 11  # vector steps at 20, 22, ..., 40
+
+
+def test_refuses_discrete_and_unbounded_spaces():
+    box = gym.spaces.Box(-1.0, 1.0, (2,))
+    with pytest.raises(TypeError, match="Box observation space"):
+        HDDPG(gym.spaces.Discrete(3), box)
+    with pytest.raises(TypeError, match="Box action space"):
+        DDPG(box, gym.spaces.Discrete(3))
+    with pytest.raises(ValueError, match="bounded"):
+        HDDPG(gym.spaces.Box(-np.inf, np.inf, (2,)), box)
+    agent = HDDPG(gym.spaces.Box(-np.inf, np.inf, (2,)), box, AgentConfig(**TINY),
+                  normalizer=lambda_normalizer())
+    assert agent.actor.net.sizes[0] == 2
+
+
+class lambda_normalizer:  # noqa: N801 - a tiny user normalizer
+    num_channels = 2
+
+    def __call__(self, obs):
+        return torch.sigmoid(torch.as_tensor(np.asarray(obs), dtype=torch.float32).reshape(-1, 2))
+
+
+@pytest.mark.parametrize("bad", ["obs", "reward"])
+def test_non_finite_observation_or_reward_names_the_step(bad):
+    agent = make(DDPG, CounterEnv())
+    with pytest.raises(ValueError, match=f"non-finite {'observation' if bad == 'obs' else 'reward'} at step 3"):
+        agent.learn(CounterEnv(bad=bad, bad_at=3), 20, progress_bar=False)
+
+
+def test_nan_loss_stops_and_leaves_checkpoint_intact(tmp_path):
+    agent = make(DDPG, pendulum())
+    path = tmp_path / "ckpt.pt"
+    agent.learn(pendulum(), 50, checkpoint_path=path, checkpoint_every=25, progress_bar=False)
+    saved = path.read_bytes()
+    with torch.no_grad():
+        agent.critic.net[0].weight.fill_(float("nan"))
+    with pytest.raises(FloatingPointError, match="critic loss"):
+        agent.learn(pendulum(), 50, checkpoint_path=path, checkpoint_every=25, progress_bar=False)
+    assert path.read_bytes() == saved
+    assert DDPG.load(path).num_timesteps == 50
+
+
+def test_save_is_atomic(tmp_path, monkeypatch):
+    agent = make(DDPG, pendulum())
+    path = tmp_path / "ckpt.pt"
+    agent.save(path)
+    saved = path.read_bytes()
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(torch, "save", broken)
+    with pytest.raises(OSError, match="disk full"):
+        agent.save(path)
+    assert path.read_bytes() == saved
+    assert [p.name for p in tmp_path.iterdir()] == ["ckpt.pt"]
+
+
+def test_load_refuses_mismatched_architecture_and_class(tmp_path):
+    env = pendulum()
+    make(HDDPG, env).save(tmp_path / "h.pt")
+    with pytest.raises(ValueError, match="holds a HDDPG agent"):
+        DDPG.load(tmp_path / "h.pt")
+    wider = make(HDDPG, env, actor_hidden=(32,))
+    with pytest.raises(ValueError, match=r"fit this actor: .*net.layers.0.weight has shape \[16, 6\] in the checkpoint but \[32, 6\]"):
+        wider.load_parameters(tmp_path / "h.pt")
+    with pytest.raises(FileNotFoundError):
+        HDDPG.load(tmp_path / "missing.pt")
+
+
+def test_load_can_switch_backend(tmp_path):
+    env = pendulum()
+    agent = make(HDDPG, env, backend="stbp")
+    agent.save(tmp_path / "h.pt")
+    other = HDDPG.load(tmp_path / "h.pt", backend="bptt")
+    obs = np.stack([env.observation_space.sample() for _ in range(4)])
+    a, _ = agent.predict(obs, generator=torch.Generator().manual_seed(0))
+    b, _ = other.predict(obs, generator=torch.Generator().manual_seed(0))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_callback_can_stop_training():
+    agent = make(DDPG, pendulum())
+    agent.learn(pendulum(), 100, callback=lambda agent, info: info["step"] < 10, progress_bar=False)
+    assert agent.num_timesteps == 10
+
+
+def test_config_validation_and_json(tmp_path):
+    with pytest.raises(ValueError, match="batch_size"):
+        AgentConfig(batch_size=0)
+    with pytest.raises(ValueError, match="gamma"):
+        AgentConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="decay_voltage"):
+        AgentConfig(decay_voltage=1.0)
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"task": {"batch_size": 8}, "bad": {"batch_sise": 8}}))
+    assert AgentConfig.from_json(path, "task").batch_size == 8
+    with pytest.raises(ValueError, match="batch_sise"):
+        AgentConfig.from_json(path, "bad")
+    assert AgentConfig().noise_at(0) == 0.5 and AgentConfig().noise_at(10**9) == pytest.approx(0.05)
+    assert AgentConfig(noise_decay_steps=100).noise_at(50) == pytest.approx(0.275)

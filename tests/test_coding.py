@@ -1,0 +1,440 @@
+"""Spike coding (DESIGN §4): uniform encoder (eq. 3), bipolar split (eq. 2), BoxNormalizer, rate
+decoder (eq. 6) and the action maps (eq. 7 and the generic Box map)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.spaces import Box
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, bipolar, rate_decode, uniform_encode
+
+F64 = torch.float64
+
+
+# --------------------------------------------------------------------------------------------
+# uniform_encode (eq. 3)
+# --------------------------------------------------------------------------------------------
+
+
+def test_encoder_mean_rate_matches_input():
+    values = torch.tensor([[0.0, 0.01, 0.1, 0.25, 0.5, 0.75, 0.9, 0.99, 1.0]], dtype=F64)
+    state = values.repeat(4, 1)  # 4 samples
+    time_steps = 5000
+    spikes = uniform_encode(state, time_steps, generator=torch.Generator().manual_seed(0))
+    rate = spikes.mean(0)
+    n = time_steps
+    sigma = torch.sqrt(state * (1 - state) / n)
+    assert bool(((rate - state).abs() <= 5 * sigma + 1e-12).all()), (rate - state)
+    # the extremes are exact: 0 never fires, 1 always fires (M ∈ [0, 1))
+    assert not bool(spikes[..., 0].any())
+    assert bool(spikes[..., -1].all())
+
+
+def test_encoder_pooled_rate_tight():
+    """Pooled over many channels the rate is close even at short T."""
+    state = torch.full((64, 50), 0.3)
+    spikes = uniform_encode(state, 10, generator=torch.Generator().manual_seed(1))
+    n = spikes.numel()
+    assert abs(spikes.mean().item() - 0.3) <= 5 * math.sqrt(0.3 * 0.7 / n)
+
+
+def test_encoder_draws_are_independent_over_time_and_channels():
+    state = torch.full((1, 2), 0.5, dtype=F64)
+    spikes = uniform_encode(state, 20000, generator=torch.Generator().manual_seed(2))[:, 0, :]
+    a, b = spikes[:, 0], spikes[:, 1]
+    # channels are not copies of each other, nor is step t+1 a copy of step t
+    n = a.numel()
+    assert abs((a * b).mean().item() - 0.25) <= 5 * math.sqrt(0.25 * 0.75 / n)
+    assert abs((a[1:] * a[:-1]).mean().item() - 0.25) <= 5 * math.sqrt(0.25 * 0.75 / n)
+
+
+def test_encoder_reproducible_under_fixed_generator():
+    state = torch.rand(8, 13)
+    a = uniform_encode(state, 7, generator=torch.Generator().manual_seed(42))
+    b = uniform_encode(state, 7, generator=torch.Generator().manual_seed(42))
+    c = uniform_encode(state, 7, generator=torch.Generator().manual_seed(43))
+    assert torch.equal(a, b)
+    assert not torch.equal(a, c)
+    # a generator advances: two calls on one generator differ
+    g = torch.Generator().manual_seed(42)
+    first, second = uniform_encode(state, 7, generator=g), uniform_encode(state, 7, generator=g)
+    assert torch.equal(first, a) and not torch.equal(first, second)
+
+
+def test_encoder_batch_equals_samples_one_after_another():
+    """As documented: draws are taken sample by sample from the generator."""
+    state = torch.rand(5, 7, generator=torch.Generator().manual_seed(9))
+    batch = uniform_encode(state, 6, generator=torch.Generator().manual_seed(4))
+    g = torch.Generator().manual_seed(4)
+    one_by_one = torch.cat([uniform_encode(state[i : i + 1], 6, generator=g) for i in range(5)], dim=1)
+    assert torch.equal(batch, one_by_one)
+
+
+def test_encoder_without_generator_uses_global_rng():
+    state = torch.full((2, 30), 0.5)
+    torch.manual_seed(5)
+    a = uniform_encode(state, 6)
+    torch.manual_seed(5)
+    b = uniform_encode(state, 6)
+    assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("time_steps, batch, channels", [(1, 1, 1), (5, 3, 21), (12, 8, 2)])
+def test_encoder_dtype_shape_values(dtype, time_steps, batch, channels):
+    state = torch.rand(batch, channels, dtype=dtype)
+    spikes = uniform_encode(state, time_steps, generator=torch.Generator().manual_seed(0))
+    assert spikes.shape == (time_steps, batch, channels)
+    assert spikes.dtype == dtype
+    assert bool(((spikes == 0) | (spikes == 1)).all())
+
+
+@pytest.mark.parametrize("time_steps, error", [(0, ValueError), (-3, ValueError), (2.0, TypeError), (True, TypeError)])
+def test_encoder_time_steps_validated(time_steps, error):
+    with pytest.raises(error, match="time_steps"):
+        uniform_encode(torch.rand(2, 3), time_steps)
+
+
+@pytest.mark.parametrize(
+    "state, error",
+    [
+        (torch.tensor([[0.5, 1.01]]), ValueError),
+        (torch.tensor([[-0.01, 0.5]]), ValueError),
+        (torch.tensor([[float("nan"), 0.5]]), ValueError),
+        (torch.tensor([[float("inf"), 0.5]]), ValueError),
+        (torch.rand(3), ValueError),  # [N], not [B, N]
+        (torch.rand(2, 3, 4), ValueError),
+        (torch.zeros(0, 3), ValueError),
+        (torch.ones(2, 3, dtype=torch.int64), TypeError),
+        (np.full((2, 3), 0.5), TypeError),
+    ],
+)
+def test_encoder_state_validated(state, error):
+    with pytest.raises(error, match="normalized_state"):
+        uniform_encode(state, 4)
+
+
+# --------------------------------------------------------------------------------------------
+# bipolar (eq. 2)
+# --------------------------------------------------------------------------------------------
+
+
+def test_bipolar_zero_gives_two_zero_channels():
+    out = bipolar(torch.zeros(3, 2), 1.0)
+    assert out.shape == (3, 4)
+    assert bool((out == 0).all())
+
+
+def test_bipolar_sign_split_and_order():
+    x = torch.tensor([[0.5, -0.25, 1.0, -1.0]])
+    out = bipolar(x, 1.0)
+    # per element (positive, negative) side by side
+    assert out.tolist() == [[0.5, 0.0, 0.0, 0.25, 1.0, 0.0, 0.0, 1.0]]
+
+
+def test_bipolar_scale():
+    x = torch.tensor([[0.5, -0.25]])
+    assert bipolar(x, 0.5).tolist() == [[1.0, 0.0, 0.0, 0.5]]
+    per_element = torch.tensor([2.0, 0.25])
+    assert bipolar(x, per_element).tolist() == [[0.25, 0.0, 0.0, 1.0]]
+
+
+def test_bipolar_shapes():
+    assert bipolar(torch.rand(5), 1.0).shape == (10,)
+    assert bipolar(torch.rand(2, 3, 4), 1.0).shape == (2, 3, 8)
+
+
+@given(st.lists(st.floats(-10, 10), min_size=1, max_size=8), st.floats(10, 100))
+@settings(max_examples=50, deadline=None)
+def test_bipolar_reconstructs_and_bounded(values, scale):
+    x = torch.tensor(values, dtype=F64)
+    out = bipolar(x, scale)
+    assert bool(((out >= 0) & (out <= 1)).all())
+    pos, neg = out[0::2], out[1::2]
+    assert bool(((pos == 0) | (neg == 0)).all())  # one channel at most is active
+    torch.testing.assert_close((pos - neg) * scale, x)
+
+
+@pytest.mark.parametrize("scale", [0.0, -1.0, float("nan"), float("inf")])
+def test_bipolar_refuses_bad_scale(scale):
+    """DESIGN §2 / issue item 5: bad input fails early, naming the argument (never a silent NaN)."""
+    with pytest.raises(ValueError, match="scale"):
+        bipolar(torch.tensor([[0.5, -0.25]]), scale)
+
+
+def test_bipolar_refuses_non_finite_input():
+    with pytest.raises(ValueError, match=r"\bx\b"):
+        bipolar(torch.tensor([[float("nan"), 0.5]]), 1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# BoxNormalizer
+# --------------------------------------------------------------------------------------------
+
+
+def test_normalizer_symmetric_gives_two_channels():
+    norm = BoxNormalizer([-2.0, -0.5], [2.0, 0.5])
+    assert norm.num_channels == 4
+    out = norm(torch.tensor([[1.0, -0.5], [-2.0, 0.0], [0.0, 0.25]]))
+    assert out.tolist() == [[0.5, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.5, 0.0]]
+
+
+def test_normalizer_asymmetric_gives_one_channel():
+    norm = BoxNormalizer([0.0, -1.0], [4.0, 3.0])
+    assert norm.num_channels == 2
+    out = norm(torch.tensor([[0.0, -1.0], [4.0, 3.0], [1.0, 0.0]]))
+    assert out.tolist() == [[0.0, 0.0], [1.0, 1.0], [0.25, 0.25]]
+
+
+def test_normalizer_mixed():
+    norm = BoxNormalizer([-2.0, 0.0, -1.0, -3.0], [2.0, 5.0, 3.0, 3.0])
+    # symmetric, asymmetric, asymmetric, symmetric → 2 + 1 + 1 + 2
+    assert norm.num_channels == 6
+    out = norm(np.array([[1.0, 2.5, 1.0, -1.5]]))
+    assert out.tolist() == [[0.5, 0.0, 0.5, 0.5, 0.0, 0.5]]
+    assert out.shape == (1, 6)
+    assert out.dtype == torch.get_default_dtype()
+
+
+def test_normalizer_from_gymnasium_box_any_shape():
+    space = Box(
+        low=np.array([[-1.0, 0.0], [-2.0, -1.0]], dtype=np.float32),
+        high=np.array([[1.0, 1.0], [2.0, 1.0]], dtype=np.float32),
+    )
+    space.seed(0)
+    norm = BoxNormalizer.from_space(space)
+    assert norm.num_channels == 2 + 1 + 2 + 2
+    obs = np.stack([space.sample() for _ in range(5)])  # [B, 2, 2], flattened per sample
+    out = norm(obs)
+    assert out.shape == (5, 7)
+    assert bool(((out >= 0) & (out <= 1)).all())
+    torch.testing.assert_close(norm(obs[:1]), out[:1])
+    # for a flat Box, a single unbatched observation is one sample
+    flat = BoxNormalizer.from_space(Box(low=-np.ones(3, dtype=np.float32), high=np.ones(3, dtype=np.float32)))
+    assert flat(np.array([0.5, -0.5, 0.0])).tolist() == [[0.5, 0.0, 0.0, 0.5, 0.0, 0.0]]
+
+
+@pytest.mark.parametrize("low, high", [([-np.inf, 0.0], [1.0, 1.0]), ([0.0, 0.0], [1.0, np.inf]), ([-np.inf], [np.inf])])
+def test_normalizer_refuses_unbounded(low, high):
+    with pytest.raises(ValueError, match="bounded"):
+        BoxNormalizer(low, high)
+    with pytest.raises(ValueError, match="bounded"):
+        BoxNormalizer.from_space(Box(low=np.array(low), high=np.array(high), dtype=np.float64))
+
+
+def test_normalizer_refuses_bad_bounds_and_option():
+    with pytest.raises(ValueError, match="high must exceed low"):
+        BoxNormalizer([0.0, 1.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="same shape"):
+        BoxNormalizer([0.0, 0.0], [1.0])
+    with pytest.raises(ValueError, match="out_of_bounds"):
+        BoxNormalizer([0.0], [1.0], out_of_bounds="wrap")
+
+
+def test_normalizer_out_of_bounds_raises_by_default():
+    norm = BoxNormalizer([-1.0, 0.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="outside") as info:
+        norm(torch.tensor([[0.0, 1.0], [1.5, 1.0]]))
+    assert "[0]" in str(info.value) and "clip" in str(info.value)
+    with pytest.raises(ValueError, match="outside"):
+        norm(torch.tensor([[0.0, -1e-9]]))
+
+
+def test_normalizer_clips_when_asked():
+    norm = BoxNormalizer([-1.0, 0.0], [1.0, 2.0], out_of_bounds="clip")
+    out = norm(torch.tensor([[1.5, -3.0], [-7.0, 9.0]]))
+    assert out.tolist() == [[1.0, 0.0, 0.0], [0.0, 1.0, 1.0]]
+
+
+@pytest.mark.parametrize("out_of_bounds", ["raise", "clip"])
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_normalizer_refuses_non_finite(out_of_bounds, bad):
+    norm = BoxNormalizer([-1.0, 0.0], [1.0, 2.0], out_of_bounds=out_of_bounds)
+    with pytest.raises(ValueError, match="observation"):
+        norm(torch.tensor([[0.0, bad]]))
+
+
+def test_normalizer_refuses_wrong_size():
+    norm = BoxNormalizer([-1.0, 0.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="observation must have 2 values"):
+        norm(torch.zeros(4, 3))
+
+
+@st.composite
+def boxes_and_observations(draw):
+    n = draw(st.integers(1, 6))
+    low, high = [], []
+    for _ in range(n):
+        if draw(st.booleans()):
+            h = draw(st.floats(1e-3, 1e3))
+            low.append(-h)
+            high.append(h)
+        else:
+            lo = draw(st.floats(-1e3, 1e3))
+            low.append(lo)
+            high.append(lo + draw(st.floats(1e-3, 1e3)))
+    batch = draw(st.integers(1, 4))
+    obs = draw(st.lists(st.lists(st.floats(-3e3, 3e3), min_size=n, max_size=n), min_size=batch, max_size=batch))
+    return low, high, obs
+
+
+@given(boxes_and_observations())
+@settings(max_examples=100, deadline=None)
+def test_normalizer_output_always_in_unit_interval(case):
+    low, high, obs = case
+    norm = BoxNormalizer(low, high, out_of_bounds="clip")
+    out = norm(torch.tensor(obs, dtype=F64))
+    assert out.shape == (len(obs), norm.num_channels)
+    assert bool(torch.isfinite(out).all())
+    assert bool(((out >= 0) & (out <= 1)).all())
+    inside = [[min(max(v, lo), hi) for v, lo, hi in zip(row, low, high)] for row in obs]
+    strict = BoxNormalizer(low, high)
+    torch.testing.assert_close(strict(torch.tensor(inside, dtype=F64)), out)
+
+
+# --------------------------------------------------------------------------------------------
+# rate_decode (eq. 6)
+# --------------------------------------------------------------------------------------------
+
+
+def test_rate_decode_value_and_range():
+    spikes = torch.zeros(4, 2, 3)
+    spikes[:, 0, 0] = 1.0
+    spikes[:2, 0, 1] = 1.0
+    spikes[3, 1, 2] = 1.0
+    rates = rate_decode(spikes)
+    assert rates.shape == (2, 3)
+    assert rates.tolist() == [[1.0, 0.5, 0.0], [0.0, 0.0, 0.25]]
+    random = (torch.rand(7, 5, 9, generator=torch.Generator().manual_seed(0)) < 0.4).float()
+    rates = rate_decode(random)
+    assert bool(((rates >= 0) & (rates <= 1)).all())
+    torch.testing.assert_close(rates * 7, random.sum(0))
+
+
+def test_rate_decode_gradient_is_one_over_t():
+    spikes = torch.zeros(5, 1, 2, requires_grad=True)
+    rate_decode(spikes).sum().backward()
+    assert bool((spikes.grad == 0.2).all())
+
+
+@pytest.mark.parametrize(
+    "spikes, error",
+    [(torch.zeros(4, 3), ValueError), (torch.zeros(0, 2, 3), ValueError), (torch.zeros(2, 2, 3, dtype=torch.bool), TypeError)],
+)
+def test_rate_decode_validates(spikes, error):
+    with pytest.raises(error, match="spikes"):
+        rate_decode(spikes)
+
+
+def test_rate_decode_refuses_non_spikes():
+    """Issue item 5: spike values must be in {0, 1}; otherwise the 'rate' leaves [0, 1]."""
+    with pytest.raises(ValueError, match="spikes"):
+        rate_decode(torch.full((3, 1, 2), 2.0))
+
+
+# --------------------------------------------------------------------------------------------
+# NeuroPlannerVelocityMap (eq. 7)
+# --------------------------------------------------------------------------------------------
+
+
+def velocity(*a):
+    return NeuroPlannerVelocityMap()(torch.tensor([a], dtype=F64))[0].tolist()
+
+
+@pytest.mark.parametrize(
+    "rates, expected",
+    [
+        ((0, 0, 0, 0), (0.05, 0.0, 0.0)),
+        ((1, 1, 0, 0), (0.5, 0.0, 0.0)),
+        ((0, 1, 0, 0), (0.275, 1.8, 0.0)),
+        ((1, 0, 0, 0), (0.275, -1.8, 0.0)),
+        ((0, 0, 0, 1), (0.05, 0.0, 0.18)),
+        ((0, 0, 1, 0), (0.05, 0.0, -0.18)),
+        ((0, 0, 1, 1), (0.05, 0.0, 0.0)),
+        ((1, 1, 1, 1), (0.5, 0.0, 0.0)),
+        ((0.5, 0.25, 0.75, 0.5), (0.225 * 0.75 + 0.05, 1.8 * -0.25, 0.18 * -0.25)),
+    ],
+)
+def test_velocity_map_corners(rates, expected):
+    assert velocity(*rates) == pytest.approx(expected, abs=1e-12)
+
+
+def test_velocity_map_batch_and_bounds():
+    vmap = NeuroPlannerVelocityMap()
+    assert vmap.channels == 4
+    np.testing.assert_allclose(vmap.low, [0.05, -1.8, -0.18], rtol=1e-6)
+    np.testing.assert_allclose(vmap.high, [0.5, 1.8, 0.18], rtol=1e-6)
+    rates = torch.rand(100, 4, generator=torch.Generator().manual_seed(0))
+    v = vmap(rates)
+    assert v.shape == (100, 3) and v.dtype == rates.dtype
+    assert bool((v >= torch.as_tensor(vmap.low) - 1e-6).all() and (v <= torch.as_tensor(vmap.high) + 1e-6).all())
+
+
+@pytest.mark.parametrize(
+    "rates, error",
+    [
+        (torch.tensor([[1.5, 0.0, 0.0, 0.0]]), ValueError),
+        (torch.tensor([[0.0, -0.1, 0.0, 0.0]]), ValueError),
+        (torch.tensor([[0.0, float("nan"), 0.0, 0.0]]), ValueError),
+        (torch.zeros(1, 3), ValueError),
+        (torch.zeros(4), ValueError),
+        (torch.zeros(1, 4, dtype=torch.int32), TypeError),
+    ],
+)
+def test_velocity_map_refuses_bad_rates(rates, error):
+    with pytest.raises(error, match="rates"):
+        NeuroPlannerVelocityMap()(rates)
+
+
+# --------------------------------------------------------------------------------------------
+# BoxActionMap
+# --------------------------------------------------------------------------------------------
+
+
+LOW, HIGH = [-1.0, 0.0, 2.0], [1.0, 10.0, 4.0]
+
+
+def test_box_action_map_corners_multi_dim():
+    amap = BoxActionMap(LOW, HIGH)
+    assert amap.channels == 6
+    ones_zeros = torch.tensor([[1, 0, 1, 0, 1, 0]], dtype=F64)
+    zeros_ones = torch.tensor([[0, 1, 0, 1, 0, 1]], dtype=F64)
+    halves = torch.full((1, 6), 0.5, dtype=F64)
+    np.testing.assert_allclose(amap(ones_zeros)[0].numpy(), HIGH, atol=1e-6)
+    np.testing.assert_allclose(amap(zeros_ones)[0].numpy(), LOW, atol=1e-6)
+    centre = [(lo + hi) / 2 for lo, hi in zip(LOW, HIGH)]
+    np.testing.assert_allclose(amap(halves)[0].numpy(), centre, atol=1e-6)
+    np.testing.assert_allclose(amap(torch.zeros(1, 6, dtype=F64))[0].numpy(), centre, atol=1e-6)
+    np.testing.assert_allclose(amap(torch.ones(1, 6, dtype=F64))[0].numpy(), centre, atol=1e-6)
+    mixed = torch.tensor([[1, 0, 0, 1, 0.25, 0.25]], dtype=F64)
+    np.testing.assert_allclose(amap(mixed)[0].numpy(), [1.0, 0.0, 3.0], atol=1e-6)
+
+
+def test_box_action_map_from_space_batch_dtype():
+    space = Box(low=np.array(LOW, dtype=np.float32), high=np.array(HIGH, dtype=np.float32))
+    amap = BoxActionMap.from_space(space)
+    rates = torch.rand(50, 6, generator=torch.Generator().manual_seed(0))
+    actions = amap(rates)
+    assert actions.shape == (50, 3) and actions.dtype == torch.float32
+    for a in actions.numpy():
+        assert space.contains(np.clip(a, space.low, space.high)) and np.allclose(a, np.clip(a, space.low, space.high), atol=1e-6)
+
+
+def test_box_action_map_validates():
+    with pytest.raises(ValueError, match="bounded"):
+        BoxActionMap([-np.inf], [1.0])
+    with pytest.raises(ValueError, match="high must exceed low"):
+        BoxActionMap([0.0, 1.0], [1.0, 1.0])
+    with pytest.raises(ValueError, match="same shape"):
+        BoxActionMap([0.0, 0.0], [1.0])
+    amap = BoxActionMap(LOW, HIGH)
+    with pytest.raises(ValueError, match="rates"):
+        amap(torch.zeros(1, 3))
+    with pytest.raises(ValueError, match="rates"):
+        amap(torch.full((1, 6), 1.5))
