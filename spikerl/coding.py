@@ -11,7 +11,7 @@ from typing import Optional, Protocol, Sequence
 import numpy as np
 import torch
 
-from spikerl.validation import check_finite, check_int, check_rates, check_spikes, check_tensor
+from spikerl.validation import check_finite, check_int, check_positive, check_rates, check_spikes
 
 
 def uniform_encode(
@@ -39,7 +39,7 @@ def uniform_encode(
 
 def rate_decode(spikes: torch.Tensor) -> torch.Tensor:
     """Spike-count decoding, eq. 6: the ``[B, N]`` mean over t of ``[T, B, N]`` spikes, in [0, 1]."""
-    check_tensor("spikes", spikes, 3, layout="[T, B, N]")
+    check_spikes("spikes", spikes)
     # eq. 6
     return spikes.mean(0)
 
@@ -50,6 +50,12 @@ def bipolar(x: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
     For ``x`` of shape ``[..., N]`` the result is ``[..., 2N]`` with each element's positive and
     negative channel side by side, as eq. 2 orders φ, v_yaw and v_z.
     """
+    if isinstance(scale, torch.Tensor):
+        if not bool((torch.isfinite(scale) & (scale > 0)).all()):
+            raise ValueError(f"scale must be finite and > 0, got {scale}")
+    else:
+        check_positive("scale", scale)
+    check_finite("x", x)
     scaled = x / scale
     return torch.stack((scaled.clamp(min=0), (-scaled).clamp(min=0)), dim=-1).flatten(-2)
 
@@ -81,7 +87,8 @@ class BoxNormalizer:
         if out_of_bounds not in ("raise", "clip"):
             raise ValueError(f"out_of_bounds must be 'raise' or 'clip', got {out_of_bounds!r}")
         self.low, self.high, self.out_of_bounds = low_t, high_t, out_of_bounds
-        self.symmetric = torch.isclose(low_t, -high_t, rtol=0.0, atol=1e-12 * float(high_t.abs().max()))
+        # exact: a Box declared symmetric stores bounds that negate exactly, in any float width
+        self.symmetric = low_t == -high_t
         self.num_channels = int(low_t.numel() + self.symmetric.sum())
 
     @classmethod

@@ -50,6 +50,8 @@ class SpikingMLP(nn.Module):
     def _per_layer_neurons(neuron: NeuronSpec, layers: int) -> tuple[TSLIF, ...]:
         if isinstance(neuron, TSLIF):
             return (neuron,) * layers
+        if isinstance(neuron, (str, bytes)) or not isinstance(neuron, Sequence):
+            raise TypeError(f"neuron must be a TSLIF or a sequence of {layers} TSLIF (one per layer), got {neuron!r}")
         neurons = tuple(neuron)
         if len(neurons) != layers or not all(isinstance(n, TSLIF) for n in neurons):
             raise ValueError(f"neuron must be a TSLIF or a sequence of {layers} TSLIF (one per layer), got {neuron!r}")
@@ -73,6 +75,9 @@ class SpikingMLP(nn.Module):
     def layer_spikes(self, spikes: torch.Tensor) -> list[torch.Tensor]:
         """The ``[T, B, Nₙ]`` output spikes of every layer, first to last."""
         check_spikes("spikes", spikes, self.sizes[0], check_values=self.check_inputs)
+        dtype = self.layers[0].weight.dtype
+        if spikes.dtype != dtype:
+            raise TypeError(f"spikes must have the network's dtype {dtype}, got {spikes.dtype}")
         outputs = []
         for layer, neuron in zip(self.layers, self.neurons):
             spikes = self._backend(spikes, layer.weight, layer.bias, neuron)

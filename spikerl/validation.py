@@ -7,6 +7,7 @@ researcher sees the mistake at the call that made it instead of as a NaN ten tho
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Sequence
 
 import torch
@@ -14,16 +15,16 @@ import torch
 
 def check_int(name: str, value: object, minimum: int = 1) -> int:
     """Return ``value`` if it is an int ≥ ``minimum`` (bools refused), else raise."""
-    if isinstance(value, bool) or not isinstance(value, int):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be an int >= {minimum}, got {type(value).__name__} {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value}")
-    return value
+    return int(value)
 
 
 def check_unit_interval(name: str, value: object, closed_right: bool = False) -> float:
     """Return ``value`` as float if it lies in [0, 1) (or [0, 1] with ``closed_right``)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
     value = float(value)
     upper_ok = value <= 1.0 if closed_right else value < 1.0
@@ -35,7 +36,7 @@ def check_unit_interval(name: str, value: object, closed_right: bool = False) ->
 
 def check_positive(name: str, value: object) -> float:
     """Return ``value`` as float if it is finite and > 0."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a positive real number, got {type(value).__name__} {value!r}")
     value = float(value)
     if not (math.isfinite(value) and value > 0.0):

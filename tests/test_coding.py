@@ -202,6 +202,22 @@ def test_normalizer_mixed():
     assert out.dtype == torch.get_default_dtype()
 
 
+@pytest.mark.parametrize(
+    "low, high, obs, expected",
+    [
+        # dim 1 is [2, 5]: one channel (3.5 − 2)/3 = 0.5, however wide dim 0 is
+        ([-1e13, 2.0], [1e13, 5.0], [0.0, 3.5], [0.0, 0.0, 0.5]),
+        # dim 1 is [0, 1e-7]: one channel, 0.5e-7/1e-7 = 0.5
+        ([-1e6, 0.0], [1e6, 1e-7], [0.0, 0.5e-7], [0.0, 0.0, 0.5]),
+    ],
+)
+def test_normalizer_symmetry_judged_per_dimension(low, high, obs, expected):
+    """Whether a dim is symmetric must not depend on the scale of the other dims."""
+    norm = BoxNormalizer(low, high)
+    assert norm.num_channels == 3
+    torch.testing.assert_close(norm(torch.tensor([obs], dtype=F64)), torch.tensor([expected]))
+
+
 def test_normalizer_from_gymnasium_box_any_shape():
     space = Box(
         low=np.array([[-1.0, 0.0], [-2.0, -1.0]], dtype=np.float32),

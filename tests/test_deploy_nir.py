@@ -88,13 +88,8 @@ def test_round_trip_reproduces_parameters_and_spikes_for_every_backend(net_spec,
 
     spikes = random_spikes(time_steps, batch, sizes[0], seed)
     for backend in BACKENDS:
-        original.backend = backend
-        assert torch.equal(original(spikes), load_backend(restored, backend)(spikes))
-
-
-def load_backend(net: SpikingMLP, backend: str) -> SpikingMLP:
-    net.backend = backend
-    return net
+        original.backend = restored.backend = backend
+        assert torch.equal(original(spikes), restored(spikes))
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -350,6 +345,13 @@ def test_graph_from_another_tool_without_hints_maps_back_to_the_decays():
     assert net.neurons[0].decay_voltage == pytest.approx(0.75, abs=1e-15)
 
 
+def test_a_decay_that_its_time_constant_cannot_give_back_exactly_still_round_trips():
+    dt = 1e-3
+    assert 1 - dt / (dt / (1 - 0.1)) != 0.1  # why the node carries the exact δ
+    graph = write_and_read(to_nir(random_net([2, 3], TSLIF(0.1, 0.2, 0.5), seed=0), dt=dt))
+    assert from_nir(graph).neurons[0] == TSLIF(0.1, 0.2, 0.5)
+
+
 def test_a_stale_decay_hint_is_ignored_in_favour_of_the_time_constant():
     graph = exported()
     # another tool changed τ_mem (and r with it) but left spikerl's hint behind
@@ -407,6 +409,7 @@ def refusal_cases():
     yield "empty graph", rebuilt(g, nodes={k: None for k in ("fc1", "lif1", "fc2", "lif2")}, edges=[("input", "output")]), r"no layers"
     yield "weight does not chain", rebuilt(g, nodes={"fc2": nir.Affine(weight=np.ones((2, 5), np.float32), bias=np.zeros(2, np.float32))}), r"node 'fc2' \(Affine\): weight takes 5 inputs but 'lif1' gives 4"
     yield "input width", rebuilt(g, nodes={"input": nir.Input(input_type=np.array([7]))}), r"node 'fc1' \(Affine\): weight takes 3 inputs but 'input' gives 7"
+    yield "input not 1-D", rebuilt(g, nodes={"input": nir.Input(input_type=np.array([1, 3]))}), r"node 'input' \(Input\): input shape must be one-dimensional"
     yield "output width", rebuilt(g, nodes={"output": nir.Output(output_type=np.array([9]))}), r"node 'output' \(Output\): output shape \(9,\)"
     yield "bias shape", rebuilt(g, nodes={"fc1": nir.Affine(weight=w1, bias=np.zeros(3, np.float32))}), r"node 'fc1' \(Affine\): bias must have shape \(4,\)"
     yield "weight not a matrix", rebuilt(g, nodes={"fc1": nir.Affine(weight=np.ones((4, 3, 1), np.float32), bias=b1)}), r"node 'fc1' \(Affine\): weight must be a matrix"

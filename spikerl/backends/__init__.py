@@ -21,6 +21,7 @@ REGISTRY.register("slayer", SlayerBackend())
 
 register = REGISTRY.register
 get = REGISTRY.get
+unregister = REGISTRY.unregister
 available = REGISTRY.available
 
 __all__ = [
@@ -36,4 +37,5 @@ __all__ = [
     "stbp_current_grad",
     "stbp_layer",
     "tslif_kernel",
+    "unregister",
 ]

@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import Callable, Optional
 
 import torch
+from torch.autograd.function import once_differentiable
 
 from spikerl.backends.common import affine_backward, affine_current, compact_spikes, tslif_forward
 from spikerl.neurons import TSLIF
@@ -43,6 +44,7 @@ class TSLIFLayerFunction(torch.autograd.Function):
         return out
 
     @staticmethod
+    @once_differentiable
     def backward(ctx, grad_spikes: torch.Tensor):  # type: ignore[override]
         spikes_in, weight, voltages = ctx.saved_tensors
         grad_current = ctx.temporal_credit(grad_spikes.contiguous(), voltages, ctx.neuron)

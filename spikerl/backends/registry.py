@@ -8,7 +8,7 @@ emit the spikes of eq. 5; they may differ in how they obtain the gradient.
 
 from __future__ import annotations
 
-from typing import Callable, Optional, Protocol
+from typing import Optional, Protocol
 
 import torch
 
@@ -39,6 +39,11 @@ class BackendRegistry:
             raise ValueError(f"backend {name!r} is already registered; pass overwrite=True to replace it")
         self._backends[name] = implementation
 
+    def unregister(self, name: str) -> None:
+        """Remove the backend registered under ``name``."""
+        self.get(name)
+        del self._backends[name]
+
     def get(self, name: str) -> LayerBackend:
         """Return the backend registered under ``name``."""
         if name not in self._backends:
@@ -49,5 +54,3 @@ class BackendRegistry:
         """The registered names, sorted."""
         return sorted(self._backends)
 
-
-Backend = Callable[..., torch.Tensor]

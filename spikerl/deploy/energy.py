@@ -151,15 +151,16 @@ def energy_report(
     for received, produced, macs in zip(inputs, outputs, ann_macs(net.sizes)):
         fan_in, fan_out = received.shape[-1], produced.shape[-1]
         # summed in float64: a 512-wide layer over T·B rows can exceed float32's exact integers
-        count = float(received.detach().to(torch.float64).sum()) / observations
+        total = float(received.detach().to(torch.float64).sum())
         layers.append(
             LayerEnergy(
                 fan_in=fan_in,
                 fan_out=fan_out,
-                input_spikes=count,
-                sops=count * fan_out,
+                input_spikes=total / observations,
+                # integer products first, one rounding at the division
+                sops=total * fan_out / observations,
                 macs=macs,
-                input_rate=count / (time_steps * fan_in),
+                input_rate=total / (time_steps * fan_in * observations),
                 firing_rate=float(produced.detach().to(torch.float64).mean()),
             )
         )

@@ -80,7 +80,7 @@ def check_metadata(metadata: Mapping[str, Any], argument: str = "metadata") -> d
         raise TypeError(f"{argument} must be a dict, got {type(metadata).__name__} {metadata!r}")
     checked: dict[str, MetadataValue] = {}
     for key, value in metadata.items():
-        if not isinstance(key, str) or not key or "/" in key or key in (".",):
+        if not isinstance(key, str) or not key or "/" in key or key == ".":
             raise ValueError(f"{argument} keys must be non-empty strings without '/', got {key!r}")
         checked[key] = _check_value(f"{argument}[{key!r}]", value)
     return checked

@@ -64,7 +64,10 @@ def tslif_to_nir(neuron: TSLIF, size: int, dt: float) -> Union[nir.CubaLIF, nir.
     """
     dt = _check_dt(dt)
     tau_mem = _time_constant(neuron.decay_voltage, dt)
-    full = lambda value: np.full(size, value, dtype=np.float64)  # noqa: E731
+
+    def full(value: float) -> np.ndarray:
+        return np.full(size, value, dtype=np.float64)
+
     if neuron.decay_current == 0.0:
         return nir.LIF(
             tau=full(tau_mem),
@@ -413,8 +416,9 @@ def from_nir(
     net = SpikingMLP(sizes, neuron=neurons, backend=backend, check_inputs=check_inputs).to(dtype)
     with torch.no_grad():
         for layer, (weight, bias) in zip(net.layers, weights):
-            layer.weight.copy_(torch.as_tensor(weight).to(dtype))
-            layer.bias.copy_(torch.as_tensor(bias).to(dtype))
+            # torch.tensor copies: the arrays may be read-only views of the file's datasets
+            layer.weight.copy_(torch.tensor(weight, dtype=dtype))
+            layer.bias.copy_(torch.tensor(bias, dtype=dtype))
     return net
 
 
