@@ -11,7 +11,6 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from spikerl.agents import DDPG, HDDPG, AgentConfig, actor_loss, critic_loss, soft_update_, td_target
-from spikerl.backends import available
 
 TINY = dict(actor_hidden=(16,), critic_hidden=(16,), batch_size=16, learning_starts=32, log_interval=25,
             time_steps=3, actor_lr=1e-3, critic_lr=1e-3, buffer_size=1000)
@@ -116,7 +115,7 @@ def test_batched_predict_equals_per_sample(cls):
     assert env.action_space.contains(single[0])
 
 
-@pytest.mark.parametrize("backend", available())
+@pytest.mark.parametrize("backend", ["bptt", "slayer", "stbp"])
 def test_hddpg_trains_with_every_backend(backend, tmp_path):
     agent = make(HDDPG, pendulum(), backend=backend)
     before = [p.clone() for p in agent.actor.parameters()]

@@ -247,6 +247,7 @@ def test_draws_are_generic():
 
 def test_stbp_would_catch_a_missing_reset_term():
     """The comparison has teeth: dropping the δv·Uᵗ·ġ·ḣ term of eqs. 21/24 breaks equality."""
+    from spikerl.backends.common import tslif_forward
     from spikerl.backends.function import TSLIFLayerFunction
 
     def no_reset_term(grad_spikes, voltages, neuron):
@@ -260,7 +261,7 @@ def test_stbp_would_catch_a_missing_reset_term():
         return grad
 
     def broken(spikes, weight, bias, neuron):
-        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, no_reset_term)
+        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, tslif_forward, no_reset_term)
 
     case = Case([8, 16, 16, 3], 10, 4, TSLIF(0.5, 0.75, 0.5), seed=7)
     net, x, upstream = case.build()
@@ -473,7 +474,7 @@ def global_registry(monkeypatch):
 
 
 def test_available_lists_the_three():
-    assert backends.available() == ["bptt", "slayer", "stbp"]
+    assert backends.available() == ["bptt", "slayer", "slayer-compiled", "stbp", "stbp-compiled"]
     assert backends.get("bptt") is bptt_layer
     assert backends.get("stbp") is stbp_layer
     assert isinstance(backends.get("slayer"), SlayerBackend)
@@ -549,7 +550,7 @@ def test_register_on_global_registry_usable_by_name(global_registry):
         return bptt_layer(spikes, weight, bias, neuron)
 
     backends.register("counting", counting)
-    assert backends.available() == ["bptt", "counting", "slayer", "stbp"]
+    assert backends.available() == ["bptt", "counting", "slayer", "slayer-compiled", "stbp", "stbp-compiled"]
     net = SpikingMLP([3, 5, 2], backend="counting")
     x = (torch.rand(4, 2, 3) < 0.5).float()
     out = net(x)
@@ -560,7 +561,7 @@ def test_register_on_global_registry_usable_by_name(global_registry):
 
 def test_global_registry_restored_after_test():
     # runs after the test above (file order): its registration did not leak
-    assert backends.available() == ["bptt", "slayer", "stbp"]
+    assert backends.available() == ["bptt", "slayer", "slayer-compiled", "stbp", "stbp-compiled"]
 
 
 def test_spiking_mlp_accepts_callable_backend():

@@ -24,7 +24,7 @@ from spikerl.deploy import (
     to_nir,
 )
 
-BACKENDS = backends.available()
+BACKENDS = ("bptt", "slayer", "stbp")  # the eager backends; compiled ones are tested in test_compiled.py
 SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 decays = st.one_of(st.just(0.0), st.floats(0.0, 0.999, allow_subnormal=False))

@@ -2,7 +2,7 @@
 
 >>> from spikerl import backends
 >>> backends.available()
-['bptt', 'slayer', 'stbp']
+['bptt', 'slayer', 'slayer-compiled', 'stbp', 'stbp-compiled']
 
 A backend is a callable ``(spikes [T,B,in], weight [out,in], bias [out] | None, neuron) ->
 spikes [T,B,out]``. Register your own with :func:`register`; a :class:`~spikerl.SpikingMLP`
@@ -12,12 +12,15 @@ takes it by name.
 from spikerl.backends.bptt import bptt_layer
 from spikerl.backends.registry import BackendRegistry, LayerBackend
 from spikerl.backends.slayer import SlayerBackend, causal_kernel_matrix, tslif_kernel
-from spikerl.backends.stbp import stbp_current_grad, stbp_layer
+from spikerl.backends.stbp import StbpBackend, stbp_current_grad, stbp_layer
 
 REGISTRY = BackendRegistry()
 REGISTRY.register("bptt", bptt_layer)
 REGISTRY.register("stbp", stbp_layer)
 REGISTRY.register("slayer", SlayerBackend())
+# opt-in fused paths (torch.compile): same maths, compiled on first use
+REGISTRY.register("stbp-compiled", StbpBackend(compiled=True))
+REGISTRY.register("slayer-compiled", SlayerBackend(compiled=True))
 
 register = REGISTRY.register
 get = REGISTRY.get
@@ -29,6 +32,7 @@ __all__ = [
     "BackendRegistry",
     "LayerBackend",
     "SlayerBackend",
+    "StbpBackend",
     "available",
     "bptt_layer",
     "causal_kernel_matrix",

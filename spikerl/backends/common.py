@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Optional
+import functools
+from typing import Callable, Optional
 
 import torch
 
@@ -18,16 +19,22 @@ def tslif_forward(input_current: torch.Tensor, neuron: TSLIF) -> tuple[torch.Ten
     """Run eq. 5 over t for a ``[T, B, N]`` input current; return ``(spikes, voltages)``.
 
     Uses :func:`spikerl.neurons.tslif_step`, the single definition of the update, so every backend
-    emits the same spikes. No graph is recorded.
+    emits the same spikes. No graph is recorded. Written as a pure loop (no writes into
+    preallocated slices) so that ``torch.compile`` can fuse it into one pass.
     """
-    spikes = torch.empty_like(input_current)
-    voltages = torch.empty_like(input_current)
-    state = None
+    spikes, voltages, state = [], [], None
     with torch.no_grad():
         for t in range(input_current.shape[0]):
-            spikes[t], state = tslif_step(input_current[t], state, neuron)
-            voltages[t] = state.voltage
-    return spikes, voltages
+            out, state = tslif_step(input_current[t], state, neuron)
+            spikes.append(out)
+            voltages.append(state.voltage)
+    return torch.stack(spikes), torch.stack(voltages)
+
+
+@functools.cache
+def compiled(fn: Callable) -> Callable:
+    """``torch.compile(fn)``, built once per function on first use (compiling takes seconds)."""
+    return torch.compile(fn)
 
 
 def affine_backward(

@@ -17,15 +17,17 @@ from typing import Callable, Optional
 import torch
 from torch.autograd.function import once_differentiable
 
-from spikerl.backends.common import affine_backward, affine_current, compact_spikes, tslif_forward
+from spikerl.backends.common import affine_backward, affine_current, compact_spikes
 from spikerl.neurons import TSLIF
 
 TemporalCredit = Callable[[torch.Tensor, torch.Tensor, TSLIF], torch.Tensor]
 """``(grad_spikes [T,B,N], voltages [T,B,N], neuron) -> grad_input_current [T,B,N]``."""
+Recurrence = Callable[[torch.Tensor, TSLIF], tuple[torch.Tensor, torch.Tensor]]
+"""``(input_current [T,B,N], neuron) -> (spikes, voltages)``: eq. 5 over t, eager or compiled."""
 
 
 class TSLIFLayerFunction(torch.autograd.Function):
-    """Forward: eq. 5 over all t. Backward: ``temporal_credit`` then the affine backward (eq. 27)."""
+    """Forward: ``recurrence`` (eq. 5 over all t). Backward: ``temporal_credit``, then eq. 27."""
 
     @staticmethod
     def forward(  # type: ignore[override]
@@ -34,10 +36,11 @@ class TSLIFLayerFunction(torch.autograd.Function):
         weight: torch.Tensor,
         bias: Optional[torch.Tensor],
         neuron: TSLIF,
+        recurrence: Recurrence,
         temporal_credit: TemporalCredit,
     ) -> torch.Tensor:
         current = affine_current(spikes, weight, bias)
-        out, voltages = tslif_forward(current, neuron)
+        out, voltages = recurrence(current, neuron)
         ctx.save_for_backward(compact_spikes(spikes), weight, voltages)
         ctx.neuron = neuron
         ctx.temporal_credit = temporal_credit
@@ -49,4 +52,4 @@ class TSLIFLayerFunction(torch.autograd.Function):
         spikes_in, weight, voltages = ctx.saved_tensors
         grad_current = ctx.temporal_credit(grad_spikes.contiguous(), voltages, ctx.neuron)
         grad_in, grad_w, grad_b = affine_backward(grad_current, spikes_in, weight, ctx.needs_input_grad[:3])
-        return grad_in, grad_w, grad_b, None, None
+        return grad_in, grad_w, grad_b, None, None, None

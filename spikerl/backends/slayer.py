@@ -15,6 +15,7 @@ from typing import Optional
 
 import torch
 
+from spikerl.backends.common import compiled, tslif_forward
 from spikerl.backends.function import TSLIFLayerFunction
 from spikerl.neurons import TSLIF, ExponentialPDF, Surrogate, SurrogateLike, as_surrogate
 
@@ -41,9 +42,14 @@ def causal_kernel_matrix(neuron: TSLIF, time_steps: int, dtype: torch.dtype) -> 
 
 @dataclass(frozen=True)
 class SlayerBackend:
-    """The ``slayer`` backend; ``surrogate`` is SLAYER's ρ (exponential PDF by default)."""
+    """The ``slayer`` backend; ``surrogate`` is SLAYER's ρ (exponential PDF by default).
+
+    ``compiled=True`` (registered as ``"slayer-compiled"``) runs the forward recurrence through
+    ``torch.compile``, as :class:`~spikerl.backends.stbp.StbpBackend` does.
+    """
 
     surrogate: SurrogateLike = ExponentialPDF()
+    compiled: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "surrogate", as_surrogate(self.surrogate))
@@ -58,4 +64,5 @@ class SlayerBackend:
     def __call__(
         self, spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
     ) -> torch.Tensor:
-        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, self.current_grad)
+        recurrence = compiled(tslif_forward) if self.compiled else tslif_forward
+        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, recurrence, self.current_grad)

@@ -6,10 +6,12 @@ one batched matmul per layer and direction plus an elementwise recurrence over t
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Optional
 
 import torch
 
+from spikerl.backends.common import compiled, tslif_forward
 from spikerl.backends.function import TSLIFLayerFunction
 from spikerl.neurons import TSLIF
 
@@ -25,20 +27,39 @@ def stbp_current_grad(grad_spikes: torch.Tensor, voltages: torch.Tensor, neuron:
         ∂L/∂Cᵗ = ∂L/∂Uᵗ + δc · ∂L/∂Cᵗ⁺¹
     """
     surrogate_grad = neuron.surrogate_fn.derivative(voltages - neuron.threshold)  # eq. 28
-    spikes = voltages > neuron.threshold
     # eq. 16/19 (t = T) and the spatial half of eqs. 22/25
-    grad = grad_spikes * surrogate_grad
-    # eqs. 21/24 temporal term ∂Uᵗ⁺¹/∂Oᵗ = δv·Uᵗ·ġ(Oᵗ) folded with eqs. 22/25's δv·g(Oᵗ)
-    carry = neuron.decay_voltage * ((~spikes).to(grad.dtype) - voltages * surrogate_grad)
-    for t in range(grad.shape[0] - 2, -1, -1):
-        grad[t].addcmul_(carry[t], grad[t + 1])  # eqs. 22, 25
-    for t in range(grad.shape[0] - 2, -1, -1):
-        grad[t].add_(grad[t + 1], alpha=neuron.decay_current)  # eqs. 17, 20, 23, 26
-    return grad
+    spatial = grad_spikes * surrogate_grad
+    # eqs. 21/24 temporal term ∂Uᵗ⁺¹/∂Oᵗ = δv·Uᵗ·ġ(Oᵗ) folded with eqs. 22/25's δv·g(Oᵗ); δv is
+    # applied inside the scan. g(Oᵗ) = 1 − Oᵗ = 1[Uᵗ ≤ u_th], exactly how the forward fired.
+    carry = (voltages <= neuron.threshold).to(spatial.dtype) - voltages * surrogate_grad
+    last = spatial.shape[0] - 1
+    # Written without in-place slice updates so that torch.compile can fuse the whole scan.
+    grad_voltage = [spatial[last]]
+    for t in range(last - 1, -1, -1):
+        grad_voltage.append(torch.addcmul(spatial[t], carry[t], grad_voltage[-1], value=neuron.decay_voltage))  # eqs. 22, 25
+    grad_current = [grad_voltage[0]]
+    for g in grad_voltage[1:]:
+        grad_current.append(torch.add(g, grad_current[-1], alpha=neuron.decay_current))  # eqs. 17, 20, 23, 26
+    return torch.stack(grad_current[::-1])
 
 
-def stbp_layer(
-    spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
-) -> torch.Tensor:
-    """One TS-LIF layer whose gradient is computed by STBP (eqs. 14–28)."""
-    return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, stbp_current_grad)
+@dataclass(frozen=True)
+class StbpBackend:
+    """The ``stbp`` backend. ``compiled=True`` (registered as ``"stbp-compiled"``) runs the same
+    forward recurrence and backward scans through ``torch.compile``, fusing each into one pass;
+    it is opt-in because the first call of each shape compiles for seconds, and because fused
+    float arithmetic is not guaranteed to round like the eager kernels (benchmarks/backends.py
+    measures the spike agreement)."""
+
+    compiled: bool = False
+
+    def __call__(
+        self, spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
+    ) -> torch.Tensor:
+        if self.compiled:
+            return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, compiled(tslif_forward), compiled(stbp_current_grad))
+        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, tslif_forward, stbp_current_grad)
+
+
+stbp_layer = StbpBackend()
+"""One TS-LIF layer whose gradient is computed by STBP (eqs. 14–28), eager and exact."""
