@@ -2,18 +2,22 @@
 
     python benchmarks/backends.py                 # T = 5, 10, 15, 20, 25; batch 256
     python benchmarks/backends.py --steps 5 25 --repeats 10
+    python benchmarks/backends.py --no-compiled       # skip the opt-in torch.compile backends
 
 For each T: the median time of one forward+backward of the spiking actor 21→512→512→512→4
 (uniform-encoded input spikes, rate decoding, a random upstream gradient on the rates) under
 each backend, its ratio to the same-size ANN actor (ReLU, sigmoid output) timed in the same
 process, the bytes autograd keeps for the backward, and the peak resident memory of one step
-(measured in a fresh child process per cell, so cells don't share a high-water mark).
+(measured in a fresh child process per cell, so cells don't share a high-water mark). The opt-in
+``*-compiled`` backends are timed too, with the share of their spikes (all layers) that equal
+the eager backend's on the same input.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -27,6 +31,7 @@ from spikerl import SpikingMLP, mlp, rate_decode, uniform_encode  # noqa: E402
 
 SIZES = [21, 512, 512, 512, 4]
 BACKENDS = ["stbp", "bptt", "slayer"]
+COMPILED = {"stbp-compiled": "stbp", "slayer-compiled": "slayer"}  # opt-in fused path -> its eager twin
 
 
 def make_step(kind: str, time_steps: int, batch: int, seed: int = 0):
@@ -56,7 +61,11 @@ def make_step(kind: str, time_steps: int, batch: int, seed: int = 0):
 
 
 def peak_rss_of_step(kind: str, time_steps: int, batch: int) -> int:
-    """Peak RSS growth (bytes) of one forward+backward, measured in this process after a warm-up."""
+    """Peak RSS growth (bytes) of one forward+backward, measured in this process after a warm-up.
+
+    Run in a child started with a fixed ``MALLOC_MMAP_THRESHOLD_`` so that large tensors are
+    mapped and unmapped one by one and the resident size follows the live memory.
+    """
     _, step = make_step(kind, time_steps, batch)
     step()
     reset_peak_rss()
@@ -72,6 +81,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=15, help="timed repeats per cell (median)")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
     parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    parser.add_argument("--no-compiled", dest="compiled", action="store_false",
+                        help="skip the opt-in torch.compile backends (they compile for a minute first)")
     parser.add_argument("--child-peak", nargs=3, metavar=("KIND", "T", "BATCH"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -82,10 +93,22 @@ def main() -> None:
 
     def child_peak(kind: str, t: int) -> int:
         cmd = [sys.executable, __file__, "--threads", str(args.threads), "--child-peak", kind, str(t), str(args.batch)]
-        return int(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip())
+        env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "131072"}
+        return int(subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout.strip())
+
+    def spike_agreement(kind: str, twin: str, t: int) -> float:
+        """Fraction of all layers' spikes that the fused path emits exactly like its eager twin."""
+        generator = torch.Generator().manual_seed(1)
+        net = SpikingMLP(SIZES, backend=twin, check_inputs=False)
+        spikes = uniform_encode(torch.rand(args.batch, SIZES[0], generator=generator), t, generator)
+        with torch.no_grad():
+            eager = torch.cat([s.flatten() for s in net.layer_spikes(spikes)])
+            net.backend = kind
+            fused = torch.cat([s.flatten() for s in net.layer_spikes(spikes)])
+        return float((eager == fused).double().mean())
 
     print(f"actor {SIZES}, batch {args.batch}, {args.threads} threads, median of {args.repeats} after warm-up")
-    header = f"{'T':>3} {'backend':>7} {'fwd+bwd ms':>10} {'x ANN':>7} {'target':>7} {'saved MiB':>10} {'peak MiB':>9}"
+    header = f"{'T':>3} {'backend':>15} {'fwd+bwd ms':>10} {'x ANN':>7} {'target':>7} {'saved MiB':>10} {'peak MiB':>9}"
     print(header)
     print("-" * len(header))
     rows = []
@@ -93,18 +116,21 @@ def main() -> None:
         ann_loss, ann_step = make_step("ann", t, args.batch)
         ann_ms = 1e3 * median_time(ann_step, args.repeats)
         ann_saved = saved_for_backward_bytes(ann_loss) / 2**20
-        print(f"{t:>3} {'ANN':>7} {ann_ms:>10.2f} {1.0:>7.2f} {'':>7} {ann_saved:>10.1f} {child_peak('ann', t) / 2**20:>9.1f}")
-        for kind in BACKENDS:
+        print(f"{t:>3} {'ANN':>15} {ann_ms:>10.2f} {1.0:>7.2f} {'':>7} {ann_saved:>10.1f} {child_peak('ann', t) / 2**20:>9.1f}")
+        for kind in [*BACKENDS, *(COMPILED if args.compiled else [])]:
             loss, step = make_step(kind, t, args.batch)
             ms = 1e3 * median_time(step, args.repeats)
             saved = saved_for_backward_bytes(loss) / 2**20
-            peak = child_peak(kind, t) / 2**20
-            target = f"<={t}" if kind == "stbp" else ""
-            print(f"{t:>3} {kind:>7} {ms:>10.2f} {ms / ann_ms:>7.2f} {target:>7} {saved:>10.1f} {peak:>9.1f}")
-            rows.append(
-                {"T": t, "backend": kind, "ms": ms, "ann_ms": ann_ms, "ratio_to_ann": ms / ann_ms,
-                 "saved_mib": saved, "peak_mib": peak}
-            )
+            # a fused path keeps what its eager twin keeps; its child would spend its time compiling
+            peak = child_peak(kind, t) / 2**20 if kind in BACKENDS else float("nan")
+            target = f"<={t}" if kind.startswith("stbp") else ""
+            row = {"T": t, "backend": kind, "ms": ms, "ann_ms": ann_ms, "ratio_to_ann": ms / ann_ms,
+                   "saved_mib": saved, "peak_mib": peak}
+            if kind in COMPILED:
+                row["spike_agreement_with_eager"] = spike_agreement(kind, COMPILED[kind], t)
+            print(f"{t:>3} {kind:>15} {ms:>10.2f} {ms / ann_ms:>7.2f} {target:>7} {saved:>10.1f} {peak:>9.1f}"
+                  + (f"   spikes equal to {COMPILED[kind]}: {100 * row['spike_agreement_with_eager']:.4f} %" if kind in COMPILED else ""))
+            rows.append(row)
         by = {r["backend"]: r for r in rows if r["T"] == t}
         print(
             f"    slayer/stbp time {by['slayer']['ms'] / by['stbp']['ms']:.2f} (target <= 1.2), "

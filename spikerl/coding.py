@@ -96,8 +96,8 @@ class BoxNormalizer:
         """Build from a gymnasium ``Box`` (any shape; observations are flattened)."""
         return cls(space.low, space.high, out_of_bounds)
 
-    def __call__(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
-        """Return the ``[B, num_channels]`` normalized state for ``[B, *shape]`` observations."""
+    def checked(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """``[B, D]`` float64 observations, validated finite and inside the box (or clipped)."""
         obs = torch.as_tensor(observation, dtype=torch.float64)
         obs = obs.reshape(obs.shape[0], -1) if obs.dim() > 1 else obs.reshape(1, -1)
         if obs.shape[1] != self.low.numel():
@@ -112,6 +112,11 @@ class BoxNormalizer:
                     "use out_of_bounds='clip' if this is expected"
                 )
             obs = torch.maximum(torch.minimum(obs, self.high), self.low)
+        return obs
+
+    def __call__(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """Return the ``[B, num_channels]`` normalized state for ``[B, *shape]`` observations."""
+        obs = self.checked(observation)
         channels = []
         for i in range(obs.shape[1]):
             column = obs[:, i : i + 1]
@@ -120,6 +125,39 @@ class BoxNormalizer:
             else:
                 channels.append((column - self.low[i]) / (self.high[i] - self.low[i]))
         return torch.cat(channels, dim=1).to(torch.get_default_dtype())
+
+
+class PopulationNormalizer:
+    """Population coding of a bounded ``Box``: each dimension becomes ``size`` channels with
+    Gaussian receptive fields (as PopSAN encodes its states).
+
+    Channel k of dimension d has rate exp(−½((x_d − μ_k)/σ)²) with centres μ_k evenly spaced over
+    [low_d, high_d] and σ = ``width`` × their spacing. A value is then carried by a few strongly
+    driven channels instead of one, so the Bernoulli encoder's noise at small T averages out
+    across the population. Observations outside the box raise (or clip, as in
+    :class:`BoxNormalizer`).
+    """
+
+    def __init__(self, low, high, size: int = 10, width: float = 0.5, out_of_bounds: str = "raise"):
+        self._box = BoxNormalizer(low, high, out_of_bounds)
+        self.size = check_int("size", size, minimum=2)
+        self.width = check_positive("width", width)
+        fraction = torch.linspace(0.0, 1.0, self.size, dtype=torch.float64)
+        span = self._box.high - self._box.low
+        self.centres = self._box.low[:, None] + span[:, None] * fraction[None, :]  # [D, K]
+        self.sigma = span[:, None] * (self.width / (self.size - 1))
+        self.num_channels = int(self._box.low.numel() * self.size)
+
+    @classmethod
+    def from_space(cls, space, size: int = 10, width: float = 0.5, out_of_bounds: str = "raise") -> "PopulationNormalizer":
+        """Build from a gymnasium ``Box`` (any shape; observations are flattened)."""
+        return cls(space.low, space.high, size, width, out_of_bounds)
+
+    def __call__(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """Return the ``[B, D·size]`` rates for ``[B, *shape]`` observations."""
+        obs = self._box.checked(observation)  # [B, D], finite and inside the box (or clipped)
+        z = (obs[:, :, None] - self.centres[None]) / self.sigma[None]
+        return torch.exp(-0.5 * z * z).flatten(1).to(torch.get_default_dtype())
 
 
 class ActionMap(Protocol):
@@ -158,13 +196,16 @@ class NeuroPlannerVelocityMap:
 
 
 class BoxActionMap:
-    """A generic map onto a bounded ``Box``: two rate channels (r⁺, r⁻) per action dimension.
+    """A generic map onto a bounded ``Box``: two groups of rate channels (r⁺, r⁻) per dimension.
 
-    action = centre + half_range · (r⁺ − r⁻), so equal rates give the centre of the box — the
-    symmetric start the paper's eq. 7 is designed for — and (1, 0)/(0, 1) give high/low.
+    action = centre + half_range · (mean(r⁺) − mean(r⁻)), so equal rates give the centre of the
+    box — the symmetric start the paper's eq. 7 is designed for — and (1, 0)/(0, 1) give
+    high/low. ``population`` channels per group (default 1) refine the resolution of a spiking
+    actor from 1/T to 1/(population·T). Channels are ordered dimension by dimension, each
+    dimension's r⁺ group before its r⁻ group.
     """
 
-    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray):
+    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray, population: int = 1):
         self.low = np.asarray(low, dtype=np.float32).reshape(-1)
         self.high = np.asarray(high, dtype=np.float32).reshape(-1)
         if self.low.shape != self.high.shape:
@@ -173,16 +214,18 @@ class BoxActionMap:
             raise ValueError("action space must be bounded: low and high must be finite")
         if not (self.high > self.low).all():
             raise ValueError("action space high must exceed low in every dim")
-        self.channels = 2 * self.low.size
+        self.population = check_int("population", population)
+        self.channels = 2 * self.population * self.low.size
         self._centre = torch.as_tensor((self.high + self.low) / 2, dtype=torch.float64)
         self._half = torch.as_tensor((self.high - self.low) / 2, dtype=torch.float64)
 
     @classmethod
-    def from_space(cls, space) -> "BoxActionMap":
+    def from_space(cls, space, population: int = 1) -> "BoxActionMap":
         """Build from a gymnasium ``Box`` action space."""
-        return cls(space.low, space.high)
+        return cls(space.low, space.high, population)
 
     def __call__(self, rates: torch.Tensor) -> torch.Tensor:
         check_rates("rates", rates, self.channels)
-        difference = rates[:, 0::2] - rates[:, 1::2]
-        return (self._centre.to(rates.dtype) + self._half.to(rates.dtype) * difference)
+        groups = rates.view(rates.shape[0], self.low.size, 2, self.population).mean(-1)
+        difference = groups[:, :, 0] - groups[:, :, 1]
+        return self._centre.to(rates.dtype) + self._half.to(rates.dtype) * difference

@@ -246,3 +246,13 @@ def test_config_validation_and_json(tmp_path):
         AgentConfig.from_json(path, "bad")
     assert AgentConfig().noise_at(0) == 0.5 and AgentConfig().noise_at(10**9) == pytest.approx(0.05)
     assert AgentConfig(noise_decay_steps=100).noise_at(50) == pytest.approx(0.275)
+
+
+def test_population_codes_from_config():
+    env = pendulum()
+    agent = make(HDDPG, env, observation_population=4, action_population=3)
+    assert agent.actor.net.sizes[0] == 3 * 4 and agent.actor.net.sizes[-1] == 2 * 3
+    action, _ = agent.predict(env.observation_space.sample())
+    assert env.action_space.contains(action)
+    with pytest.raises(ValueError, match="observation_population"):
+        AgentConfig(observation_population=1)

@@ -454,3 +454,50 @@ def test_box_action_map_validates():
         amap(torch.zeros(1, 3))
     with pytest.raises(ValueError, match="rates"):
         amap(torch.full((1, 6), 1.5))
+
+
+# --------------------------------------------------------------------------- population coding
+def test_population_normalizer_peaks_at_the_nearest_centre():
+    from spikerl.coding import PopulationNormalizer
+
+    pop = PopulationNormalizer([-1.0, 0.0], [1.0, 4.0], size=5)
+    assert pop.num_channels == 10
+    rates = pop(np.array([[0.5, 4.0]]))
+    assert rates.shape == (1, 10)
+    assert int(rates[0, :5].argmax()) == 3 and rates[0, 3].item() == pytest.approx(1.0)  # centres -1, -.5, 0, .5, 1
+    assert int(rates[0, 5:].argmax()) == 4 and rates[0, 9].item() == pytest.approx(1.0)
+    # neighbours one spacing away read exp(-1/(2·0.5²)) = exp(-2)
+    assert rates[0, 2].item() == pytest.approx(np.exp(-2.0)) and rates[0, 4].item() == pytest.approx(np.exp(-2.0))
+
+
+@given(st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3))
+@settings(max_examples=50, deadline=None)
+def test_population_normalizer_output_in_unit_interval(values):
+    from spikerl.coding import PopulationNormalizer
+
+    pop = PopulationNormalizer([-3.0] * 3, [3.0] * 3, size=7)
+    rates = pop(np.array([values]))
+    assert bool(((rates >= 0) & (rates <= 1)).all())
+
+
+def test_population_normalizer_refuses_bad_input():
+    from spikerl.coding import PopulationNormalizer
+
+    with pytest.raises(ValueError, match="size"):
+        PopulationNormalizer([0.0], [1.0], size=1)
+    with pytest.raises(ValueError, match="bounded"):
+        PopulationNormalizer([-np.inf], [1.0])
+    with pytest.raises(ValueError, match="outside its Box"):
+        PopulationNormalizer([0.0], [1.0])(np.array([[2.0]]))
+    with pytest.raises(ValueError, match="finite"):
+        PopulationNormalizer([0.0], [1.0])(np.array([[np.nan]]))
+
+
+def test_box_action_map_population_averages_each_group():
+    m = BoxActionMap([-2.0, 0.0], [2.0, 1.0], population=2)
+    assert m.channels == 8
+    rates = torch.tensor([[1.0, 0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 0.5],   # dim 0: r+ mean .5, r- 0 → +1; dim 1: centre
+                          [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0]])  # dim 0: high; dim 1: low
+    np.testing.assert_allclose(m(rates).numpy(), [[1.0, 0.5], [2.0, 0.0]], atol=1e-6)
+    with pytest.raises(ValueError, match="population"):
+        BoxActionMap([-1.0], [1.0], population=0)

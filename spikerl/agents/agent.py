@@ -24,7 +24,7 @@ from spikerl.agents.losses import actor_loss, critic_loss, soft_update_, td_targ
 from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import ReplayBuffer
-from spikerl.coding import BoxActionMap, BoxNormalizer
+from spikerl.coding import BoxActionMap, BoxNormalizer, PopulationNormalizer
 
 CHECKPOINT_FORMAT = 1
 Callback = Callable[["ActorCriticAgent", dict], Optional[bool]]
@@ -75,8 +75,8 @@ class ActorCriticAgent:
         self.action_space = _require_box("action space", action_space, who)
         self.config = (config or AgentConfig()).replace(**overrides) if overrides else (config or AgentConfig())
         try:
-            self.normalizer = normalizer or BoxNormalizer.from_space(observation_space)
-            self.action_map = action_map or BoxActionMap.from_space(action_space)
+            self.normalizer = normalizer or self._default_normalizer(observation_space)
+            self.action_map = action_map or BoxActionMap.from_space(action_space, self.config.action_population)
         except ValueError as error:
             raise ValueError(f"{who}: {error}") from None
         if np.asarray(self.action_map.low).shape != self.action_space.shape:
@@ -108,6 +108,11 @@ class ActorCriticAgent:
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         raise NotImplementedError
+
+    def _default_normalizer(self, space: gym.spaces.Box) -> Callable:
+        if self.config.observation_population:
+            return PopulationNormalizer.from_space(space, self.config.observation_population)
+        return BoxNormalizer.from_space(space)
 
     # ----------------------------------------------------------------- acting
     def _states(self, observations: np.ndarray) -> torch.Tensor:

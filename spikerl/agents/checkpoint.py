@@ -2,25 +2,27 @@
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
+from typing import BinaryIO, Callable
 
 import torch
 from torch import nn
 
 
-def atomic_save(data: dict, path: str | Path) -> Path:
-    """Write ``data`` with ``torch.save`` to a temporary file beside ``path``, then rename it over.
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it over ``path``.
 
-    A crash mid-write leaves the previous file at ``path`` intact.
+    A crash or an exception mid-write leaves the previous file at ``path`` intact.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            torch.save(data, f)
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -29,6 +31,16 @@ def atomic_save(data: dict, path: str | Path) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def atomic_save(data: dict, path: str | Path) -> Path:
+    """``torch.save(data)`` to ``path`` atomically (see :func:`atomic_write`)."""
+    return atomic_write(path, lambda f: torch.save(data, f))
+
+
+def atomic_write_json(data: object, path: str | Path) -> Path:
+    """Write ``data`` as indented JSON to ``path`` atomically (see :func:`atomic_write`)."""
+    return atomic_write(path, lambda f: f.write(json.dumps(data, indent=1).encode()))
 
 
 def load_checkpoint(path: str | Path) -> dict:

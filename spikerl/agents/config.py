@@ -37,6 +37,8 @@ class AgentConfig:
     decay_voltage: float = 0.75
     threshold: float = 0.5
     surrogate: str = "rectangular"
+    observation_population: int = 0  # 0: eq. 2's channels; K ≥ 2: K Gaussian receptive fields per dim
+    action_population: int = 1  # rate channels per action polarity (BoxActionMap's population)
     noise_std: float = 0.5
     noise_std_final: float = 0.05
     noise_decay_steps: int = 100_000
@@ -51,9 +53,10 @@ class AgentConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "actor_hidden", tuple(self.actor_hidden))
         object.__setattr__(self, "critic_hidden", tuple(self.critic_hidden))
-        for name in ("buffer_size", "batch_size", "time_steps", "noise_decay_steps", "gradient_steps", "log_interval"):
+        for name in ("buffer_size", "batch_size", "time_steps", "noise_decay_steps", "gradient_steps", "log_interval",
+                     "action_population"):
             check_int(name, getattr(self, name))
-        for name in ("random_steps", "learning_starts", "seed"):
+        for name in ("random_steps", "learning_starts", "seed", "observation_population"):
             check_int(name, getattr(self, name), minimum=0)
         for i, h in enumerate(self.actor_hidden):
             check_int(f"actor_hidden[{i}]", h)
@@ -67,6 +70,8 @@ class AgentConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value >= 0):
                 raise ValueError(f"{name} must be a number >= 0, got {value!r}")
+        if self.observation_population == 1:
+            raise ValueError("observation_population must be 0 (eq. 2 channels) or >= 2 (a population), got 1")
         self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate
 
     def neuron(self) -> TSLIF:

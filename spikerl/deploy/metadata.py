@@ -20,7 +20,7 @@ from typing import Any, Mapping, Optional, Union
 
 import numpy as np
 
-from spikerl.coding import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap
+from spikerl.coding import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, PopulationNormalizer
 from spikerl.validation import check_int
 
 MetadataValue = Union[str, bool, int, float, list, dict]
@@ -105,8 +105,17 @@ def plain_metadata(metadata: Mapping[str, Any]) -> dict[str, Any]:
     return _plain(metadata) if isinstance(metadata, Mapping) else {}
 
 
-def normalizer_metadata(normalizer: BoxNormalizer) -> dict[str, MetadataValue]:
-    """The record of a :class:`~spikerl.coding.BoxNormalizer` (eq. 2 generalised)."""
+def normalizer_metadata(normalizer: Union[BoxNormalizer, PopulationNormalizer]) -> dict[str, MetadataValue]:
+    """The record of a :class:`~spikerl.coding.BoxNormalizer` (eq. 2 generalised) or a
+    :class:`~spikerl.coding.PopulationNormalizer`."""
+    if isinstance(normalizer, PopulationNormalizer):
+        return {
+            "name": "population",
+            "centres": normalizer.centres.tolist(),
+            "sigma": normalizer.sigma[:, 0].tolist(),
+            "channels": normalizer.num_channels,
+            "equation": "channel (d, k) = exp(-0.5*((x[d] - centres[d][k])/sigma[d])**2), dims in order, k fastest",
+        }
     return {
         "name": "box",
         "low": normalizer.low.tolist(),
@@ -135,7 +144,9 @@ def action_map_metadata(action_map: Union[NeuroPlannerVelocityMap, BoxActionMap]
             "low": action_map.low.astype(np.float64).tolist(),
             "high": action_map.high.astype(np.float64).tolist(),
             "channels": action_map.channels,
-            "equation": "action[k] = (high[k] + low[k])/2 + (high[k] - low[k])/2 * (a[2k] - a[2k+1])",
+            "population": action_map.population,
+            "equation": "action[k] = (high[k] + low[k])/2 + (high[k] - low[k])/2 * (mean(a[k, +]) - mean(a[k, -])), "
+            "channels ordered [dim k][+ then -][population]",
         }
     raise TypeError(
         "action_map must be a NeuroPlannerVelocityMap, a BoxActionMap or a dict describing your own map, "
@@ -164,12 +175,12 @@ def deployment_metadata(
     check_int("time_steps", time_steps)
     encoding: dict[str, Any] = dict(UNIFORM_ENCODING)
     if normalizer is not None:
-        if isinstance(normalizer, BoxNormalizer):
+        if isinstance(normalizer, (BoxNormalizer, PopulationNormalizer)):
             encoding["normalizer"] = normalizer_metadata(normalizer)
         elif isinstance(normalizer, Mapping):
             encoding["normalizer"] = dict(normalizer)
         else:
-            raise TypeError(f"normalizer must be a BoxNormalizer or a dict, got {type(normalizer).__name__}")
+            raise TypeError(f"normalizer must be a BoxNormalizer, a PopulationNormalizer or a dict, got {type(normalizer).__name__}")
     record: dict[str, Any] = {"time_steps": time_steps, "encoding": encoding, "decoding": dict(RATE_DECODING)}
     if action_map is not None:
         record["action_map"] = dict(action_map) if isinstance(action_map, Mapping) else action_map_metadata(action_map)

@@ -1,0 +1,5 @@
+"""``python -m mav_nav``: see :mod:`mav_nav.cli`."""
+
+from mav_nav.cli import main
+
+main()

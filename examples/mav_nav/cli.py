@@ -1,0 +1,189 @@
+"""``python -m mav_nav``: train, evaluate, export and measure Neuro-Planner policies.
+
+    python -m mav_nav train --agent hddpg --backend stbp --time-steps 5 --seed 0 --out runs/hddpg-stbp-T5-s0
+    python -m mav_nav train --out runs/hddpg-stbp-T5-s0 --resume
+    python -m mav_nav evaluate --checkpoint runs/hddpg-stbp-T5-s0/checkpoint.pt --worlds eval-1 eval-2 --out results/
+    python -m mav_nav export --checkpoint policies/hddpg-stbp-T5.pt --out actor.nir
+    python -m mav_nav energy --checkpoint policies/hddpg-stbp-T5.pt policies/ddpg.pt --world eval-1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+
+def _train(args: argparse.Namespace) -> None:
+    from mav_nav.training import CURRICULUM, Stage, agent_config, train
+
+    progress = args.out / "progress.json"
+    if args.resume and progress.exists():
+        stored = json.loads(progress.read_text())
+        stages = [Stage(**s) for s in stored["stages"]]
+        config = None
+    else:
+        worlds = args.worlds or [w for w, _ in CURRICULUM]
+        episodes = args.episodes or ([e for _, e in CURRICULUM] if not args.worlds else [100] * len(worlds))
+        if len(episodes) != len(worlds):
+            raise SystemExit(f"--episodes needs one count per world: {len(worlds)} worlds, {len(episodes)} counts")
+        stages = [Stage(w, e) for w, e in zip(worlds, episodes)]
+        extra = json.loads(args.config.read_text()) if args.config else {}
+        config = agent_config(args.agent, **extra).replace(
+            **{k: v for k, v in (("backend", args.backend), ("time_steps", args.time_steps), ("seed", args.seed),
+                                 ("gradient_steps", args.gradient_steps)) if v is not None})
+    agent = train(args.out, args.agent if config is not None else stored["agent"], config, stages,
+                  num_envs=args.envs, max_steps=args.max_steps, resume=args.resume,
+                  checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress)
+    print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
+          f"{agent.num_updates} updates; checkpoint {args.out / 'checkpoint.pt'}")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from mav_nav.training import evaluate
+
+    for checkpoint in args.checkpoint:
+        out = args.out / Path(checkpoint).stem if len(args.checkpoint) > 1 else args.out
+        for world in args.worlds:
+            s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed)
+            print(f"{Path(checkpoint).name} on {world}: success {100 * s['success_rate']:.1f} % "
+                  f"(collision {100 * s['collision_rate']:.1f} %, out of bounds {100 * s['out_of_bounds_rate']:.1f} %, "
+                  f"timeout {100 * s['truncated_rate']:.1f} %), mean path {s['mean_path_length']:.2f} m, "
+                  f"mean speed {s['mean_speed']:.3f} m/s over {s['episodes']} pairs")
+
+
+def _export(args: argparse.Namespace) -> None:
+    from spikerl.deploy import deployment_metadata, save_nir
+
+    from mav_nav.training import load_agent
+
+    agent = load_agent(args.checkpoint)
+    if not agent.spiking:
+        raise SystemExit(f"{args.checkpoint} holds an ANN actor; only spiking actors export to NIR")
+    metadata = deployment_metadata(agent.config.time_steps, agent.normalizer, agent.action_map)
+    save_nir(agent.actor.net, args.out, dt=args.dt, metadata=metadata)
+    print(f"wrote {args.out}: {list(agent.actor.net.sizes)} TS-LIF network, T = {agent.config.time_steps}, dt = {args.dt} s")
+
+
+def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: int = 0) -> np.ndarray:
+    """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs."""
+    from mav_nav.batched import evaluate_pairs
+    from mav_nav.training import load_agent, policy_of
+    from mav_nav.worlds import load_pairs
+
+    agent = load_agent(checkpoint)
+    act = policy_of(agent, seed)
+    seen: list[np.ndarray] = []
+
+    def recording(obs: np.ndarray) -> np.ndarray:
+        seen.append(np.array(obs))
+        return act(obs)
+
+    evaluate_pairs(recording, world, load_pairs(world)[:pairs])
+    return np.concatenate(seen)
+
+
+def energy_rows(checkpoints: Sequence[str | Path], observations: np.ndarray, seed: int = 0) -> list[dict]:
+    """One row per checkpoint: SOPs (spiking) or MACs (ANN) and energy per inference."""
+    from spikerl.coding import uniform_encode
+    from spikerl.deploy import HOROWITZ_45NM_MAC_PJ, ann_macs, energy_report
+
+    from mav_nav.training import load_agent
+
+    rows = []
+    for checkpoint in checkpoints:
+        agent = load_agent(checkpoint)
+        states = agent._states(observations)
+        if agent.spiking:
+            spikes = uniform_encode(states, agent.config.time_steps, torch.Generator().manual_seed(seed))
+            report = energy_report(agent.actor.net, spikes)
+            rows.append({"checkpoint": str(checkpoint), "actor": f"SNN T={agent.config.time_steps}", "sops": report.sops,
+                         "macs": report.macs, "energy_uj": report.snn_energy_pj * 1e-6,
+                         "ann_energy_uj": report.ann_energy_pj * 1e-6,
+                         "firing_rates": [layer.firing_rate for layer in report.layers], "table": report.table()})
+        else:
+            sizes = [agent.normalizer.num_channels, *agent.config.actor_hidden, agent.action_map.channels]
+            macs = sum(ann_macs(sizes))
+            rows.append({"checkpoint": str(checkpoint), "actor": "ANN", "sops": 0.0, "macs": macs,
+                         "energy_uj": macs * HOROWITZ_45NM_MAC_PJ * 1e-6, "ann_energy_uj": macs * HOROWITZ_45NM_MAC_PJ * 1e-6})
+    return rows
+
+
+def _energy(args: argparse.Namespace) -> None:
+    observations = collect_observations(args.checkpoint[0], args.world, args.pairs, args.seed)
+    rows = energy_rows(args.checkpoint, observations, args.seed)
+    print(f"{len(observations)} observations from {args.pairs} stored pairs of {args.world} (flown by {Path(args.checkpoint[0]).name})")
+    for row in rows:
+        if "table" in row:
+            print(f"\n{row['checkpoint']}:\n{row['table']}")
+    ann = next((r["energy_uj"] for r in rows if r["actor"] == "ANN"), None)
+    print(f"\n{'checkpoint':>34} {'actor':>8} {'SOPs':>12} {'MACs':>10} {'uJ/inference':>13} {'ANN uJ / this':>14}")
+    for row in rows:
+        reference = ann if ann is not None else row["ann_energy_uj"]
+        print(f"{Path(row['checkpoint']).name:>34} {row['actor']:>8} {row['sops']:>12.0f} {row['macs']:>10d} "
+              f"{row['energy_uj']:>13.3f} {reference / row['energy_uj']:>14.1f}")
+    if args.json:
+        args.json.write_text(json.dumps([{k: v for k, v in r.items() if k != "table"} for r in rows], indent=1))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m mav_nav``."""
+    parser = argparse.ArgumentParser(prog="python -m mav_nav", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train HDDPG or DDPG through the curriculum (resumable)")
+    p.add_argument("--agent", choices=["hddpg", "ddpg"], default="hddpg")
+    p.add_argument("--backend", default=None, help="spiking backend (stbp, bptt, slayer, ...); default from the config")
+    p.add_argument("--time-steps", type=int, default=None, help="T of the spiking actor; default from the config (5)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields laid over configs/neuro_planner.json")
+    p.add_argument("--worlds", nargs="+", help="worlds (names or JSON paths) to train on in order "
+                                                "(default: the curriculum train-1..4)")
+    p.add_argument("--episodes", type=int, nargs="+", help="episodes per world (default 100 200 300 400)")
+    p.add_argument("--envs", type=int, default=4, help="simulators stepped together (vector env)")
+    p.add_argument("--max-steps", type=int, default=1200, help="agent steps before an episode is truncated")
+    p.add_argument("--gradient-steps", type=int, default=None, help="gradient updates per vector step")
+    p.add_argument("--checkpoint-seconds", type=float, default=300.0, help="seconds between periodic checkpoints")
+    p.add_argument("--out", type=Path, required=True, help="run directory")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out where it stopped")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(run=_train)
+
+    p = sub.add_parser("evaluate", help="evaluate checkpoints on the stored start/goal pairs")
+    p.add_argument("--checkpoint", nargs="+", required=True)
+    p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2"])
+    p.add_argument("--pairs", type=int, default=None, help="use only the first N stored pairs (default: all 100)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the spiking encoder")
+    p.add_argument("--out", type=Path, required=True, help="directory for episodes-<world>.jsonl and summary-<world>.json")
+    p.set_defaults(run=_evaluate)
+
+    p = sub.add_parser("export", help="export a spiking actor to a NIR graph (HDF5)")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--dt", type=float, default=1e-3, help="seconds per network time step in the NIR graph")
+    p.set_defaults(run=_export)
+
+    p = sub.add_parser("energy", help="SOP/MAC energy estimate on real observations from an evaluation world")
+    p.add_argument("--checkpoint", nargs="+", required=True, help="spiking and/or ANN checkpoints; the first flies")
+    p.add_argument("--world", default="eval-1")
+    p.add_argument("--pairs", type=int, default=10, help="stored pairs to fly for observations")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    p.set_defaults(run=_energy)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Entry point of ``python -m mav_nav`` and the ``mav-nav`` script."""
+    args = build_parser().parse_args(argv)
+    args.run(args)
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])

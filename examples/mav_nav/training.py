@@ -1,0 +1,191 @@
+"""Curriculum training and evaluation of HDDPG / DDPG on the MAV task (Sec. IV-A of the paper).
+
+A run directory holds everything a run needs to continue: ``checkpoint.pt`` (the latest agent,
+rewritten atomically every few minutes and at every stage end), ``stage-<k>-<world name>.pt`` (the
+agent at the end of stage k), ``progress.json`` (stages done, episode counts and wall time per
+stage) and ``metrics.jsonl`` (the agent's per-episode and training rows).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from tqdm.auto import tqdm
+
+from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig
+from spikerl.agents.checkpoint import atomic_write_json
+from spikerl.coding import NeuroPlannerVelocityMap
+
+from mav_nav.batched import EpisodeOutcome, evaluate_pairs, summarize
+from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv
+from mav_nav.worlds import load_world
+
+AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
+CONFIG_FILE = Path(__file__).resolve().parent / "configs" / "neuro_planner.json"
+CURRICULUM: tuple[tuple[str, int], ...] = (("train-1", 100), ("train-2", 200), ("train-3", 300), ("train-4", 400))
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One curriculum stage: train on ``world`` for ``episodes`` episodes."""
+
+    world: str
+    episodes: int
+
+
+def agent_config(agent: str, **overrides) -> AgentConfig:
+    """The task's config for ``agent`` (``configs/neuro_planner.json``) with ``overrides``."""
+    if agent not in AGENTS:
+        raise ValueError(f"agent must be one of {sorted(AGENTS)}, got {agent!r}")
+    return AgentConfig.from_json(CONFIG_FILE, agent).replace(**{k: v for k, v in overrides.items() if v is not None})
+
+
+def make_agent(agent: str, config: AgentConfig, world: str = "train-1") -> ActorCriticAgent:
+    """An agent for the MAV spaces with the paper's eq. 7 action map (4 rates → 3 velocities)."""
+    env = MAVNavEnv(world)
+    try:
+        return AGENTS[agent](env.observation_space, env.action_space, config, action_map=NeuroPlannerVelocityMap())
+    finally:
+        env.close()
+
+
+def load_agent(path: str | Path, **overrides) -> ActorCriticAgent:
+    """Load an HDDPG or DDPG checkpoint, whichever it holds."""
+    from spikerl.agents.checkpoint import load_checkpoint
+
+    kind = load_checkpoint(path)["agent_class"]
+    classes = {cls.__name__: cls for cls in AGENTS.values()}
+    if kind not in classes:
+        raise ValueError(f"{path} holds a {kind} agent; expected one of {sorted(classes)}")
+    return classes[kind].load(path, **overrides)
+
+
+def _vector_env(world: str, count: int, max_steps: int) -> SyncVectorEnv:
+    # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
+    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps) for _ in range(count)],
+                         autoreset_mode=AutoresetMode.DISABLED)
+
+
+def train(
+    run_dir: str | Path,
+    agent: str = "hddpg",
+    config: Optional[AgentConfig] = None,
+    stages: Sequence[Stage] = tuple(Stage(w, e) for w, e in CURRICULUM),
+    num_envs: int = 4,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    resume: bool = False,
+    checkpoint_seconds: float = 300.0,
+    progress_bar: bool = True,
+) -> ActorCriticAgent:
+    """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was.
+
+    Returns the trained agent. The run directory's files are described in the module docstring.
+    """
+    run_dir = Path(run_dir)
+    checkpoint, progress_path = run_dir / "checkpoint.pt", run_dir / "progress.json"
+    if checkpoint.exists() and not resume:
+        raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue it")
+    if resume and checkpoint.exists():
+        learner = load_agent(checkpoint)
+        progress = json.loads(progress_path.read_text())
+        if [Stage(**s) for s in progress["stages"]] != list(stages):
+            raise ValueError(f"{run_dir} was started with stages {progress['stages']}, not {[vars(s) for s in stages]}")
+    else:
+        for stage in stages:
+            load_world(stage.world)  # fail now on a bad world, not after hours
+        learner = make_agent(agent, config or agent_config(agent), stages[0].world)
+        progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
+                    "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
+                    "max_steps": max_steps}
+
+    def save() -> None:
+        learner.save(checkpoint)
+        atomic_write_json(progress, progress_path)
+
+    for index in range(len(progress["completed"]), len(stages)):
+        stage = stages[index]
+        target = progress["stage_start_episode"] + stage.episodes
+        envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"])
+        bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
+                   desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
+                   disable=not progress_bar)
+        earlier_seconds = progress["stage_seconds"]  # spent on this stage before a resume
+        started = last_save = time.monotonic()
+
+        def stop_at_target(agent: ActorCriticAgent, info: dict) -> bool:
+            nonlocal last_save
+            bar.n = min(agent.num_episodes - progress["stage_start_episode"], stage.episodes)
+            bar.refresh()
+            if time.monotonic() - last_save > checkpoint_seconds:
+                progress["stage_seconds"] = earlier_seconds + time.monotonic() - started
+                save()
+                last_save = time.monotonic()
+            return agent.num_episodes < target
+
+        try:
+            if learner.num_episodes < target:
+                learner.learn(envs, 10**12, callback=stop_at_target, log_path=run_dir / "metrics.jsonl", progress_bar=False)
+        finally:
+            bar.close()
+            envs.close()
+        progress["completed"].append({
+            "world": stage.world, "episodes": stage.episodes, "first_episode": progress["stage_start_episode"] + 1,
+            "last_episode": learner.num_episodes, "steps_at_end": learner.num_timesteps,
+            "updates_at_end": learner.num_updates, "seconds": earlier_seconds + time.monotonic() - started,
+        })
+        progress["stage_start_episode"], progress["stage_seconds"] = learner.num_episodes, 0.0
+        learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt")
+        save()
+    return learner
+
+
+def policy_of(agent: ActorCriticAgent, seed: int = 0):
+    """A batched deterministic policy ``obs [B, 21] -> actions [B, 3]`` with a fixed encoder seed."""
+    generator = torch.Generator().manual_seed(seed)
+
+    def policy(observations: np.ndarray) -> np.ndarray:
+        return agent.predict(observations, deterministic=True, generator=generator)[0]
+
+    return policy
+
+
+def outcome_record(outcome: EpisodeOutcome) -> dict:
+    """A JSON-ready row for one evaluated episode (the trajectory as [x, y, z, yaw] rows)."""
+    return {
+        "index": outcome.index, "start": list(outcome.pair.start), "goal": list(outcome.pair.goal),
+        "outcome": outcome.outcome, "steps": outcome.steps, "total_reward": outcome.total_reward,
+        "path_length": outcome.path_length, "mean_speed": outcome.mean_speed,
+        "final_distance": outcome.final_distance, "trajectory": np.round(outcome.trajectory, 4).tolist(),
+    }
+
+
+def evaluate(
+    checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Optional[int] = None, seed: int = 0,
+) -> dict:
+    """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all).
+
+    Writes ``episodes-<world>.jsonl`` (one row per episode, with its trajectory) and
+    ``summary-<world>.json`` into ``out_dir`` and returns the summary.
+    """
+    from mav_nav.worlds import load_pairs
+
+    agent = load_agent(checkpoint)
+    chosen = load_pairs(world)[:pairs] if pairs is not None else None
+    outcomes = evaluate_pairs(policy_of(agent, seed), world, chosen)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with (out_dir / f"episodes-{world}.jsonl").open("w") as f:
+        for outcome in outcomes:
+            f.write(json.dumps(outcome_record(outcome)) + "\n")
+    summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": world,
+               "backend": agent.config.backend if agent.spiking else None,
+               "time_steps": agent.config.time_steps if agent.spiking else None, **summarize(outcomes)}
+    atomic_write_json(summary, out_dir / f"summary-{world}.json")
+    return summary

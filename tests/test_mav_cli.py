@@ -1,0 +1,121 @@
+"""``python -m mav_nav``: train, resume, evaluate, export and energy, end to end on tiny settings."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+from mav_nav.cli import main
+from mav_nav.training import agent_config, load_agent, make_agent
+
+TINY = {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 20,
+        "buffer_size": 2000, "log_interval": 20}
+WORLD = {
+    "name": "tiny", "arena": {"size": [5.0, 5.0], "height": 3.0, "walls": True},
+    "pillars": [{"center": [0.0, 0.0], "size": [0.4, 0.4], "height": 3.0}],
+    "height_band": [0.3, 3.1], "takeoff_altitude": 1.2,
+    "sampling": {"pillar_clearance": 0.8, "wall_clearance": 0.8, "goal_height": [0.8, 2.0], "min_distance": 2.0},
+}
+
+
+@pytest.fixture
+def files(tmp_path):
+    (tmp_path / "tiny.json").write_text(json.dumps(WORLD))
+    (tmp_path / "tiny-config.json").write_text(json.dumps(TINY))
+    return tmp_path
+
+
+def train_args(files, out, *extra):
+    return ["train", "--agent", "hddpg", "--worlds", str(files / "tiny.json"), str(files / "tiny.json"),
+            "--episodes", "2", "2", "--envs", "2", "--max-steps", "25", "--config", str(files / "tiny-config.json"),
+            "--out", str(out), "--no-progress", *extra]
+
+
+def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
+    out = files / "run"
+    main(train_args(files, out))
+    progress = json.loads((out / "progress.json").read_text())
+    assert [s["episodes"] for s in progress["completed"]] == [2, 2]
+    assert progress["completed"][1]["last_episode"] >= 4
+    assert (out / "stage-1-tiny.pt").exists() and (out / "stage-2-tiny.pt").exists()
+    episodes = [r for r in map(json.loads, open(out / "metrics.jsonl")) if r["kind"] == "episode"]
+    assert len(episodes) >= 4
+    agent = load_agent(out / "checkpoint.pt")
+    assert agent.actor.net.sizes == (21, 16, 4) and agent.num_updates > 0
+    with pytest.raises(FileExistsError, match="--resume"):
+        main(train_args(files, out))
+
+
+def test_resume_continues_a_killed_run(files):
+    out = files / "killed"
+    cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", "0")]
+    cmd[cmd.index("--episodes") + 1: cmd.index("--episodes") + 3] = ["6", "2"]
+    process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONHASHSEED": "0"})
+    deadline = time.monotonic() + 120
+    while not (out / "progress.json").exists() and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.2)
+    process.kill()
+    process.wait()
+    before = load_agent(out / "checkpoint.pt")
+    assert before.num_episodes < 8, "the run finished before it could be killed"
+    main(train_args(files, out, "--resume"))
+    progress = json.loads((out / "progress.json").read_text())
+    assert [s["episodes"] for s in progress["completed"]] == [6, 2]
+    after = load_agent(out / "checkpoint.pt")
+    assert after.num_episodes >= 8 and after.num_timesteps > before.num_timesteps
+
+
+@pytest.fixture
+def checkpoints(tmp_path):
+    config = agent_config("hddpg", **TINY)
+    hddpg = make_agent("hddpg", config)
+    with torch.no_grad():
+        for layer in hddpg.actor.net.layers:
+            layer.weight.mul_(4.0)  # an untrained actor that spikes
+    hddpg.save(tmp_path / "hddpg.pt")
+    make_agent("ddpg", agent_config("ddpg", **TINY)).save(tmp_path / "ddpg.pt")
+    return tmp_path
+
+
+def test_evaluate_writes_episodes_and_summary(checkpoints, capsys):
+    out = checkpoints / "eval"
+    main(["evaluate", "--checkpoint", str(checkpoints / "hddpg.pt"), "--worlds", "eval-1", "--pairs", "2", "--out", str(out)])
+    rows = [json.loads(line) for line in open(out / "episodes-eval-1.jsonl")]
+    assert len(rows) == 2 and {"outcome", "path_length", "mean_speed", "trajectory"} <= set(rows[0])
+    assert np.asarray(rows[0]["trajectory"]).shape[1] == 4
+    summary = json.loads((out / "summary-eval-1.json").read_text())
+    assert summary["episodes"] == 2 and 0 <= summary["success_rate"] <= 1 and summary["agent"] == "HDDPG"
+    assert "hddpg.pt on eval-1: success" in capsys.readouterr().out
+
+
+def test_export_round_trips_the_actor(checkpoints):
+    from spikerl.deploy import load_nir, nir_metadata
+
+    main(["export", "--checkpoint", str(checkpoints / "hddpg.pt"), "--out", str(checkpoints / "actor.nir")])
+    net = load_nir(checkpoints / "actor.nir")
+    actor = load_agent(checkpoints / "hddpg.pt").actor.net
+    for a, b in zip(net.parameters(), actor.parameters()):
+        assert torch.equal(a, b)
+    metadata = nir_metadata(checkpoints / "actor.nir")
+    assert metadata["time_steps"] == 5 and metadata["action_map"]["name"] == "neuro_planner_velocity"
+    with pytest.raises(SystemExit, match="ANN actor"):
+        main(["export", "--checkpoint", str(checkpoints / "ddpg.pt"), "--out", str(checkpoints / "ann.nir")])
+
+
+def test_energy_prints_sops_macs_and_ratio(checkpoints, capsys):
+    out = checkpoints / "energy.json"
+    main(["energy", "--checkpoint", str(checkpoints / "hddpg.pt"), str(checkpoints / "ddpg.pt"),
+          "--world", "eval-1", "--pairs", "1", "--json", str(out)])
+    rows = json.loads(out.read_text())
+    snn, ann = rows
+    assert snn["actor"] == "SNN T=5" and snn["sops"] > 0 and ann["actor"] == "ANN"
+    assert ann["macs"] == 21 * 16 + 16 * 4 and snn["macs"] == ann["macs"]
+    assert ann["energy_uj"] == pytest.approx(ann["macs"] * 4.6e-6)
+    assert "uJ/inference" in capsys.readouterr().out
