@@ -20,6 +20,9 @@ import numpy as np
 import pybullet as p
 
 
+MISS_ZBUFFER = 1.0 - 1e-7
+
+
 @dataclass(frozen=True)
 class CameraConfig:
     """Depth camera. Defaults: Kinect-like 64 × 48 px, 45° vertical (≈ 57.8° horizontal) FOV.
@@ -54,6 +57,7 @@ class CameraConfig:
 
     @property
     def aspect(self) -> float:
+        """Width over height."""
         return self.width / self.height
 
     @property
@@ -63,6 +67,7 @@ class CameraConfig:
 
     @property
     def patches(self) -> int:
+        """Number of pooled depth features (rows × columns of the grid)."""
         return self.grid[0] * self.grid[1]
 
 
@@ -110,11 +115,13 @@ def zbuffer_to_metres(zbuffer: np.ndarray, config: CameraConfig) -> np.ndarray:
     """Planar depth in metres from pybullet's [0, 1] z-buffer, clipped to [d_min, d_max].
 
     The depth buffer is the OpenGL window depth, z_b = (1/n − 1/d)/(1/n − 1/f) for near n and
-    far f, hence d = f·n / (f − (f − n)·z_b). A miss reads z_b = 1, i.e. d = f = d_max.
+    far f, hence d = f·n / (f − (f − n)·z_b). A miss reads the cleared buffer, float32's largest
+    value below 1 (d ≈ f − 0.2 mm), and is set to exactly d_max; geometry reads below
+    ``MISS_ZBUFFER`` unless it lies within 0.2 mm of the far plane.
     """
     near, far = config.near, config.d_max
     depth = far * near / (far - (far - near) * zbuffer)
-    return np.clip(depth, config.d_min, config.d_max)
+    return np.where(zbuffer > MISS_ZBUFFER, far, np.clip(depth, config.d_min, far))
 
 
 def render_depth(client: int, position: tuple[float, float, float], rotation: tuple[float, ...],
@@ -141,10 +148,10 @@ def pool_depth(depth: np.ndarray, grid: tuple[int, int], empty_value: float) -> 
     if h % rows or w % cols:
         raise ValueError(f"grid {grid} must divide the depth image {depth.shape} into equal patches")
     blocks = depth.reshape(rows, h // rows, cols, w // cols)
-    valid = np.isfinite(blocks)
-    if valid.all():  # the rendered case: skip the masking
-        sums, counts = blocks.sum(axis=(1, 3), dtype=np.float64), np.full((rows, cols), (h // rows) * (w // cols))
+    if np.isfinite(depth.sum()):  # the rendered case, all pixels valid: skip the masking
+        sums, counts = blocks.sum(axis=(1, 3), dtype=np.float64), (h // rows) * (w // cols)
     else:
+        valid = np.isfinite(blocks)
         sums, counts = np.where(valid, blocks, 0.0).sum(axis=(1, 3), dtype=np.float64), valid.sum(axis=(1, 3))
     # eq. 1
     means = np.where(counts > 0, sums / np.maximum(counts, 1), empty_value)

@@ -37,14 +37,23 @@ def goal_spherical(position: tuple[float, float, float], yaw: float,
 
 def raw_state(position: tuple[float, float, float], yaw: float, velocity: tuple[float, float, float],
               yaw_rate: float, goal: tuple[float, float, float], depth_features: np.ndarray) -> np.ndarray:
-    """The state s (``STATE_SIZE + patches − 12`` values, 18 by default) as float64."""
+    """The state s as float64: 6 values and the P depth features (18 with the default 12)."""
     r, theta, phi = goal_spherical(position, yaw, goal)
     head = (r, theta, phi, math.hypot(velocity[0], velocity[1]), yaw_rate, velocity[2])
     return np.concatenate((np.asarray(head, dtype=np.float64), np.asarray(depth_features, dtype=np.float64)))
 
 
+# eq. 2's linear channels as (state index, scale): θ/π, φ split into ±, v_xy, and v_yaw, v_z split
+# into ± (a bipolar pair is [x, −x]/x_max with the negative side clipped away below).
+_LINEAR_INDEX = np.array([1, 2, 2, 3, 4, 4, 5, 5])
+_LINEAR_SCALE = np.array([1 / math.pi, 1 / math.pi, -1 / math.pi, 1 / V_XY_MAX,
+                          1 / V_YAW_MAX, -1 / V_YAW_MAX, 1 / V_Z_MAX, -1 / V_Z_MAX])
+
+
 def normalize_state(state: np.ndarray) -> np.ndarray:
     """Eq. 2 for ``[..., 6 + P]`` states (P depth patches): ``[..., 9 + P]`` float32 in [0, 1].
+
+    Layout: [r̃, θ̃, φ̃⁺, φ̃⁻, ṽ_xy, ṽ_yaw⁺, ṽ_yaw⁻, ṽ_z⁺, ṽ_z⁻, d̃₁ … d̃_P].
 
     Clipped into [0, 1]: r̃ = r_min/r and d̃ = d_min/d exceed 1 when r < r_min (only at the very
     end of a successful episode, since the goal counts as reached at 0.54 m) or d < d_min (a
@@ -57,16 +66,8 @@ def normalize_state(state: np.ndarray) -> np.ndarray:
         raise ValueError(f"state must have 6 + P (P >= 1 depth patches) values in its last axis, got shape {state.shape}")
     if not np.isfinite(state).all():
         raise ValueError("state must be finite, got NaN or inf")
-    r, theta, phi, v_xy, v_yaw, v_z = (state[..., i] for i in range(6))
-    depth = state[..., 6:]
     with np.errstate(divide="ignore"):
         # eq. 2
-        channels = (
-            R_MIN / r, theta / math.pi,
-            np.maximum(phi, 0) / math.pi, np.maximum(-phi, 0) / math.pi,
-            v_xy / V_XY_MAX,
-            np.maximum(v_yaw, 0) / V_YAW_MAX, np.maximum(-v_yaw, 0) / V_YAW_MAX,
-            np.maximum(v_z, 0) / V_Z_MAX, np.maximum(-v_z, 0) / V_Z_MAX,
-        )
-        normalized = np.concatenate((np.stack(channels, axis=-1), D_MIN / depth), axis=-1)
+        normalized = np.concatenate((R_MIN / state[..., :1], state[..., _LINEAR_INDEX] * _LINEAR_SCALE,
+                                     D_MIN / state[..., 6:]), axis=-1)
     return np.clip(normalized, 0.0, 1.0).astype(np.float32)

@@ -46,6 +46,7 @@ class StepResult(NamedTuple):
 
     @property
     def terminated(self) -> bool:
+        """Whether the step ended the episode (success or failure)."""
         return self.success or self.collision or self.out_of_bounds
 
 

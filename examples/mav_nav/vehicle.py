@@ -10,7 +10,7 @@ The cascade follows PX4's offboard velocity mode (``mc_pos_control`` → ``mc_at
 5. mixer (quad X) with PX4's priority (roll/pitch before yaw) and motor limits,
 6. first-order motor lag.
 
-Everything here is plain Python floats on purpose: the loop runs 24 times per agent step and
+Everything here is plain Python floats on purpose: the loop runs 12 times per agent step and
 small numpy arrays cost about a microsecond per operation, several times the float arithmetic.
 """
 
@@ -124,162 +124,175 @@ def body_velocity_setpoint(v_xy: float, v_z: float, yaw: float) -> tuple[float, 
 
 
 class Command(NamedTuple):
-    """Motor thrusts to apply for the next physics step, and the body torque and thrust they make."""
+    """What the rotors produce for the next physics step(s), and the controller's new state."""
 
-    thrust: float
-    torque: tuple[float, float, float]
+    thrust: float  # N along body z
+    torque: tuple[float, float, float]  # N·m, body frame
     state: ControllerState
 
 
+# Quad X in the body frame (x forward, y left, z up): rotor i at (sx_i·a, sy_i·a), a = L/√2,
+# sx = (+, −, +, −), sy = (−, +, +, −); its drag torque about +z is spin_i·k·f_i with
+# spin = (+, +, −, −). Rotor thrust f at (x, y) gives roll τx = y·f and pitch τy = −x·f.
+
+
+def mix(thrust: float, tx: float, ty: float, tz: float, params: VehicleParams) -> tuple[float, float, float, float]:
+    """Rotor thrusts for a collective thrust and body torques, each in [0, max_motor_thrust].
+
+    Like PX4's mixer without airmode: roll and pitch come first (the collective gives way to
+    keep them, and they are scaled down only if they alone exceed the motor range), yaw gets
+    the headroom that is left.
+    """
+    a = params.arm_length / _SQRT2
+    fmax = params.max_motor_thrust
+    u, v = (tx + ty) / (4 * a), (tx - ty) / (4 * a)  # roll/pitch share: f = b − u, b + u, b + v, b − v
+    m = abs(u) if abs(u) > abs(v) else abs(v)
+    if 2 * m > fmax:
+        u, v, m = u * fmax / (2 * m), v * fmax / (2 * m), fmax / 2
+    b = thrust / 4
+    b = m if b < m else (fmax - m if b > fmax - m else b)
+    f0, f1, f2, f3 = b - u, b + u, b + v, b - v
+    q = tz / (4 * params.moment_constant)  # yaw share: +q on rotors 0, 1 and −q on 2, 3
+    if q != 0.0:
+        # largest k in [0, 1] with every f_i ± k·q inside [0, fmax]
+        room = (fmax - (f0 if f0 > f1 else f1), (f2 if f2 < f3 else f3)) if q > 0 else \
+               ((f0 if f0 < f1 else f1), fmax - (f2 if f2 > f3 else f3))
+        aq = abs(q)
+        k = min(1.0, room[0] / aq, room[1] / aq)
+        k = 0.0 if k < 0.0 else k
+        f0, f1, f2, f3 = f0 + k * q, f1 + k * q, f2 - k * q, f3 - k * q
+    return (_clip(f0, 0.0, fmax), _clip(f1, 0.0, fmax), _clip(f2, 0.0, fmax), _clip(f3, 0.0, fmax))
+
+
+def unmix(f: tuple[float, float, float, float], params: VehicleParams) -> tuple[float, tuple[float, float, float]]:
+    """Collective thrust and body torques produced by four rotor thrusts."""
+    a = params.arm_length / _SQRT2
+    f0, f1, f2, f3 = f
+    return (f0 + f1 + f2 + f3,
+            (a * (-f0 + f1 + f2 - f3), -a * (f0 - f1 + f2 - f3), params.moment_constant * (f0 + f1 - f2 - f3)))
+
+
+def motor_gains(dt: float, params: VehicleParams) -> tuple[float, float]:
+    """Per-update blend factors (spin-up, spin-down) of the exact first-order motor response."""
+    return (1.0 - math.exp(-dt / params.motor_time_constant_up), 1.0 - math.exp(-dt / params.motor_time_constant_down))
+
+
+def motor_lag(current: tuple[float, ...], commanded: tuple[float, ...],
+              gains: tuple[float, float]) -> tuple[float, float, float, float]:
+    """First-order rotor response over one update; spin-up faster than spin-down (as the SDF)."""
+    up, down = gains
+    c0, c1, c2, c3 = current
+    t0, t1, t2, t3 = commanded
+    return (c0 + (t0 - c0) * (up if t0 > c0 else down), c1 + (t1 - c1) * (up if t1 > c1 else down),
+            c2 + (t2 - c2) * (up if t2 > c2 else down), c3 + (t3 - c3) * (up if t3 > c3 else down))
+
+
+def _clip(x: float, low: float, high: float) -> float:
+    return low if x < low else (high if x > high else x)
+
+
+_SQRT2 = math.sqrt(2.0)
+
+
 def controller_update(
-    meas: Measurement,
+    r: tuple[float, ...],
+    velocity: tuple[float, float, float],
+    angular_velocity: tuple[float, float, float],
     velocity_setpoint: tuple[float, float, float],
     yaw_rate_setpoint: float,
     state: ControllerState,
     dt: float,
     params: VehicleParams,
     gains: ControllerGains,
+    lag: tuple[float, float] | None = None,
 ) -> Command:
-    """One update of the whole cascade: velocity setpoint → collective thrust and body torques.
+    """One update of the whole cascade: velocity setpoint (world) → rotor thrust and body torque.
 
-    Returns the thrust (N, along body z) and torque (N·m, body frame) that the rotors produce
-    after the mixer limits and motor lag, with the new controller state.
+    ``r`` is the row-major body → world rotation (:func:`rotation_matrix`), ``velocity`` and
+    ``angular_velocity`` the world-frame measurements. Returns the thrust and torque that the
+    rotors produce after the mixer limits and the motor lag (``lag``: :func:`motor_gains` for
+    this ``dt``, computed if not given), and the new state.
     """
     g = gains
-    r = rotation_matrix(meas.quaternion)
-    vx, vy, vz = meas.velocity
-    # -- velocity PID → acceleration setpoint (world) ------------------------------------------
+    vx, vy, vz = velocity
+    # -- 1. velocity PID → acceleration setpoint (world) ---------------------------------------
     ex, ey, ez = velocity_setpoint[0] - vx, velocity_setpoint[1] - vy, velocity_setpoint[2] - vz
     lim = g.integral_limit
-    ix = min(max(state.integral[0] + g.vel_i_xy * ex * dt, -lim), lim)
-    iy = min(max(state.integral[1] + g.vel_i_xy * ey * dt, -lim), lim)
-    iz = min(max(state.integral[2] + g.vel_i_z * ez * dt, -lim), lim)
+    ix = _clip(state.integral[0] + g.vel_i_xy * ex * dt, -lim, lim)
+    iy = _clip(state.integral[1] + g.vel_i_xy * ey * dt, -lim, lim)
+    iz = _clip(state.integral[2] + g.vel_i_z * ez * dt, -lim, lim)
     lvx, lvy, lvz = state.last_velocity
     # D on the measurement, not the error, so setpoint steps give no derivative kick (as PX4).
     ax = g.vel_p_xy * ex + ix - g.vel_d_xy * (vx - lvx) / dt
     ay = g.vel_p_xy * ey + iy - g.vel_d_xy * (vy - lvy) / dt
     az = g.vel_p_z * ez + iz - g.vel_d_z * (vz - lvz) / dt
-    a_h = math.hypot(ax, ay)
+    a_h = math.sqrt(ax * ax + ay * ay)
     if a_h > g.max_horizontal_accel:
         ax, ay = ax * g.max_horizontal_accel / a_h, ay * g.max_horizontal_accel / a_h
-    # -- acceleration → thrust direction and magnitude -----------------------------------------
-    fz = max(az + GRAVITY, 0.1 * GRAVITY)  # never ask for a downward-pointing thrust
-    f_h = math.hypot(ax, ay)
+    # -- 2. acceleration → thrust direction b3 and collective thrust ---------------------------
+    fz = az + GRAVITY
+    fz = 0.1 * GRAVITY if fz < 0.1 * GRAVITY else fz  # never ask for a downward-pointing thrust
+    f_h = math.sqrt(ax * ax + ay * ay)
     max_h = fz * math.tan(g.max_tilt)
     if f_h > max_h:  # tilt limit: keep the vertical part, shorten the horizontal one
         ax, ay = ax * max_h / f_h, ay * max_h / f_h
     norm = math.sqrt(ax * ax + ay * ay + fz * fz)
     b3x, b3y, b3z = ax / norm, ay / norm, fz / norm
     # Project on the current body z axis: thrust that is not yet aligned is not wasted sideways.
-    thrust = params.mass * (ax * r[2] + ay * r[5] + fz * r[8])
     max_total = 4 * params.max_motor_thrust
-    thrust = min(max(thrust, g.min_thrust_fraction * max_total), max_total)
-    # -- desired attitude from thrust direction and yaw setpoint -------------------------------
+    thrust = _clip(params.mass * (ax * r[2] + ay * r[5] + fz * r[8]), g.min_thrust_fraction * max_total, max_total)
+    # -- 3. desired attitude R_d = [b1 b2 b3] from b3 and the yaw setpoint ---------------------
     yaw_sp = _wrap(state.yaw_setpoint + yaw_rate_setpoint * dt)
     cx, cy = math.cos(yaw_sp), math.sin(yaw_sp)
-    # b2 = b3 × (cos ψ, sin ψ, 0), normalized; b1 = b2 × b3
-    b2x, b2y, b2z = -b3z * cy, b3z * cx, b3x * cy - b3y * cx
+    b2x, b2y, b2z = -b3z * cy, b3z * cx, b3x * cy - b3y * cx  # b3 × (cos ψ, sin ψ, 0)
     n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
     b2x, b2y, b2z = b2x / n2, b2y / n2, b2z / n2
     b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
-    # -- attitude error e_R = ½ vee(R_dᵀR − RᵀR_d) → body-rate setpoint -------------------------
-    # m = R_dᵀ R (rows of R_dᵀ are b1, b2, b3; columns of R are r[0::3], r[1::3], r[2::3])
+    # -- 4. attitude error e_R = ½ vee(R_dᵀR − RᵀR_d) → body-rate setpoint ---------------------
+    # m_ij = b_i · (column j of R); R's columns are r[0::3], r[1::3], r[2::3]
     m01 = b1x * r[1] + b1y * r[4] + b1z * r[7]
     m02 = b1x * r[2] + b1y * r[5] + b1z * r[8]
     m10 = b2x * r[0] + b2y * r[3] + b2z * r[6]
     m12 = b2x * r[2] + b2y * r[5] + b2z * r[8]
     m20 = b3x * r[0] + b3y * r[3] + b3z * r[6]
     m21 = b3x * r[1] + b3y * r[4] + b3z * r[7]
-    erx, ery, erz = 0.5 * (m21 - m12), 0.5 * (m02 - m20), 0.5 * (m10 - m01)
-    # Yaw-rate feedforward expressed in the body frame: Rᵀ (0, 0, ψ̇_sp).
-    wx_sp = min(max(-g.att_p[0] * erx + r[6] * yaw_rate_setpoint, -g.max_rate[0]), g.max_rate[0])
-    wy_sp = min(max(-g.att_p[1] * ery + r[7] * yaw_rate_setpoint, -g.max_rate[1]), g.max_rate[1])
-    wz_sp = min(max(-g.att_p[2] * erz + r[8] * yaw_rate_setpoint, -g.max_rate[2]), g.max_rate[2])
-    # -- rate loop → body torques ---------------------------------------------------------------
-    owx, owy, owz = meas.angular_velocity
+    # yaw-rate feedforward in the body frame: Rᵀ (0, 0, ψ̇_sp) = ψ̇_sp · (row 2 of R)
+    kp, wmax = g.att_p, g.max_rate
+    wx_sp = _clip(-kp[0] * 0.5 * (m21 - m12) + r[6] * yaw_rate_setpoint, -wmax[0], wmax[0])
+    wy_sp = _clip(-kp[1] * 0.5 * (m02 - m20) + r[7] * yaw_rate_setpoint, -wmax[1], wmax[1])
+    wz_sp = _clip(-kp[2] * 0.5 * (m10 - m01) + r[8] * yaw_rate_setpoint, -wmax[2], wmax[2])
+    # -- 5. rate loop → body torque τ = J K (ω_sp − ω) + ω × Jω ---------------------------------
+    owx, owy, owz = angular_velocity
     wx = r[0] * owx + r[3] * owy + r[6] * owz  # body rates ω_b = Rᵀ ω_world
     wy = r[1] * owx + r[4] * owy + r[7] * owz
     wz = r[2] * owx + r[5] * owy + r[8] * owz
     jx, jy, jz = params.inertia
-    # τ = J K (ω_sp − ω) + ω × Jω
-    tx = jx * g.rate_p[0] * (wx_sp - wx) + (wy * jz * wz - wz * jy * wy)
-    ty = jy * g.rate_p[1] * (wy_sp - wy) + (wz * jx * wx - wx * jz * wz)
-    tz = jz * g.rate_p[2] * (wz_sp - wz) + (wx * jy * wy - wy * jx * wx)
-    # -- mixer and motors -----------------------------------------------------------------------
-    commanded = mix(thrust, tx, ty, tz, params)
-    motors = motor_lag(state.motor_thrust, commanded, dt, params)
+    kr = g.rate_p
+    tx = jx * kr[0] * (wx_sp - wx) + (jz - jy) * wy * wz
+    ty = jy * kr[1] * (wy_sp - wy) + (jx - jz) * wz * wx
+    tz = jz * kr[2] * (wz_sp - wz) + (jy - jx) * wx * wy
+    # -- 6. mixer and motors ---------------------------------------------------------------------
+    motors = motor_lag(state.motor_thrust, mix(thrust, tx, ty, tz, params), lag or motor_gains(dt, params))
     total, torque = unmix(motors, params)
-    new_state = ControllerState((ix, iy, iz), (vx, vy, vz), yaw_sp, motors)
-    return Command(total, torque, new_state)
-
-
-# Quad X, body frame x forward, y left, z up. Rotor i sits at (sx_i·a, sy_i·a) with a = L/√2 and
-# spins so its drag torque about +z is spin_i · moment_constant · thrust_i.
-_SX = (1.0, -1.0, 1.0, -1.0)
-_SY = (-1.0, 1.0, 1.0, -1.0)
-_SPIN = (1.0, 1.0, -1.0, -1.0)
-
-
-def mix(thrust: float, tx: float, ty: float, tz: float, params: VehicleParams) -> tuple[float, ...]:
-    """Rotor thrusts for collective ``thrust`` and body torques, within [0, max_motor_thrust].
-
-    Like PX4's mixer without airmode: roll and pitch come first (the collective thrust gives
-    way to keep them), yaw gets what headroom is left.
-    """
-    a = params.arm_length / math.sqrt(2.0)
-    fmax = params.max_motor_thrust
-    base = thrust / 4
-    # Rotor i: roll τx = Σ y_i f_i, pitch τy = −Σ x_i f_i, yaw τz = k Σ spin_i f_i.
-    rp = [(tx * _SY[i] - ty * _SX[i]) / (4 * a) for i in range(4)]
-    lo, hi = min(rp), max(rp)
-    if hi - lo > fmax:  # not even roll/pitch fit: scale them down
-        scale = fmax / (hi - lo)
-        rp = [v * scale for v in rp]
-        lo, hi = lo * scale, hi * scale
-    base = min(max(base, -lo), fmax - hi)
-    f = [base + v for v in rp]
-    yaw = [tz * _SPIN[i] / (4 * params.moment_constant) for i in range(4)]
-    k = 1.0
-    for fi, yi in zip(f, yaw):
-        if yi > 0 and fi + yi > fmax:
-            k = min(k, (fmax - fi) / yi)
-        elif yi < 0 and fi + yi < 0:
-            k = min(k, -fi / yi)
-    k = max(k, 0.0)
-    return tuple(min(max(fi + k * yi, 0.0), fmax) for fi, yi in zip(f, yaw))
-
-
-def unmix(motors: tuple[float, ...], params: VehicleParams) -> tuple[float, tuple[float, float, float]]:
-    """Collective thrust and body torques produced by four rotor thrusts."""
-    a = params.arm_length / math.sqrt(2.0)
-    total = motors[0] + motors[1] + motors[2] + motors[3]
-    tx = a * sum(_SY[i] * motors[i] for i in range(4))
-    ty = -a * sum(_SX[i] * motors[i] for i in range(4))
-    tz = params.moment_constant * sum(_SPIN[i] * motors[i] for i in range(4))
-    return total, (tx, ty, tz)
-
-
-def motor_lag(current: tuple[float, ...], commanded: tuple[float, ...], dt: float,
-              params: VehicleParams) -> tuple[float, ...]:
-    """First-order rotor response, exact over ``dt``; spin-up faster than spin-down (as the SDF)."""
-    up = 1.0 - math.exp(-dt / params.motor_time_constant_up)
-    down = 1.0 - math.exp(-dt / params.motor_time_constant_down)
-    return tuple(c + (t - c) * (up if t > c else down) for c, t in zip(current, commanded))
+    return Command(total, torque, ControllerState((ix, iy, iz), (vx, vy, vz), yaw_sp, motors))
 
 
 @dataclass(frozen=True)
 class Rates:
     """Simulation rates: physics integration, controller updates, and agent control (Hz).
 
-    Defaults: physics at 240 Hz (pybullet's default step), the whole cascade at 240 Hz (one
-    update per physics step), agent actions at 10 Hz (the paper's planner), i.e. 24 physics
-    steps per agent step. ``controller_hz`` may be a divisor of ``physics_hz``: the cascade then
-    holds its torques over several physics sub-steps (pybullet's ``numSubSteps``), trading
-    fidelity for speed.
+    Defaults: physics at 240 Hz (pybullet's default step), the cascade at 120 Hz holding its
+    torques over 2 physics sub-steps (pybullet's ``numSubSteps``), agent actions at 10 Hz (the
+    paper's planner): 12 controller updates per agent step. Why 120 and not 240 Hz: the
+    cascade's Python costs ~15 µs per update, and halving the updates takes ~0.15 ms off every
+    agent step (``benchmarks/env_speed.py``) while the closed loop is unchanged: its fastest
+    mode (attitude, ωn ≈ 11 rad/s) is 70× slower than 120 Hz, and the step responses at 120 and
+    240 Hz differ by under 2 % of the step, at its steepest (``tests/test_mav_vehicle.py``). ``controller_hz``
+    must divide ``physics_hz``; pass ``Rates(controller_hz=240)`` for one update per step.
     """
 
     physics_hz: int = 240
-    controller_hz: int = 240
+    controller_hz: int = 120
     control_hz: int = 10
 
     def __post_init__(self) -> None:

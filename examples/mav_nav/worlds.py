@@ -69,6 +69,7 @@ class World:
 
     @property
     def half_size(self) -> tuple[float, float]:
+        """Half the arena's size in x and y: the walls' inner faces are at ±half_size."""
         return self.size[0] / 2, self.size[1] / 2
 
     @property
@@ -330,9 +331,9 @@ def pairs_path(world: World) -> Path:
 def save_pairs(world: World, pairs: Sequence[Pair], seed: int, path: Path | None = None) -> Path:
     """Write pairs as JSON (``{"world", "seed", "pairs": [{"start", "goal"}]}``); returns the path."""
     path = Path(path) if path is not None else pairs_path(world)
-    record = {"world": world.name, "seed": seed, "count": len(pairs),
-              "pairs": [{"start": list(p.start), "goal": list(p.goal)} for p in pairs]}
-    path.write_text(json.dumps(record, indent=1) + "\n")
+    head = json.dumps({"world": world.name, "seed": seed, "count": len(pairs)})[:-1]
+    lines = [json.dumps({"start": list(p.start), "goal": list(p.goal)}) for p in pairs]
+    path.write_text(head + ', "pairs": [\n ' + ",\n ".join(lines) + "\n]}\n")  # one pair per line
     return path
 
 
@@ -358,3 +359,21 @@ def pair_from(value: Pair | Mapping[str, Any], name: str = "pair") -> Pair:
     if start.shape != (3,) or goal.shape != (3,) or not (np.isfinite(start).all() and np.isfinite(goal).all()):
         raise ValueError(f"{name} must have start [x, y, yaw] and goal [x, y, z] of 3 finite numbers each, got {value!r}")
     return Pair(tuple(float(v) for v in start), tuple(float(v) for v in goal))
+
+
+# ---------------------------------------------------------------------------------------------
+# the stored evaluation pairs of the shipped evaluation worlds
+
+EVAL_PAIR_COUNT = 100
+EVAL_PAIR_SEEDS = {"eval-1": 20241, "eval-2": 20242}
+
+
+def write_eval_pairs(names: Sequence[str] = tuple(EVAL_PAIR_SEEDS)) -> list[Path]:
+    """(Re)draw and store the evaluation pairs of shipped worlds with their fixed seeds."""
+    return [save_pairs(load_world(n), make_pairs(load_world(n), EVAL_PAIR_COUNT, EVAL_PAIR_SEEDS[n]), EVAL_PAIR_SEEDS[n])
+            for n in names]
+
+
+if __name__ == "__main__":  # python -m mav_nav.worlds  rewrites worlds/eval-*.pairs.json
+    for written in write_eval_pairs():
+        print(f"wrote {written}")

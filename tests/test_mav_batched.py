@@ -1,0 +1,97 @@
+"""The batched runner: one policy call per control step, same outcomes as single envs."""
+
+import numpy as np
+import pytest
+
+from mav_nav import MAVNavEnv, ScriptedPolicy, StraightLinePolicy, evaluate_pairs, load_pairs, summarize
+from mav_nav.batched import OUTCOMES
+
+PAIRS = load_pairs("eval-1")[:4]
+
+
+class CountingPolicy:
+    """Records the shape of every call, delegates to the straight-line baseline."""
+
+    def __init__(self):
+        self.shapes = []
+        self.inner = StraightLinePolicy()
+
+    def __call__(self, obs):
+        self.shapes.append(obs.shape)
+        return self.inner(obs)
+
+
+def run_single(policy, pair, max_steps):
+    env = MAVNavEnv("eval-1", max_steps=max_steps)
+    obs, info = env.reset(options={"pair": pair})
+    steps, total = 0, 0.0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs[None])[0])
+        steps, total = steps + 1, total + reward
+        if terminated or truncated:
+            env.close()
+            return steps, total, info
+
+
+def test_one_call_per_control_step_and_single_env_agreement():
+    policy = CountingPolicy()
+    outcomes = evaluate_pairs(policy, "eval-1", PAIRS, max_steps=150)
+    assert [o.index for o in outcomes] == [0, 1, 2, 3] and [o.pair for o in outcomes] == PAIRS
+    assert len(policy.shapes) == max(o.steps for o in outcomes)  # one call per control step
+    assert set(policy.shapes) == {(4, 21)}  # rows keep their episode for the whole batch
+    for o, pair in zip(outcomes, PAIRS):
+        steps, total, info = run_single(StraightLinePolicy(), pair, 150)
+        assert o.steps == steps and o.total_reward == pytest.approx(total)
+        assert o.path_length == pytest.approx(info["path_length"]) and o.outcome in OUTCOMES
+        assert o.trajectory.shape == (steps + 1, 4)
+        assert o.trajectory[-1, :3] == pytest.approx(info["position"])
+        assert o.success == info["is_success"]
+
+
+def test_batches_of_any_size_agree():
+    whole = evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, max_steps=60)
+    halves = evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, max_steps=60, batch_size=3)
+    assert [(o.outcome, o.steps, o.path_length) for o in whole] == [(o.outcome, o.steps, o.path_length) for o in halves]
+    assert any(o.outcome == "truncated" for o in whole)  # 60 steps are too few for some pairs
+
+
+def test_stateful_policies_are_reset_per_batch():
+    class Stateful:
+        def __init__(self):
+            self.resets = []
+
+        def reset(self, batch_size):
+            self.resets.append(batch_size)
+
+        def __call__(self, obs):
+            return np.tile([0.05, 0.0, 0.0], (len(obs), 1))
+
+    policy = Stateful()
+    evaluate_pairs(policy, "eval-1", PAIRS[:3], max_steps=2, batch_size=2)
+    assert policy.resets == [2, 1]
+
+
+def test_bad_policy_output_is_named():
+    with pytest.raises(ValueError, match=r"policy must return actions of shape \[2, 3\]"):
+        evaluate_pairs(lambda obs: np.zeros((len(obs), 4)), "eval-1", PAIRS[:2], max_steps=5)
+
+
+def test_summary():
+    outcomes = evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS[:3], max_steps=200)
+    summary = summarize(outcomes)
+    assert summary["episodes"] == 3
+    assert sum(summary[f"{name}_rate"] for name in OUTCOMES) == pytest.approx(1.0)
+    wins = [o for o in outcomes if o.success]
+    if wins:
+        assert summary["mean_path_length"] == pytest.approx(np.mean([o.path_length for o in wins]))
+    with pytest.raises(ValueError, match="outcomes must not be empty"):
+        summarize([])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("world", ["eval-1", "eval-2"])
+def test_scripted_baseline_solves_most_stored_pairs(world):
+    """The README's numbers: the depth-reflex baseline solves most pairs, flying straight few."""
+    scripted = summarize(evaluate_pairs(ScriptedPolicy(), world))["success_rate"]
+    straight = summarize(evaluate_pairs(StraightLinePolicy(), world))["success_rate"]
+    assert scripted >= 0.55 and straight <= 0.3 and scripted > straight + 0.3

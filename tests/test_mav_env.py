@@ -1,0 +1,193 @@
+"""MAVNavEnv as a gymnasium citizen: registration, spaces, check_env, seeding, stored pairs."""
+
+import importlib
+import math
+import warnings
+
+import gymnasium
+import numpy as np
+import pybullet as p
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import mav_nav
+from mav_nav import DEFAULT_MAX_STEPS, MAVNavEnv, NeuroPlannerVelocityMap, load_pairs, load_world, shipped_worlds
+from mav_nav.observation import normalize_state
+from mav_nav.simulator import MAVSimulator
+
+INFO_KEYS = {"state", "position", "yaw", "velocity", "yaw_rate", "goal", "distance_to_goal", "path_length",
+             "mean_speed", "steps", "is_success", "collision", "out_of_bounds"}
+
+
+@pytest.mark.parametrize("world", shipped_worlds())
+def test_check_env_on_every_shipped_world(world):
+    env = gymnasium.make("MAVNav-v0", world=world).unwrapped  # made, so it has a spec and render modes are checked
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*symmetric and normalized space.*")  # eq. 7's ranges are the paper's
+        warnings.filterwarnings("ignore", message=".*needs a display.*")  # "human" falls back to headless here
+        check_env(env)
+    env.close()
+
+
+def test_registered_and_reimportable():
+    importlib.reload(mav_nav)  # registering twice must not fail
+    env = gymnasium.make("MAVNav-v0", world="train-4")
+    assert isinstance(env.unwrapped, MAVNavEnv) and env.unwrapped.world.name == "train-4"
+    env.close()
+
+
+def test_spaces():
+    env = MAVNavEnv("train-1")
+    velocity_map = NeuroPlannerVelocityMap()
+    assert env.action_space.low.tolist() == pytest.approx([0.05, -1.8, -0.18]) == velocity_map.low.tolist()
+    assert env.action_space.high.tolist() == pytest.approx([0.5, 1.8, 0.18]) == velocity_map.high.tolist()
+    assert env.observation_space.shape == (21,) and env.observation_space.dtype == np.float32
+    assert (env.observation_space.low == 0).all() and (env.observation_space.high == 1).all()
+    env.close()
+
+
+def test_step_limit_covers_the_largest_diagonal():
+    slowest = 0.5 / 2  # half the top speed
+    longest = max(load_world(w).diagonal for w in shipped_worlds())
+    assert longest / slowest * 10 <= DEFAULT_MAX_STEPS
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = MAVNavEnv("eval-1", include_depth_image=True)
+    yield e
+    e.close()
+
+
+def test_reset_takes_off_and_observes(env):
+    obs, info = env.reset(seed=5)
+    assert INFO_KEYS - {"is_success", "collision", "out_of_bounds"} <= set(info) and "takeoff_time" in info
+    assert env.observation_space.contains(obs)
+    assert info["position"][2] == pytest.approx(env.world.takeoff_altitude, abs=0.05)
+    assert info["position"][:2] == pytest.approx(env.pair.start[:2], abs=0.02)
+    assert info["state"].shape == (18,) and np.allclose(obs, normalize_state(info["state"]))
+    assert info["depth_image"].shape == (48, 64)
+    assert info["distance_to_goal"] == pytest.approx(np.linalg.norm(info["goal"] - info["position"]))
+
+
+def test_step_info_and_bookkeeping(env):
+    env.reset(seed=1)
+    start = env.sim.measure().position
+    total = 0.0
+    for _ in range(10):
+        obs, reward, terminated, truncated, info = env.step(np.array([0.3, 0.2, 0.05], dtype=np.float32))
+        total += reward
+        assert INFO_KEYS <= set(info) and env.observation_space.contains(obs)
+        assert not terminated and not truncated
+    assert info["steps"] == 10
+    assert info["path_length"] >= np.linalg.norm(info["position"] - np.array(start)) > 0
+    assert info["mean_speed"] == pytest.approx(info["path_length"] / 1.0)
+    first_distance = math.dist(start, env.pair.goal)
+    assert total == pytest.approx(15 * (first_distance - info["distance_to_goal"]))  # eq. 13 telescopes
+
+
+def test_same_seed_same_episode():
+    actions = np.random.default_rng(0).uniform([0.05, -1.8, -0.18], [0.5, 1.8, 0.18], (30, 3)).astype(np.float32)
+    runs = []
+    for _ in range(2):
+        e = MAVNavEnv("train-4")
+        e.reset(seed=123)  # a used env must behave as a fresh one
+        obs, info = e.reset(seed=42)
+        trace = [obs]
+        for a in actions:
+            trace.append(e.step(a)[0])
+        runs.append((e.pair, np.array(trace), info["position"]))
+        e.close()
+    assert runs[0][0] == runs[1][0]
+    assert np.array_equal(runs[0][1], runs[1][1])
+    other = MAVNavEnv("train-4")
+    assert other.reset(seed=43)[1]["goal"].tolist() != list(runs[0][0].goal)
+    other.close()
+
+
+def test_reset_onto_a_stored_pair(env):
+    pairs = load_pairs("eval-1")
+    obs, info = env.reset(options={"pair": 7})
+    assert env.pair == pairs[7]
+    assert info["position"][:2] == pytest.approx(pairs[7].start[:2], abs=0.02)
+    assert info["yaw"] == pytest.approx(pairs[7].start[2], abs=0.01)
+    assert info["goal"].tolist() == list(pairs[7].goal)
+    # the same pair given as a dict, and as start/goal, lands in the same place
+    again = env.reset(options={"pair": {"start": list(pairs[7].start), "goal": list(pairs[7].goal)}})[0]
+    assert np.array_equal(obs, again)
+    assert np.array_equal(obs, env.reset(options={"start": pairs[7].start, "goal": pairs[7].goal})[0])
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"pair": 100}, r"options\['pair'\] must be an index in \[0, 100\)"),
+    ({"pair": {"start": [0, 0]}}, "must be a Pair or a dict with keys 'start' and 'goal'"),
+    ({"start": [0.0, 0.0, 0.0]}, "need both 'start'"),
+    ({"seed": 3}, r"unknown keys \['seed'\]"),
+    ({"start": [1.6, -0.6, 0.0], "goal": [4.0, 4.0, 1.0]}, "within 0.5 m of an obstacle at take-off altitude"),
+    ({"start": [-5.0, 0.0, 0.0], "goal": [4.0, 4.0, 3.5]}, "goal height must lie inside the height band"),
+])
+def test_bad_reset_options(env, options, message):
+    with pytest.raises(ValueError, match=message):
+        env.reset(options=options)
+
+
+@pytest.mark.parametrize("action, message", [
+    (np.zeros(4), r"shape \(3,\)"),
+    (np.array([0.3, np.nan, 0.0]), "must be finite"),
+    (np.array([0.6, 0.0, 0.0]), "must lie in the action space"),
+    (np.array([0.3, 0.0, -0.2]), "must lie in the action space"),
+])
+def test_bad_actions(env, action, message):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+
+
+def test_rounding_overshoot_of_eq7_is_accepted(env):
+    env.reset(seed=0)
+    env.step(np.array([0.5 + 5e-7, 1.8 + 5e-7, -0.18 - 5e-7]))
+
+
+def test_truncation_at_the_step_limit():
+    e = MAVNavEnv("train-1", max_steps=3)
+    e.reset(seed=0)
+    ends = [e.step(np.array([0.05, 0.0, 0.0], dtype=np.float32))[2:4] for _ in range(3)]
+    assert ends == [(False, False), (False, False), (False, True)]
+    e.close()
+
+
+def test_render_and_close():
+    e = MAVNavEnv("train-2", render_mode="rgb_array")
+    e.reset(seed=0)
+    image = e.render()
+    assert image.shape == (240, 320, 3) and image.dtype == np.uint8 and image.std() > 5
+    client = e.sim.client
+    e.close()
+    assert not p.isConnected(client)
+    e.close()  # idempotent
+
+
+def test_step_before_reset_and_bad_kwargs():
+    e = MAVNavEnv("train-1")
+    with pytest.raises(RuntimeError, match="call reset"):
+        e.step(np.array([0.1, 0.0, 0.0]))
+    e.close()
+    with pytest.raises(ValueError, match="render_mode must be None or one of"):
+        MAVNavEnv("train-1", render_mode="ascii")
+    with pytest.raises(ValueError, match="max_steps must be a positive int"):
+        MAVNavEnv("train-1", max_steps=0)
+
+
+def test_the_simulator_is_deterministic_across_instances():
+    """Two simulators fed the same setpoints produce bit-identical states."""
+    world = load_world("train-1")
+    states = []
+    for _ in range(2):
+        sim = MAVSimulator(world)
+        sim.spawn(1.0, 2.0, 0.3)
+        sim.take_off(1.2)
+        for k in range(20):
+            sim.advance(0.4, 0.5 * math.sin(k), 0.1)
+        states.append(sim.measure())
+        sim.close()
+    assert states[0] == states[1]

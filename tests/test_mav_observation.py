@@ -1,0 +1,66 @@
+"""The 18-value state and its eq. 2 normalization."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from mav_nav.observation import OBSERVATION_SIZE, STATE_SIZE, goal_spherical, normalize_state, raw_state
+
+
+@pytest.mark.parametrize("goal, yaw, expected", [
+    ((3.0, 0.0, 1.0), 0.0, (2.0, math.pi / 2, 0.0)),  # straight ahead, level
+    ((1.0, 2.0, 1.0), 0.0, (2.0, math.pi / 2, math.pi / 2)),  # to the left
+    ((1.0, -2.0, 1.0), 0.0, (2.0, math.pi / 2, -math.pi / 2)),  # to the right
+    ((1.0, 0.0, 3.0), 0.0, (2.0, 0.0, 0.0)),  # straight above
+    ((1.0, 2.0, 1.0), math.pi / 2, (2.0, math.pi / 2, 0.0)),  # ahead once turned left
+    ((-1.0, 0.0, 1.0), 0.0, (2.0, math.pi / 2, math.pi)),  # behind
+])
+def test_goal_in_the_local_spherical_frame(goal, yaw, expected):
+    r, theta, phi = goal_spherical((1.0, 0.0, 1.0), yaw, goal)
+    assert (r, theta) == pytest.approx(expected[:2])
+    assert abs(math.remainder(phi - expected[2], 2 * math.pi)) < 1e-9
+
+
+def test_raw_state_layout():
+    s = raw_state((0.0, 0.0, 1.0), 0.0, (0.3, -0.4, 0.1), -0.7, (0.0, 2.0, 1.0), np.arange(12) + 1.0)
+    assert s.shape == (STATE_SIZE,)
+    assert s[:6] == pytest.approx([2.0, math.pi / 2, math.pi / 2, 0.5, -0.7, 0.1])
+    assert s[6:].tolist() == list(np.arange(12) + 1.0)
+
+
+def test_eq2_channels():
+    state = np.array([0.6, math.pi / 4, -math.pi / 2, 0.25, 1.0, -0.1] + [1.0] * 11 + [0.25])
+    obs = normalize_state(state)
+    assert obs.shape == (OBSERVATION_SIZE,) and obs.dtype == np.float32
+    expected = [0.5, 0.25, 0.0, 0.5, 0.5, 0.5, 0.0, 0.0, 0.5] + [0.5] * 11 + [1.0]  # d = 0.25 < d_min: clipped
+    assert obs.tolist() == pytest.approx(expected)
+
+
+def test_close_goal_and_overshoot_are_clipped():
+    state = np.array([0.1, 0.0, 0.0, 0.7, -2.5, 0.3] + [0.5] * 12)
+    obs = normalize_state(state)
+    assert obs[0] == 1.0 and obs[4] == 1.0 and obs[6] == 1.0 and obs[7] == 1.0
+
+
+@settings(max_examples=50, deadline=None)
+@given(arrays(np.float64, (5, 18), elements=st.floats(-10, 10)))
+def test_normalized_state_stays_in_the_box(raw):
+    raw[:, 0] = np.abs(raw[:, 0]) + 1e-3  # r > 0
+    raw[:, 6:] = np.clip(np.abs(raw[:, 6:]), 0.5, 10.0)  # depths as the camera clips them
+    obs = normalize_state(raw)
+    assert obs.shape == (5, 21) and (obs >= 0).all() and (obs <= 1).all()
+    assert np.allclose(obs[2], normalize_state(raw[2]))  # a batch is its rows
+    # each bipolar pair has at most one active side
+    for a, b in [(2, 3), (5, 6), (7, 8)]:
+        assert (np.minimum(obs[:, a], obs[:, b]) == 0).all()
+
+
+def test_bad_states_fail():
+    with pytest.raises(ValueError, match="state must be finite"):
+        normalize_state(np.array([1.0, 0, 0, 0, 0, np.nan] + [1.0] * 12))
+    with pytest.raises(ValueError, match=r"6 \+ P"):
+        normalize_state(np.ones(5))

@@ -1,0 +1,99 @@
+"""Eq. 13 and the Fig. 6 collision judgment, as pure functions and in the running env."""
+
+import numpy as np
+import pytest
+
+from mav_nav.env import MAVNavEnv
+from mav_nav.reward import COLLISION_REWARD, GOAL_DISTANCE, GOAL_REWARD, PROGRESS_GAIN, collides, judge_step, out_of_bounds
+from mav_nav.worlds import load_world
+
+WORLD = load_world({
+    "name": "judge", "arena": {"size": [12.0, 12.0], "height": 3.0, "walls": True},
+    "pillars": [{"center": [0.0, 0.0], "size": [1.0, 1.0], "height": 1.0},  # low
+                {"center": [3.0, 0.0], "size": [1.0, 2.0], "height": 3.0}],  # tall
+    "height_band": [0.3, 3.1], "takeoff_altitude": 1.2,
+    "sampling": {"pillar_clearance": 1.0, "wall_clearance": 1.0, "goal_height": [0.6, 2.4], "min_distance": 4.0},
+})
+
+
+@pytest.mark.parametrize("position, expected", [
+    ((0.0, 0.0, 1.2), False),  # right over the low pillar, above its top: passable
+    ((0.2, 0.0, 1.01), False),  # just above its top
+    ((0.2, 0.0, 0.95), True),  # below its top, inside the footprint
+    ((0.0, 0.9, 0.8), True),  # beside it and lower than it, 0.4 m away
+    ((0.0, 1.1, 0.8), False),  # 0.6 m away
+    ((0.99, 0.0, 1.0), True),  # at exactly its height (not lower): judged, 0.49 m away
+    ((1.01, 0.0, 1.0), False),  # 0.51 m away
+    ((2.1, 0.0, 2.9), True),  # beside the tall pillar, 0.4 m from its face
+    ((2.1, 0.0, 3.05), False),  # above the tall pillar's top (the band allows 3.05 m)
+    ((3.0, 1.4, 2.0), True),  # 0.4 m beyond its end in y
+    ((3.0, 1.6, 2.0), False),  # 0.6 m beyond it
+    ((5.6, -3.0, 1.0), True),  # 0.4 m from the east wall
+    ((5.4, -3.0, 1.0), False),  # 0.6 m from it
+    ((-3.0, -5.55, 3.05), True),  # walls count at any height
+])
+def test_fig6_collision_judgment(position, expected):
+    assert collides(WORLD, position) is expected
+
+
+def test_height_band_and_arena():
+    assert not out_of_bounds(WORLD, (-3.0, -3.0, 1.0))
+    assert out_of_bounds(WORLD, (-3.0, -3.0, 0.29)) and out_of_bounds(WORLD, (-3.0, -3.0, 3.11))
+    assert out_of_bounds(WORLD, (6.5, 0.0, 1.0))
+
+
+def test_eq13_reward_sign_and_magnitudes():
+    goal = (-4.0, -4.0, 1.5)
+    toward = judge_step(WORLD, (-4.0, -1.9, 1.5), goal, previous_distance=2.2)
+    assert toward.reward == pytest.approx(PROGRESS_GAIN * 0.1) and toward.reward > 0 and not toward.terminated
+    away = judge_step(WORLD, (-4.0, -1.9, 1.5), goal, previous_distance=2.0)
+    assert away.reward == pytest.approx(-PROGRESS_GAIN * 0.1)
+    reached = judge_step(WORLD, (-4.0, -4.0 + GOAL_DISTANCE - 0.01, 1.5), goal, previous_distance=1.0)
+    assert (reached.reward, reached.success, reached.terminated) == (GOAL_REWARD, True, True) == (30.0, True, True)
+    not_3d = judge_step(WORLD, (-4.0, -4.0, 1.5 + GOAL_DISTANCE + 0.01), goal, previous_distance=1.0)
+    assert not not_3d.success  # the goal distance is 3D
+    crash = judge_step(WORLD, (2.2, 0.0, 1.5), goal, previous_distance=7.0)
+    assert (crash.reward, crash.collision, crash.terminated) == (COLLISION_REWARD, True, True) == (-30.0, True, True)
+    high = judge_step(WORLD, (-3.0, -3.0, 3.2), goal, previous_distance=2.0)
+    assert (high.reward, high.out_of_bounds, high.collision, high.terminated) == (-30.0, True, False, True)
+    # the goal is checked first (eq. 13's order)
+    both = judge_step(WORLD, (2.2, 0.0, 1.5), (2.2, 0.1, 1.5), previous_distance=1.0)
+    assert both.success and not both.collision
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = MAVNavEnv(WORLD)
+    yield e
+    e.close()
+
+
+def fly(env, action, limit=400):
+    for _ in range(limit):
+        obs, reward, terminated, truncated, info = env.step(np.array(action, dtype=np.float32))
+        if terminated or truncated:
+            return reward, info
+    raise AssertionError("episode did not end")
+
+
+def test_flying_into_a_tall_pillar_collides(env):
+    env.reset(options={"start": [3.0, -3.0, np.pi / 2], "goal": [3.0, 4.0, 1.2]})  # the tall pillar is in the way
+    reward, info = fly(env, [0.5, 0.0, 0.0])
+    assert info["collision"] and not info["is_success"] and reward == -30.0
+    assert info["position"][1] == pytest.approx(-1.5, abs=0.06)  # stopped 0.5 m from its face at y = −1
+
+
+def test_flying_over_the_low_pillar_passes(env):
+    """Take off at 1.2 m, over the 1.0 m pillar's footprint, to a goal beyond it."""
+    env.reset(options={"start": [-3.0, 0.0, 0.0], "goal": [2.0, 2.5, 1.2]})
+    for _ in range(80):  # 4 m east at 0.5 m/s crosses the pillar's footprint x ∈ [−0.5, 0.5]
+        obs, reward, terminated, truncated, info = env.step(np.array([0.5, 0.0, 0.0], dtype=np.float32))
+        assert not terminated, info
+    assert info["position"][0] > 0.7 and info["position"][2] > 1.0
+
+
+def test_climbing_out_of_the_band_ends_the_episode(env):
+    env.reset(options={"start": [-3.0, -3.0, 0.0], "goal": [3.0, -4.0, 1.2]})
+    reward, info = fly(env, [0.05, 0.0, 0.18])
+    assert info["out_of_bounds"] and not info["collision"] and reward == -30.0
+    assert info["position"][2] > 3.1
