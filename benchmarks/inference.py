@@ -17,48 +17,41 @@ from __future__ import annotations
 
 import argparse
 import platform
-import statistics
-import time
+import sys
+from pathlib import Path
 from typing import Callable, Sequence
 
 import torch
-from torch import nn
 
-from spikerl import NeuroPlannerVelocityMap, SpikingMLP, backends, mlp, rate_decode, uniform_encode
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import median_time  # noqa: E402
+
+from spikerl import TSLIF, NeuroPlannerVelocityMap, backends  # noqa: E402
+from spikerl.agents import AnnActor, SpikingActor  # noqa: E402
 
 SIZES = (21, 512, 512, 512, 4)
 
 Actor = Callable[[torch.Tensor], torch.Tensor]
 
 
-def spiking_actor(net: SpikingMLP, time_steps: int, action_map: NeuroPlannerVelocityMap, generator: torch.Generator) -> Actor:
-    """state [B, 21] → actions [B, 3] through encoder, spiking network, decoder and eq. 7."""
+def with_action_map(actor: torch.nn.Module, action_map: NeuroPlannerVelocityMap, generator: torch.Generator) -> Actor:
+    """state [B, 21] → actions [B, 3]: the agents' actor (rates) followed by eq. 7."""
 
     def act(state: torch.Tensor) -> torch.Tensor:
-        return action_map(rate_decode(net(uniform_encode(state, time_steps, generator))))
+        return action_map(actor(state, generator))
 
     return act
 
 
-def ann_actor(net: nn.Module, action_map: NeuroPlannerVelocityMap) -> Actor:
-    """state [B, 21] → actions [B, 3] through the sigmoid-output MLP and eq. 7."""
+def spiking_at(actor: SpikingActor, time_steps: int, action_map: NeuroPlannerVelocityMap, generator: torch.Generator) -> Actor:
+    """The same spiking actor (same weights) run for ``time_steps`` steps per observation."""
+    act = with_action_map(actor, action_map, generator)
 
-    def act(state: torch.Tensor) -> torch.Tensor:
-        return action_map(net(state))
+    def timed(state: torch.Tensor) -> torch.Tensor:
+        actor.time_steps = time_steps
+        return act(state)
 
-    return act
-
-
-def median_seconds(actor: Actor, state: torch.Tensor, warmup: int, repeats: int) -> float:
-    """Median wall time of one ``actor(state)`` call after ``warmup`` untimed calls."""
-    for _ in range(warmup):
-        actor(state)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        actor(state)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    return timed
 
 
 def run(time_steps: Sequence[int], backend: str, threads: int, batch: int, warmup: int, repeats: int, batch_repeats: int, seed: int) -> str:
@@ -68,19 +61,19 @@ def run(time_steps: Sequence[int], backend: str, threads: int, batch: int, warmu
     action_map = NeuroPlannerVelocityMap()
     # the actor feeds the library's own encoder, so the per-call 0/1 scan of the input is off,
     # as it would be on board
-    snn = SpikingMLP(SIZES, backend=backend, check_inputs=False).eval()
-    ann = mlp(SIZES, output_activation=nn.Sigmoid()).eval()
+    snn = SpikingActor(SIZES, TSLIF(), backend, time_steps[0], check_inputs=False).eval()
+    ann = AnnActor(SIZES).eval()
     generator = torch.Generator().manual_seed(seed)
     one = torch.rand(1, SIZES[0], generator=generator)
     many = torch.rand(batch, SIZES[0], generator=generator)
 
-    actors: list[tuple[str, str, Actor]] = [("ANN (DDPG)", "-", ann_actor(ann, action_map))]
-    actors += [(f"SNN ({backend})", str(t), spiking_actor(snn, t, action_map, generator)) for t in time_steps]
+    actors: list[tuple[str, str, Actor]] = [("ANN (DDPG)", "-", with_action_map(ann, action_map, generator))]
+    actors += [(f"SNN ({backend})", str(t), spiking_at(snn, t, action_map, generator)) for t in time_steps]
     rows = []
     with torch.inference_mode():
         for name, t, actor in actors:
-            single = median_seconds(actor, one, warmup, repeats)
-            batched = median_seconds(actor, many, max(2, warmup // 10), batch_repeats)
+            single = median_time(lambda: actor(one), repeats, warmup)
+            batched = median_time(lambda: actor(many), batch_repeats, max(2, warmup // 10))
             rows.append((name, t, single, batched))
 
     ann_single, ann_batched = rows[0][2], rows[0][3]

@@ -321,7 +321,7 @@ def slayer_reference(x, layers, neurons, surrogate: Surrogate = ExponentialPDF()
         # value: exactly U_reset (Ū − Ū.detach() is exactly 0); gradient: that of Ū.
         # Same gradient as Ū − (Ū − U_reset).detach(), without the rounding of that subtraction.
         u = u_reset + (u_linear - u_linear.detach())
-        h = fire(u - neuron.threshold, surrogate)
+        h = fire(u, neuron.threshold, surrogate)
         outputs.append(h)
     return outputs
 

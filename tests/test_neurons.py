@@ -155,7 +155,7 @@ def detached_reset_step(input_current, state, neuron):
     else:
         current = neuron.decay_current * state.current + input_current
         voltage = neuron.decay_voltage * state.voltage * (1 - state.spikes.detach()) + current
-    spikes = fire(voltage - neuron.threshold, neuron.surrogate_fn)
+    spikes = fire(voltage, neuron.threshold, neuron.surrogate_fn)
     return spikes, TSLIFState(current, voltage, spikes)
 
 
@@ -280,15 +280,17 @@ def test_surrogate_areas(surrogate, half_width, area):
 
 def test_fire_forward_heaviside_backward_surrogate():
     v = torch.tensor([-0.7, -0.25, 0.0, 0.25, 0.7], dtype=F64, requires_grad=True)
-    out = fire(v, Rectangular())
+    out = fire(v, 0.0, Rectangular())
     assert out.tolist() == [0.0, 0.0, 0.0, 1.0, 1.0]  # H(0) = 0
     assert out.dtype == F64
     g = torch.tensor([1.0, 2.0, 3.0, 4.0, 5.0], dtype=F64)
     (out * g).sum().backward()
     assert v.grad.tolist() == [0.0, 2.0, 3.0, 4.0, 0.0]
     v.grad = None
-    (fire(v, ExponentialPDF()) * g).sum().backward()
+    (fire(v, 0.0, ExponentialPDF()) * g).sum().backward()
     torch.testing.assert_close(v.grad, g * torch.exp(-v.detach().abs() / 0.5))
+    shifted = fire(v.detach() + 0.5, 0.5, Rectangular())  # H(U − u_th) with the threshold passed apart
+    assert shifted.tolist() == out.tolist()
 
 
 def test_surrogate_by_name_and_by_object():

@@ -25,22 +25,30 @@ def stbp_current_grad(grad_spikes: torch.Tensor, voltages: torch.Tensor, neuron:
 
         ∂L/∂Uᵗ = p·ḣ + ∂L/∂Uᵗ⁺¹ · δv·(g(Oᵗ) + ġ·Uᵗ·ḣ)      with p = spatial ∂L/∂Oᵗ, ġ = −1
         ∂L/∂Cᵗ = ∂L/∂Uᵗ + δc · ∂L/∂Cᵗ⁺¹
+
+    Both run in one pass over t on ``[B, N]`` slices, so the only full-size temporaries are the
+    per-step results and their stack. Written without in-place slice updates so that
+    ``torch.compile`` can fuse the loop.
     """
-    surrogate_grad = neuron.surrogate_fn.derivative(voltages - neuron.threshold)  # eq. 28
-    # eq. 16/19 (t = T) and the spatial half of eqs. 22/25
-    spatial = grad_spikes * surrogate_grad
-    # eqs. 21/24 temporal term ∂Uᵗ⁺¹/∂Oᵗ = δv·Uᵗ·ġ(Oᵗ) folded with eqs. 22/25's δv·g(Oᵗ); δv is
-    # applied inside the scan. g(Oᵗ) = 1 − Oᵗ = 1[Uᵗ ≤ u_th], exactly how the forward fired.
-    carry = (voltages <= neuron.threshold).to(spatial.dtype) - voltages * surrogate_grad
-    last = spatial.shape[0] - 1
-    # Written without in-place slice updates so that torch.compile can fuse the whole scan.
-    grad_voltage = [spatial[last]]
-    for t in range(last - 1, -1, -1):
-        grad_voltage.append(torch.addcmul(spatial[t], carry[t], grad_voltage[-1], value=neuron.decay_voltage))  # eqs. 22, 25
-    grad_current = [grad_voltage[0]]
-    for g in grad_voltage[1:]:
-        grad_current.append(torch.add(g, grad_current[-1], alpha=neuron.decay_current))  # eqs. 17, 20, 23, 26
-    return torch.stack(grad_current[::-1])
+    grad_voltage = grad_current = None
+    steps = []
+    for t in range(grad_spikes.shape[0] - 1, -1, -1):
+        voltage = voltages[t]
+        surrogate_grad = neuron.surrogate_fn.derivative(voltage - neuron.threshold)  # eq. 28
+        spatial = grad_spikes[t] * surrogate_grad  # eqs. 16, 19 and the spatial half of 22, 25
+        if grad_voltage is None:
+            grad_voltage = spatial
+        else:
+            # eqs. 21/24 temporal term ∂Uᵗ⁺¹/∂Oᵗ = δv·Uᵗ·ġ(Oᵗ) folded with eqs. 22/25's δv·g(Oᵗ);
+            # g(Oᵗ) = 1 − Oᵗ = 1[Uᵗ ≤ u_th], exactly how the forward fired
+            carry = (voltage <= neuron.threshold).to(spatial.dtype) - voltage * surrogate_grad
+            grad_voltage = torch.addcmul(spatial, carry, grad_voltage, value=neuron.decay_voltage)  # eqs. 22, 25
+        if grad_current is None:
+            grad_current = grad_voltage  # eqs. 17, 20
+        else:
+            grad_current = torch.add(grad_voltage, grad_current, alpha=neuron.decay_current)  # eqs. 23, 26
+        steps.append(grad_current)
+    return torch.stack(steps[::-1])
 
 
 @dataclass(frozen=True)

@@ -93,17 +93,18 @@ def as_surrogate(spec: SurrogateLike, argument: str = "surrogate") -> Surrogate:
 
 class _HeavisideWithSurrogate(torch.autograd.Function):
     @staticmethod
-    def forward(ctx, v: torch.Tensor, surrogate: Surrogate) -> torch.Tensor:  # type: ignore[override]
-        ctx.save_for_backward(v)
-        ctx.surrogate = surrogate
-        return (v > 0).to(v.dtype)
+    def forward(ctx, voltage: torch.Tensor, threshold: float, surrogate: Surrogate) -> torch.Tensor:  # type: ignore[override]
+        ctx.save_for_backward(voltage)
+        ctx.threshold, ctx.surrogate = threshold, surrogate
+        # U > u_th is exactly U − u_th > 0 in IEEE arithmetic, one pass cheaper
+        return (voltage > threshold).to(voltage.dtype)
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor):  # type: ignore[override]
-        (v,) = ctx.saved_tensors
-        return grad * ctx.surrogate.derivative(v), None
+        (voltage,) = ctx.saved_tensors
+        return grad * ctx.surrogate.derivative(voltage - ctx.threshold), None, None
 
 
-def fire(v: torch.Tensor, surrogate: Surrogate) -> torch.Tensor:
-    """The fire gate H(v) with H(0) = 0 forward, ``surrogate.derivative(v)`` backward."""
-    return _HeavisideWithSurrogate.apply(v, surrogate)
+def fire(voltage: torch.Tensor, threshold: float, surrogate: Surrogate) -> torch.Tensor:
+    """The fire gate H(U − u_th) with H(0) = 0 forward, ``surrogate.derivative(U − u_th)`` backward."""
+    return _HeavisideWithSurrogate.apply(voltage, threshold, surrogate)

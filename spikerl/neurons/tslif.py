@@ -77,5 +77,5 @@ def tslif_step(
         # eq. 5
         current = torch.add(input_current, state.current, alpha=neuron.decay_current)
         voltage = torch.addcmul(current, state.voltage, 1 - state.spikes, value=neuron.decay_voltage)
-    spikes = fire(voltage - neuron.threshold, neuron.surrogate_fn)
+    spikes = fire(voltage, neuron.threshold, neuron.surrogate_fn)
     return spikes, TSLIFState(current, voltage, spikes)
