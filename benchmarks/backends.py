@@ -27,7 +27,8 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_time, reset_peak_rss, rss_bytes, saved_for_backward_bytes  # noqa: E402
 
-from spikerl import SpikingMLP, mlp, rate_decode, uniform_encode  # noqa: E402
+from spikerl import TSLIF, SpikingMLP, uniform_encode  # noqa: E402
+from spikerl.agents import AnnActor, SpikingActor  # noqa: E402
 
 SIZES = [21, 512, 512, 512, 4]
 BACKENDS = ["stbp", "bptt", "slayer"]
@@ -35,26 +36,25 @@ COMPILED = {"stbp-compiled": "stbp", "slayer-compiled": "slayer"}  # opt-in fuse
 
 
 def make_step(kind: str, time_steps: int, batch: int, seed: int = 0):
-    """A closure running one forward (returning the loss) and a ``step()`` doing forward+backward."""
+    """A closure returning the loss of one forward, and a ``step()`` doing forward+backward.
+
+    The actors are the agents' own (:class:`SpikingActor`: encoder → SpikingMLP → decoder;
+    :class:`AnnActor`: MLP with a sigmoid output), driven by a random upstream gradient on the rates.
+    """
     generator = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     state = torch.rand(batch, SIZES[0], generator=generator)
     upstream = torch.randn(batch, SIZES[-1], generator=generator)
     if kind == "ann":
-        net = mlp(SIZES, torch.nn.Sigmoid())
-
-        def loss() -> torch.Tensor:
-            return (net(state) * upstream).sum()
-
+        actor = AnnActor(SIZES)
     else:
-        net = SpikingMLP(SIZES, backend=kind, check_inputs=False)
-        spikes = uniform_encode(state, time_steps, generator)
+        actor = SpikingActor(SIZES, TSLIF(), kind, time_steps, check_inputs=False)
 
-        def loss() -> torch.Tensor:
-            return (rate_decode(net(spikes)) * upstream).sum()
+    def loss() -> torch.Tensor:
+        return (actor(state, generator) * upstream).sum()
 
     def step() -> None:
-        net.zero_grad(set_to_none=True)
+        actor.zero_grad(set_to_none=True)
         loss().backward()
 
     return loss, step

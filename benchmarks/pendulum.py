@@ -22,29 +22,21 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from spikerl.agents import DDPG, HDDPG, AgentConfig
+from spikerl.agents import DDPG, HDDPG, AgentConfig, mean_return
+from spikerl.agents.checkpoint import atomic_write_json
 
 HERE = Path(__file__).resolve().parent
 AGENTS = {"ddpg": DDPG, "hddpg": HDDPG}
 TARGET = -200.0
 
 
-def evaluate(agent, episodes: int = 10, seed: int = 10_000) -> float:
-    """Mean return of ``episodes`` deterministic episodes on fixed seeds."""
+def evaluate(agent) -> float:
+    """Mean return of 10 deterministic episodes on fixed seeds (10 000 … 10 009)."""
     env = gym.make("Pendulum-v1")
-    generator = torch.Generator().manual_seed(seed)
-    returns = []
-    for k in range(episodes):
-        obs, _ = env.reset(seed=seed + k)
-        total, done = 0.0, False
-        while not done:
-            action, _ = agent.predict(obs, deterministic=True, generator=generator)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    env.close()
-    return float(np.mean(returns))
+    try:
+        return mean_return(agent, env, episodes=10, seed=10_000)
+    finally:
+        env.close()
 
 
 def run(agent_name: str, seed: int, steps: int, eval_every: int, out_dir: Path, threads: int) -> dict:
@@ -59,7 +51,10 @@ def run(agent_name: str, seed: int, steps: int, eval_every: int, out_dir: Path, 
     env = gym.make("Pendulum-v1")
     if checkpoint.exists():
         agent = cls.load(checkpoint)
-        progress = json.loads(progress_path.read_text())
+        progress = json.loads(progress_path.read_text()) if progress_path.exists() else {"evaluations": [], "train_seconds": 0.0}
+        if not progress["evaluations"] or progress["evaluations"][-1]["step"] != agent.num_timesteps:
+            # stopped between the checkpoint and its progress file: evaluate the checkpoint now
+            progress["evaluations"].append({"step": agent.num_timesteps, "mean_return": evaluate(agent)})
     else:
         config = AgentConfig.from_json(HERE / "configs" / "pendulum.json", agent_name).replace(seed=seed)
         agent = cls(env.observation_space, env.action_space, config)
@@ -71,7 +66,7 @@ def run(agent_name: str, seed: int, steps: int, eval_every: int, out_dir: Path, 
         progress["train_seconds"] += time.perf_counter() - start
         progress["evaluations"].append({"step": agent.num_timesteps, "mean_return": evaluate(agent)})
         agent.save(checkpoint)
-        progress_path.write_text(json.dumps(progress))
+        atomic_write_json(progress, progress_path)
         print(f"{agent_name} seed {seed}: step {agent.num_timesteps}, eval {progress['evaluations'][-1]['mean_return']:.1f}, "
               f"{progress['train_seconds']:.0f}s", flush=True)
     evaluations = progress["evaluations"]
@@ -81,7 +76,7 @@ def run(agent_name: str, seed: int, steps: int, eval_every: int, out_dir: Path, 
         "final_mean_return": evaluations[-1]["mean_return"], "first_step_reaching_target": reached,
         "evaluations": evaluations, "config": agent.config.to_dict(), "threads": threads,
     }
-    result_path.write_text(json.dumps(summary, indent=1))
+    atomic_write_json(summary, result_path)
     return summary
 
 

@@ -6,6 +6,7 @@ normalized states are ``[B, N]`` in [0, 1].
 
 from __future__ import annotations
 
+import math
 from typing import Optional, Protocol, Sequence
 
 import numpy as np
@@ -15,24 +16,29 @@ from spikerl.validation import check_finite, check_int, check_positive, check_ra
 
 
 def uniform_encode(
-    normalized_state: torch.Tensor, time_steps: int, generator: Optional[torch.Generator] = None
+    normalized_state: torch.Tensor,
+    time_steps: int,
+    generator: Optional[torch.Generator | Sequence[torch.Generator]] = None,
 ) -> torch.Tensor:
     """Bernoulli-encode a ``[B, N]`` state in [0, 1] into ``[T, B, N]`` spikes (eq. 3).
 
     A channel spikes at step t iff its value exceeds a fresh draw M[i, t] ~ U(0, 1), so its mean
-    rate equals its value. Pass a ``torch.Generator`` for a reproducible train. The draws are
-    taken sample by sample (each sample's ``[T, N]`` block in turn), so encoding a batch gives
-    the same spikes as encoding its samples one after another from the same generator.
+    rate equals its value. Pass a ``torch.Generator`` for a reproducible train: the draws are
+    taken sample by sample (each sample's ``[T, N]`` block in turn), so encoding a batch gives the
+    same spikes as encoding its samples one after another from the same generator. Pass a
+    sequence of B generators to give every row its own stream, so that a row's spikes do not
+    depend on which other rows share its batch (batched evaluation of independent episodes).
     """
     check_int("time_steps", time_steps)
     check_rates("normalized_state", normalized_state)
     batch, channels = normalized_state.shape
-    draws = torch.rand(
-        (batch, time_steps, channels),
-        generator=generator,
-        dtype=normalized_state.dtype,
-        device=normalized_state.device,
-    ).transpose(0, 1)
+    like = {"dtype": normalized_state.dtype, "device": normalized_state.device}
+    if isinstance(generator, Sequence):
+        if len(generator) != batch:
+            raise ValueError(f"generator must be one torch.Generator or {batch} of them (one per row), got {len(generator)}")
+        draws = torch.stack([torch.rand((time_steps, channels), generator=g, **like) for g in generator], dim=1)
+    else:
+        draws = torch.rand((batch, time_steps, channels), generator=generator, **like).transpose(0, 1)
     # eq. 3
     return (normalized_state.unsqueeze(0) > draws).to(normalized_state.dtype).contiguous()
 
@@ -180,12 +186,18 @@ class NeuroPlannerVelocityMap:
     channels = 4
 
     def __init__(self, alpha: tuple[float, float, float] = (0.225, 1.8, 0.18), v_min: float = 0.05):
-        self.alpha, self.v_min = tuple(float(a) for a in alpha), float(v_min)
+        if len(alpha) != 3:
+            raise ValueError(f"alpha must hold 3 gains (α₁, α₂, α₃), got {alpha!r}")
+        self.alpha = tuple(check_positive(f"alpha[{i}]", a) for i, a in enumerate(alpha))
+        if not (isinstance(v_min, (int, float)) and math.isfinite(v_min) and v_min >= 0):
+            raise ValueError(f"v_min must be a finite number >= 0, got {v_min!r}")
+        self.v_min = float(v_min)
         a1, a2, a3 = self.alpha
         self.low = np.array([v_min, -a2, -a3], dtype=np.float32)
         self.high = np.array([2 * a1 + v_min, a2, a3], dtype=np.float32)
 
     def __call__(self, rates: torch.Tensor) -> torch.Tensor:
+        """``[B, 4]`` rates in [0, 1] → ``[B, 3]`` setpoints (v_xy, v_yaw, v_z)."""
         check_rates("rates", rates, self.channels)
         a1, a2, a3 = self.alpha
         # eq. 7
@@ -211,9 +223,10 @@ class BoxActionMap:
         if self.low.shape != self.high.shape:
             raise ValueError(f"low and high must have the same shape, got {self.low.shape} and {self.high.shape}")
         if not (np.isfinite(self.low).all() and np.isfinite(self.high).all()):
-            raise ValueError("action space must be bounded: low and high must be finite")
+            raise ValueError(f"action space must be bounded: low and high must be finite, got low {self.low.tolist()}, high {self.high.tolist()}")
         if not (self.high > self.low).all():
-            raise ValueError("action space high must exceed low in every dim")
+            dims = np.flatnonzero(self.high <= self.low).tolist()
+            raise ValueError(f"action space high must exceed low in every dim; dims {dims} do not (low {self.low.tolist()}, high {self.high.tolist()})")
         self.population = check_int("population", population)
         self.channels = 2 * self.population * self.low.size
         self._centre = torch.as_tensor((self.high + self.low) / 2, dtype=torch.float64)
@@ -225,6 +238,7 @@ class BoxActionMap:
         return cls(space.low, space.high, population)
 
     def __call__(self, rates: torch.Tensor) -> torch.Tensor:
+        """``[B, channels]`` rates in [0, 1] → ``[B, D]`` actions inside the box."""
         check_rates("rates", rates, self.channels)
         groups = rates.view(rates.shape[0], self.low.size, 2, self.population).mean(-1)
         difference = groups[:, :, 0] - groups[:, :, 1]

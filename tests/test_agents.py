@@ -78,6 +78,11 @@ def test_resume_equals_uninterrupted_run(cls, tmp_path):
     for name, module in whole._modules().items():
         for (key, p), q in zip(module.state_dict().items(), resumed._modules()[name].state_dict().values()):
             assert torch.equal(p, q), f"{name}.{key} differs after resume"
+    for a, b in zip(whole.actor_optimizer.state_dict()["state"].values(), resumed.actor_optimizer.state_dict()["state"].values()):
+        assert torch.equal(a["exp_avg"], b["exp_avg"]) and torch.equal(a["exp_avg_sq"], b["exp_avg_sq"])
+    assert torch.equal(whole.generator.get_state(), resumed.generator.get_state())
+    assert whole.rng.bit_generator.state == resumed.rng.bit_generator.state
+    np.testing.assert_array_equal(whole.replay.states[:100], resumed.replay.states[:100])
 
 
 def test_td_target_terminated_and_truncated():
@@ -126,9 +131,10 @@ def test_hddpg_trains_with_every_backend(backend, tmp_path):
     assert len(train[-1]["spike_rates"]) == 2 and all(0 <= r <= 1 for r in train[-1]["spike_rates"])
 
 
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED])
 @pytest.mark.parametrize("terminate", [False, True])
-def test_next_step_autoreset_never_stores_across_a_reset(terminate):
-    envs = SyncVectorEnv([lambda: CounterEnv(5, terminate) for _ in range(2)], autoreset_mode=AutoresetMode.NEXT_STEP)
+def test_vector_env_never_stores_across_a_reset(terminate, mode):
+    envs = SyncVectorEnv([lambda: CounterEnv(5, terminate) for _ in range(2)], autoreset_mode=mode)
     agent = make(DDPG, CounterEnv(), learning_starts=10_000)
     agent.learn(envs, 40, progress_bar=False)
     n = len(agent.replay)
@@ -256,3 +262,30 @@ def test_population_codes_from_config():
     assert env.action_space.contains(action)
     with pytest.raises(ValueError, match="observation_population"):
         AgentConfig(observation_population=1)
+
+
+def test_load_refuses_policy_shaping_overrides(tmp_path):
+    make(HDDPG, pendulum()).save(tmp_path / "h.pt")
+    with pytest.raises(ValueError, match=r"cannot override \['time_steps'\]"):
+        HDDPG.load(tmp_path / "h.pt", time_steps=10)
+    assert HDDPG.load(tmp_path / "h.pt", backend="slayer").config.backend == "slayer"
+
+
+def test_load_agent_picks_the_class(tmp_path):
+    from spikerl.agents import load_agent
+
+    make(DDPG, pendulum()).save(tmp_path / "d.pt")
+    assert type(load_agent(tmp_path / "d.pt")) is DDPG
+
+
+def test_checkpoint_every_needs_a_path():
+    with pytest.raises(ValueError, match="checkpoint_path"):
+        make(DDPG, pendulum()).learn(pendulum(), 10, checkpoint_every=5, progress_bar=False)
+
+
+def test_evaluate_episodes_is_repeatable():
+    from spikerl.agents import evaluate_episodes
+
+    agent = make(HDDPG, pendulum())
+    first = evaluate_episodes(agent, pendulum(), episodes=2, seed=3)
+    assert len(first) == 2 and first == evaluate_episodes(agent, pendulum(), episodes=2, seed=3)

@@ -666,3 +666,34 @@ def test_stbp_graph_has_one_node_per_layer():
     assert names.count("AccumulateGrad") == 7  # 3 weights, 3 biases, the input
     others = [n for n in names if n != "AccumulateGrad"]
     assert len(others) == 3 and len(set(others)) == 1, names
+
+
+def test_graded_input_with_the_scan_off_keeps_exact_gradients():
+    """With check_inputs=False a graded input must not be replayed as spikes in eq. 27."""
+    torch.manual_seed(0)
+    net = SpikingMLP([4, 6, 3], backend="bptt", check_inputs=False).double()
+    with torch.no_grad():
+        net.layers[0].weight.mul_(4.0)
+    x = torch.rand(5, 2, 4, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    upstream = torch.randn(5, 2, 3, dtype=torch.float64)
+    grads = {}
+    for backend in ("bptt", "stbp"):
+        net.backend = backend
+        net.zero_grad()
+        (net(x) * upstream).sum().backward()
+        grads[backend] = net.layers[0].weight.grad.clone()
+    assert grads["bptt"].abs().sum() > 0
+    torch.testing.assert_close(grads["stbp"], grads["bptt"], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("binary", [True, False])
+def test_saved_input_is_compact_only_for_spikes(binary):
+    from spikerl.backends.function import TSLIFLayerFunction  # noqa: F401 - the layer under test
+
+    saved = []
+    x = torch.rand(3, 2, 4)
+    x = (x > 0.5).float() if binary else x
+    net = SpikingMLP([4, 5], backend="stbp", check_inputs=False)
+    with torch.autograd.graph.saved_tensors_hooks(lambda t: saved.append(t.dtype) or t, lambda t: t):
+        net(x)
+    assert saved[0] == (torch.bool if binary else torch.float32)

@@ -501,3 +501,13 @@ def test_box_action_map_population_averages_each_group():
     np.testing.assert_allclose(m(rates).numpy(), [[1.0, 0.5], [2.0, 0.0]], atol=1e-6)
     with pytest.raises(ValueError, match="population"):
         BoxActionMap([-1.0], [1.0], population=0)
+
+
+def test_encoder_with_one_generator_per_row_makes_rows_independent():
+    state = torch.full((3, 5), 0.5)
+    rows = [torch.Generator().manual_seed(k) for k in range(3)]
+    batched = uniform_encode(state, 4, rows)
+    alone = uniform_encode(state[1:2], 4, [torch.Generator().manual_seed(1)])
+    assert torch.equal(batched[:, 1:2], alone)
+    with pytest.raises(ValueError, match="one per row"):
+        uniform_encode(state, 4, rows[:2])

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mav_nav import MAVNavEnv, ScriptedPolicy, StraightLinePolicy, evaluate_pairs, load_pairs, summarize
+from mav_nav import MAVNavBatch, MAVNavEnv, ScriptedPolicy, StraightLinePolicy, evaluate_pairs, load_pairs, summarize
 from mav_nav.batched import OUTCOMES
 
 PAIRS = load_pairs("eval-1")[:4]
@@ -71,19 +71,37 @@ def test_stateful_policies_are_reset_per_batch():
     assert policy.resets == [2, 1]
 
 
+def test_bad_sizes_are_named():
+    with pytest.raises(ValueError, match="batch_size must be an int >= 1, got 0"):
+        evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, batch_size=0)
+    with pytest.raises(TypeError, match="size must be an int >= 1, got bool True"):
+        MAVNavBatch("eval-1", True)
+
+
 def test_bad_policy_output_is_named():
     with pytest.raises(ValueError, match=r"policy must return actions of shape \[2, 3\]"):
         evaluate_pairs(lambda obs: np.zeros((len(obs), 4)), "eval-1", PAIRS[:2], max_steps=5)
 
 
-def test_summary():
-    outcomes = evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS[:3], max_steps=200)
+def test_summary_counts_outcomes_and_averages_only_the_successes():
+    # Stored eval-1 pairs whose scripted outcomes are known: 0 and 2 reach the goal (in 111 and
+    # 108 steps), 14 collides (step 42), 10 needs 138 steps and so is truncated at 120.
+    pairs = [load_pairs("eval-1")[i] for i in (0, 2, 14, 10)]
+    outcomes = evaluate_pairs(ScriptedPolicy(), "eval-1", pairs, max_steps=120)
+    assert [o.outcome for o in outcomes] == ["success", "success", "collision", "truncated"]
     summary = summarize(outcomes)
-    assert summary["episodes"] == 3
-    assert sum(summary[f"{name}_rate"] for name in OUTCOMES) == pytest.approx(1.0)
-    wins = [o for o in outcomes if o.success]
-    if wins:
-        assert summary["mean_path_length"] == pytest.approx(np.mean([o.path_length for o in wins]))
+    assert summary["episodes"] == 4
+    rates = {name: summary[f"{name}_rate"] for name in OUTCOMES}
+    assert rates == {"success": 2 / 4, "collision": 1 / 4, "out_of_bounds": 0 / 4, "truncated": 1 / 4}
+    assert sum(rates.values()) == pytest.approx(1.0)
+    wins = outcomes[:2]
+    assert summary["mean_path_length"] == pytest.approx((wins[0].path_length + wins[1].path_length) / 2)
+    assert summary["mean_speed"] == pytest.approx((wins[0].mean_speed + wins[1].mean_speed) / 2)
+    assert summary["mean_steps"] == pytest.approx((wins[0].steps + wins[1].steps) / 2)
+    assert summary["mean_steps"] != pytest.approx(np.mean([o.steps for o in outcomes]))  # failures left out
+
+    failures = summarize(outcomes[2:])
+    assert failures["success_rate"] == 0.0 and np.isnan([failures[k] for k in ("mean_path_length", "mean_speed", "mean_steps")]).all()
     with pytest.raises(ValueError, match="outcomes must not be empty"):
         summarize([])
 

@@ -191,8 +191,10 @@ def test_camera_config_validation():
         CameraConfig(grid=(5, 4))
     with pytest.raises(ValueError, match="0 < near < d_min < d_max"):
         CameraConfig(d_min=20.0)
-    with pytest.raises(ValueError, match="camera width must be a positive int"):
+    with pytest.raises(ValueError, match="camera width must be an int >= 1, got 0"):
         CameraConfig(width=0)
+    with pytest.raises(TypeError, match="camera height must be an int >= 1, got float 48.0"):
+        CameraConfig(height=48.0)
     assert CameraConfig(width=96, height=48, grid=(2, 6)).patches == 12
 
 

@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 import torch
 
+from spikerl.agents import load_agent
+
 from mav_nav.cli import main
-from mav_nav.training import agent_config, load_agent, make_agent
+from mav_nav.training import EvaluationPolicy, agent_config, make_agent
 
 TINY = {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 20,
         "buffer_size": 2000, "log_interval": 20}
@@ -70,6 +72,10 @@ def test_resume_continues_a_killed_run(files):
     assert [s["episodes"] for s in progress["completed"]] == [6, 2]
     after = load_agent(out / "checkpoint.pt")
     assert after.num_episodes >= 8 and after.num_timesteps > before.num_timesteps
+    # it continued the killed run: counters and the replay buffer carried over, episodes numbered on
+    assert after.num_updates > before.num_updates and len(after.replay) >= len(before.replay)
+    numbers = [r["episode"] for r in map(json.loads, open(out / "metrics.jsonl")) if r["kind"] == "episode"]
+    assert numbers == list(range(1, len(numbers) + 1))
 
 
 @pytest.fixture
@@ -119,3 +125,17 @@ def test_energy_prints_sops_macs_and_ratio(checkpoints, capsys):
     assert ann["macs"] == 21 * 16 + 16 * 4 and snn["macs"] == ann["macs"]
     assert ann["energy_uj"] == pytest.approx(ann["macs"] * 4.6e-6)
     assert "uJ/inference" in capsys.readouterr().out
+
+
+def test_batched_evaluation_of_a_pair_does_not_depend_on_its_batch(checkpoints):
+    from mav_nav.batched import evaluate_pairs
+    from mav_nav.worlds import load_pairs
+
+    agent = load_agent(checkpoints / "hddpg.pt")
+    pairs = load_pairs("eval-1")[:3]
+    together = evaluate_pairs(EvaluationPolicy(agent, seed=5), "eval-1", pairs, max_steps=40)
+    apart = evaluate_pairs(EvaluationPolicy(agent, seed=5), "eval-1", pairs, batch_size=1, max_steps=40)
+    for a, b in zip(together, apart):
+        np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    other_seed = evaluate_pairs(EvaluationPolicy(agent, seed=6), "eval-1", pairs[:1], max_steps=40)
+    assert not np.array_equal(other_seed[0].trajectory, together[0].trajectory)

@@ -12,6 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 import mav_nav
 from mav_nav import DEFAULT_MAX_STEPS, MAVNavEnv, NeuroPlannerVelocityMap, load_pairs, load_world, shipped_worlds
+from mav_nav.env import ACTION_TOLERANCE
 from mav_nav.observation import normalize_state
 from mav_nav.simulator import MAVSimulator
 
@@ -143,9 +144,28 @@ def test_bad_actions(env, action, message):
         env.step(action)
 
 
-def test_rounding_overshoot_of_eq7_is_accepted(env):
+def test_rounding_overshoot_of_eq7_is_clamped_before_the_simulator(env, monkeypatch):
     env.reset(seed=0)
-    env.step(np.array([0.5 + 5e-7, 1.8 + 5e-7, -0.18 - 5e-7]))
+    sent = []
+    advance = env.unwrapped.sim.advance
+
+    def spy(*setpoint):
+        sent.append(setpoint)
+        return advance(*setpoint)
+
+    monkeypatch.setattr(env.unwrapped.sim, "advance", spy)
+    low, high = env.action_space.low.tolist(), env.action_space.high.tolist()
+    within = ACTION_TOLERANCE / 2  # float32 rounding of eq. 7 overshoots by far less
+    env.step(np.array([high[0] + within, high[1] + within, low[2] - within]))
+    env.step(np.array([low[0] - within, low[1] - within, high[2] + within]))
+    env.step(np.array([low[0], 0.25, high[2]]))  # inside (or on) the box: passed on unchanged
+    assert sent == [(high[0], high[1], low[2]), (low[0], low[1], high[2]), (low[0], 0.25, high[2])]
+    for dim in range(3):
+        beyond = np.array([low[0], 0.0, 0.0])
+        beyond[dim] = high[dim] + 10 * ACTION_TOLERANCE
+        with pytest.raises(ValueError, match="must lie in the action space"):
+            env.step(beyond)
+    assert len(sent) == 3  # a refused action never reaches the simulator
 
 
 def test_truncation_at_the_step_limit():
@@ -174,8 +194,10 @@ def test_step_before_reset_and_bad_kwargs():
     e.close()
     with pytest.raises(ValueError, match="render_mode must be None or one of"):
         MAVNavEnv("train-1", render_mode="ascii")
-    with pytest.raises(ValueError, match="max_steps must be a positive int"):
+    with pytest.raises(ValueError, match="max_steps must be an int >= 1, got 0"):
         MAVNavEnv("train-1", max_steps=0)
+    with pytest.raises(TypeError, match="max_steps must be an int >= 1, got bool True"):
+        MAVNavEnv("train-1", max_steps=True)
 
 
 def test_the_simulator_is_deterministic_across_instances():

@@ -8,7 +8,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mav_nav.observation import OBSERVATION_SIZE, STATE_SIZE, goal_spherical, normalize_state, raw_state
+from mav_nav import observation
+from mav_nav.observation import (
+    OBSERVATION_SIZE,
+    STATE_SIZE,
+    denormalize,
+    goal_spherical,
+    normalize_state,
+    observation_size,
+    raw_state,
+)
 
 
 @pytest.mark.parametrize("goal, yaw, expected", [
@@ -38,6 +47,35 @@ def test_eq2_channels():
     assert obs.shape == (OBSERVATION_SIZE,) and obs.dtype == np.float32
     expected = [0.5, 0.25, 0.0, 0.5, 0.5, 0.5, 0.0, 0.0, 0.5] + [0.5] * 11 + [1.0]  # d = 0.25 < d_min: clipped
     assert obs.tolist() == pytest.approx(expected)
+
+
+def test_channel_constants_cover_the_layout_once():
+    names = ["R_CHANNEL", "THETA_CHANNEL", "PHI_CHANNELS", "V_XY_CHANNEL", "V_YAW_CHANNELS", "V_Z_CHANNELS",
+             "DEPTH_CHANNELS"]
+    owners = np.zeros(OBSERVATION_SIZE, dtype=int)
+    for name in names:
+        owners[getattr(observation, name)] += 1
+    assert (owners == 1).all()
+    assert observation_size(12) == OBSERVATION_SIZE and observation_size(1) == 10
+
+
+def test_denormalize_inverts_eq2_inside_its_range():
+    state = np.array([[2.0, 0.4, -1.2, 0.3, 1.5, -0.15] + list(np.linspace(0.6, 9.0, 12)),
+                      [0.5, 2.9, 3.0, 0.0, -0.4, 0.05] + [10.0] * 12])
+    back = denormalize(normalize_state(state))
+    recovered = np.stack([back.r, back.theta, back.phi, back.v_xy, back.v_yaw, back.v_z], axis=-1)
+    assert recovered == pytest.approx(state[:, :6], rel=1e-6, abs=1e-6)  # float32 channels
+    assert back.depth == pytest.approx(state[:, 6:], rel=1e-6)
+    # what eq. 2 clipped saturates at the bound
+    near = denormalize(normalize_state(np.array([0.1, 1.0, 0.0, 0.9, 0.0, 0.0] + [0.2] * 12)))
+    assert near.r == pytest.approx(0.3) and near.v_xy == pytest.approx(0.5) and near.depth == pytest.approx([0.5] * 12)
+
+
+def test_denormalize_rejects_bad_observations():
+    with pytest.raises(ValueError, match=r"9 \+ P .* got shape \(9,\)"):
+        denormalize(np.ones(9))
+    with pytest.raises(ValueError, match="obs must be finite"):
+        denormalize(np.full(21, np.nan))
 
 
 def test_close_goal_and_overshoot_are_clipped():

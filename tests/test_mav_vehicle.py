@@ -87,6 +87,10 @@ def test_rates_validation():
         Rates(controller_hz=100)
     with pytest.raises(ValueError, match="control_hz must divide controller_hz=120"):
         Rates(control_hz=7)
+    with pytest.raises(ValueError, match="controller_hz must be an int >= 1, got 0"):
+        Rates(controller_hz=0)  # named before the divisibility check would divide by zero
+    with pytest.raises(TypeError, match="physics_hz must be an int >= 1, got float 240.0"):
+        Rates(physics_hz=240.0)
     assert Rates().substeps == 2 and Rates().updates_per_action == 12
 
 

@@ -19,8 +19,10 @@ from mav_nav.worlds import (
     load_world,
     make_pairs,
     pair_is_valid,
+    pairs_path,
     parse_world,
     sample_pair,
+    save_pairs,
     shipped_worlds,
     world_to_dict,
     xy_distance_to_footprint,
@@ -135,6 +137,16 @@ def test_stored_pairs_are_valid_and_reproducible(name):
     assert len(pairs) == EVAL_PAIR_COUNT == len(set(pairs))
     assert all(pair_is_valid(world, p) for p in pairs)
     assert make_pairs(world, EVAL_PAIR_COUNT, EVAL_PAIR_SEEDS[name]) == pairs
+
+
+@pytest.mark.parametrize("name", ["eval-1", "eval-2"])
+def test_regenerating_the_pairs_file_gives_the_same_bytes(name, tmp_path):
+    world = load_world(name)
+    path = tmp_path / f"{name}.pairs.json"
+    path.write_text("stale")  # replaced, not appended to
+    written = save_pairs(world, make_pairs(world, EVAL_PAIR_COUNT, EVAL_PAIR_SEEDS[name]), EVAL_PAIR_SEEDS[name], path)
+    assert written == path and path.read_bytes() == pairs_path(world).read_bytes()
+    assert [p.name for p in tmp_path.iterdir()] == [path.name]  # no temporary file left behind
 
 
 def _reachable(world, pair, clearance, cell=0.1):

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+from spikerl.validation import check_int
 
 from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv
 from mav_nav.worlds import Pair, World, load_pairs, load_world, pair_from
@@ -59,8 +60,7 @@ class MAVNavBatch:
     """``size`` independent :class:`MAVNavEnv` (one pybullet DIRECT client each) on one world."""
 
     def __init__(self, world: str | dict | World, size: int, **env_kwargs: Any):
-        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-            raise ValueError(f"size must be a positive int, got {size!r}")
+        size = check_int("size", size, minimum=1)
         if env_kwargs.get("render_mode") is not None:
             raise ValueError("the batched runner is headless; render_mode must be None")
         self.world = load_world(world)
@@ -119,9 +119,7 @@ def evaluate_pairs(
     pairs = load_pairs(world) if pairs is None else [pair_from(p, f"pairs[{i}]") for i, p in enumerate(pairs)]
     if not pairs:
         raise ValueError("pairs must not be empty")
-    size = len(pairs) if batch_size is None else batch_size
-    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-        raise ValueError(f"batch_size must be a positive int, got {batch_size!r}")
+    size = len(pairs) if batch_size is None else check_int("batch_size", batch_size, minimum=1)
     size = min(size, len(pairs))
     batch = MAVNavBatch(world, size, max_steps=max_steps, **dict(env_kwargs or {}))
     outcomes: list[EpisodeOutcome] = []

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pybullet as p
+from spikerl.validation import check_int
 
 
 MISS_ZBUFFER = 1.0 - 1e-7
@@ -44,9 +45,7 @@ class CameraConfig:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"camera {name} must be a positive int, got {value!r}")
+            check_int(f"camera {name}", getattr(self, name), minimum=1)
         if not 0 < self.vertical_fov_deg < 180:
             raise ValueError(f"camera vertical_fov_deg must be in (0, 180), got {self.vertical_fov_deg}")
         if not 0 < self.near < self.d_min < self.d_max:

@@ -18,6 +18,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from spikerl.agents.checkpoint import atomic_write_json
+
 
 def _train(args: argparse.Namespace) -> None:
     from mav_nav.training import CURRICULUM, Stage, agent_config, train
@@ -60,7 +62,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 def _export(args: argparse.Namespace) -> None:
     from spikerl.deploy import deployment_metadata, save_nir
 
-    from mav_nav.training import load_agent
+    from spikerl.agents import load_agent
 
     agent = load_agent(args.checkpoint)
     if not agent.spiking:
@@ -73,19 +75,23 @@ def _export(args: argparse.Namespace) -> None:
 def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: int = 0) -> np.ndarray:
     """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs."""
     from mav_nav.batched import evaluate_pairs
-    from mav_nav.training import load_agent, policy_of
+    from spikerl.agents import load_agent
+
+    from mav_nav.training import EvaluationPolicy
     from mav_nav.worlds import load_pairs
 
-    agent = load_agent(checkpoint)
-    act = policy_of(agent, seed)
-    seen: list[np.ndarray] = []
+    class Recording(EvaluationPolicy):
+        def __init__(self, agent, seed: int):
+            super().__init__(agent, seed)
+            self.seen: list[np.ndarray] = []
 
-    def recording(obs: np.ndarray) -> np.ndarray:
-        seen.append(np.array(obs))
-        return act(obs)
+        def __call__(self, observations: np.ndarray) -> np.ndarray:
+            self.seen.append(np.array(observations))
+            return super().__call__(observations)
 
-    evaluate_pairs(recording, world, load_pairs(world)[:pairs])
-    return np.concatenate(seen)
+    policy = Recording(load_agent(checkpoint), seed)
+    evaluate_pairs(policy, world, load_pairs(world)[:pairs])
+    return np.concatenate(policy.seen)
 
 
 def energy_rows(checkpoints: Sequence[str | Path], observations: np.ndarray, seed: int = 0) -> list[dict]:
@@ -93,7 +99,7 @@ def energy_rows(checkpoints: Sequence[str | Path], observations: np.ndarray, see
     from spikerl.coding import uniform_encode
     from spikerl.deploy import HOROWITZ_45NM_MAC_PJ, ann_macs, energy_report
 
-    from mav_nav.training import load_agent
+    from spikerl.agents import load_agent
 
     rows = []
     for checkpoint in checkpoints:
@@ -107,8 +113,7 @@ def energy_rows(checkpoints: Sequence[str | Path], observations: np.ndarray, see
                          "ann_energy_uj": report.ann_energy_pj * 1e-6,
                          "firing_rates": [layer.firing_rate for layer in report.layers], "table": report.table()})
         else:
-            sizes = [agent.normalizer.num_channels, *agent.config.actor_hidden, agent.action_map.channels]
-            macs = sum(ann_macs(sizes))
+            macs = sum(ann_macs(agent.actor_sizes))
             rows.append({"checkpoint": str(checkpoint), "actor": "ANN", "sops": 0.0, "macs": macs,
                          "energy_uj": macs * HOROWITZ_45NM_MAC_PJ * 1e-6, "ann_energy_uj": macs * HOROWITZ_45NM_MAC_PJ * 1e-6})
     return rows
@@ -125,10 +130,11 @@ def _energy(args: argparse.Namespace) -> None:
     print(f"\n{'checkpoint':>34} {'actor':>8} {'SOPs':>12} {'MACs':>10} {'uJ/inference':>13} {'ANN uJ / this':>14}")
     for row in rows:
         reference = ann if ann is not None else row["ann_energy_uj"]
+        ratio = f"{reference / row['energy_uj']:>14.1f}" if row["energy_uj"] > 0 else f"{'inf (no spikes)':>14}"
         print(f"{Path(row['checkpoint']).name:>34} {row['actor']:>8} {row['sops']:>12.0f} {row['macs']:>10d} "
-              f"{row['energy_uj']:>13.3f} {reference / row['energy_uj']:>14.1f}")
+              f"{row['energy_uj']:>13.3f} {ratio}")
     if args.json:
-        args.json.write_text(json.dumps([{k: v for k, v in r.items() if k != "table"} for r in rows], indent=1))
+        atomic_write_json([{k: v for k, v in r.items() if k != "table"} for r in rows], args.json)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,9 +21,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from spikerl.coding import NeuroPlannerVelocityMap
+from spikerl.validation import check_int
 
 from mav_nav.camera import CameraConfig, pool_depth
-from mav_nav.observation import normalize_state, raw_state
+from mav_nav.observation import normalize_state, observation_size, raw_state
 from mav_nav.reward import collides, judge_step
 from mav_nav.simulator import MAVSimulator
 from mav_nav.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
@@ -61,8 +62,7 @@ class MAVNavEnv(gym.Env):
                  profile: bool = False):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
-            raise ValueError(f"max_steps must be a positive int, got {max_steps!r}")
+        max_steps = check_int("max_steps", max_steps, minimum=1)
         if not collision_distance > 0:
             raise ValueError(f"collision_distance must be > 0 metres, got {collision_distance!r}")
         self.world = load_world(world)
@@ -76,7 +76,7 @@ class MAVNavEnv(gym.Env):
         velocity_map = NeuroPlannerVelocityMap()
         self.action_space = gym.spaces.Box(velocity_map.low, velocity_map.high, dtype=np.float32)
         self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
-        self.observation_space = gym.spaces.Box(0.0, 1.0, (9 + self.camera.patches,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (observation_size(self.camera.patches),), dtype=np.float32)
         self._pairs: list[Pair] | None = None
         self._goal: tuple[float, float, float] | None = None
         self.pair: Pair | None = None
@@ -132,7 +132,7 @@ class MAVNavEnv(gym.Env):
         meas = self.sim.measure()
         self._position = meas.position
         self._distance = math.dist(meas.position, self._goal)
-        self._steps, self._path_length, self._done = 0, 0.0, False
+        self._steps, self._path_length = 0, 0.0
         obs, info = self._observe(meas)
         info.update(is_success=False, collision=False, out_of_bounds=False, takeoff_time=self.takeoff_time)
         return obs, info

@@ -11,6 +11,7 @@ Normalized s̃ (21 channels): [r̃, θ̃, φ̃⁺, φ̃⁻, ṽ_xy, ṽ_yaw⁺, 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,7 +22,21 @@ V_YAW_MAX = 2.0
 V_Z_MAX = 0.2
 STATE_SIZE = 18
 OBSERVATION_SIZE = 21
-STATE_NAMES = ("r", "theta", "phi", "v_xy", "v_yaw", "v_z") + tuple(f"d{i}" for i in range(1, 13))
+
+# Where each quantity sits in s̃, for whoever writes it (normalize_state) or reads it
+# (denormalize, policies): an index for one channel, a slice for a (positive, negative) pair.
+R_CHANNEL = 0
+THETA_CHANNEL = 1
+PHI_CHANNELS = slice(2, 4)
+V_XY_CHANNEL = 4
+V_YAW_CHANNELS = slice(5, 7)
+V_Z_CHANNELS = slice(7, 9)
+DEPTH_CHANNELS = slice(9, None)
+
+
+def observation_size(patches: int) -> int:
+    """Channels of s̃ for ``patches`` pooled depth values: 9 goal and velocity channels + P."""
+    return DEPTH_CHANNELS.start + patches
 
 
 def goal_spherical(position: tuple[float, float, float], yaw: float,
@@ -43,31 +58,83 @@ def raw_state(position: tuple[float, float, float], yaw: float, velocity: tuple[
     return np.concatenate((np.asarray(head, dtype=np.float64), np.asarray(depth_features, dtype=np.float64)))
 
 
-# eq. 2's linear channels as (state index, scale): θ/π, φ split into ±, v_xy, and v_yaw, v_z split
-# into ± (a bipolar pair is [x, −x]/x_max with the negative side clipped away below).
-_LINEAR_INDEX = np.array([1, 2, 2, 3, 4, 4, 5, 5])
-_LINEAR_SCALE = np.array([1 / math.pi, 1 / math.pi, -1 / math.pi, 1 / V_XY_MAX,
-                          1 / V_YAW_MAX, -1 / V_YAW_MAX, 1 / V_Z_MAX, -1 / V_Z_MAX])
+def _bipolar(x: np.ndarray, scale: float, out: np.ndarray) -> None:
+    """Eq. 2's bipolar pair of ``x`` into ``out[..., :2]``: max(x, 0)/scale, max(−x, 0)/scale."""
+    out[..., 0] = np.maximum(x, 0.0) / scale
+    out[..., 1] = np.maximum(-x, 0.0) / scale
 
 
 def normalize_state(state: np.ndarray) -> np.ndarray:
     """Eq. 2 for ``[..., 6 + P]`` states (P depth patches): ``[..., 9 + P]`` float32 in [0, 1].
 
-    Layout: [r̃, θ̃, φ̃⁺, φ̃⁻, ṽ_xy, ṽ_yaw⁺, ṽ_yaw⁻, ṽ_z⁺, ṽ_z⁻, d̃₁ … d̃_P].
+    Layout: [r̃, θ̃, φ̃⁺, φ̃⁻, ṽ_xy, ṽ_yaw⁺, ṽ_yaw⁻, ṽ_z⁺, ṽ_z⁻, d̃₁ … d̃_P] (the ``*_CHANNEL(S)``
+    constants of this module).
 
     Clipped into [0, 1]: r̃ = r_min/r and d̃ = d_min/d exceed 1 when r < r_min (only at the very
     end of a successful episode, since the goal counts as reached at 0.54 m) or d < d_min (a
     camera configured with d_min below eq. 2's), and the velocity channels exceed 1 in an
     overshoot past the setpoint limits. The Box must hold, and a channel at 1 already spikes at
     every time step under the Bernoulli encoder (eq. 3), so clipping loses nothing the SNN sees.
+
+    This is numpy, not :func:`spikerl.coding.bipolar`: it runs on every env step, and the three
+    bipolar pairs through torch took ~35 µs against ~16 µs for this whole function.
     """
     state = np.asarray(state, dtype=np.float64)
     if state.shape[-1] < 7:
         raise ValueError(f"state must have 6 + P (P >= 1 depth patches) values in its last axis, got shape {state.shape}")
     if not np.isfinite(state).all():
         raise ValueError("state must be finite, got NaN or inf")
-    with np.errstate(divide="ignore"):
+    r, theta, phi, v_xy, v_yaw, v_z = (state[..., i] for i in range(6))
+    normalized = np.empty(state.shape[:-1] + (observation_size(state.shape[-1] - 6),))
+    with np.errstate(divide="ignore"):  # r = 0 or d = 0 gives inf, clipped to 1 below
         # eq. 2
-        normalized = np.concatenate((R_MIN / state[..., :1], state[..., _LINEAR_INDEX] * _LINEAR_SCALE,
-                                     D_MIN / state[..., 6:]), axis=-1)
+        normalized[..., R_CHANNEL] = R_MIN / r
+        normalized[..., THETA_CHANNEL] = theta / math.pi
+        _bipolar(phi, math.pi, normalized[..., PHI_CHANNELS])
+        normalized[..., V_XY_CHANNEL] = v_xy / V_XY_MAX
+        _bipolar(v_yaw, V_YAW_MAX, normalized[..., V_YAW_CHANNELS])
+        _bipolar(v_z, V_Z_MAX, normalized[..., V_Z_CHANNELS])
+        normalized[..., DEPTH_CHANNELS] = D_MIN / state[..., 6:]
     return np.clip(normalized, 0.0, 1.0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class State:
+    """The state s recovered from s̃ by :func:`denormalize`; each field has the batch shape.
+
+    ``r`` and ``depth`` saturate at r_min and d_min (where eq. 2's clipping lost the rest), and
+    the velocities at their eq. 2 maxima.
+    """
+
+    r: np.ndarray  # goal distance (m)
+    theta: np.ndarray  # goal polar angle from up (rad), in [0, π]
+    phi: np.ndarray  # goal azimuth (rad), positive to the left
+    v_xy: np.ndarray  # horizontal speed (m/s)
+    v_yaw: np.ndarray  # yaw rate (rad/s)
+    v_z: np.ndarray  # vertical speed (m/s)
+    depth: np.ndarray  # [..., P] pooled depths (m)
+
+
+def denormalize(obs: np.ndarray) -> State:
+    """Invert eq. 2 on ``[..., 9 + P]`` observations (as far as the clipping allows)."""
+    obs = np.asarray(obs, dtype=np.float64)
+    if obs.ndim < 1 or obs.shape[-1] < observation_size(1):
+        raise ValueError(f"obs must have 9 + P (P >= 1 depth patches) channels in its last axis, got shape {obs.shape}")
+    if not np.isfinite(obs).all():
+        raise ValueError("obs must be finite, got NaN or inf")
+    # r̃ and d̃ are never 0 for a finite r or a depth within the camera's range; the floor only
+    # keeps a hand-made observation from dividing by zero.
+    tiny = 1e-6
+
+    def unsplit(pair: np.ndarray, scale: float) -> np.ndarray:
+        return scale * (pair[..., 0] - pair[..., 1])
+
+    return State(
+        r=R_MIN / np.maximum(obs[..., R_CHANNEL], tiny),
+        theta=math.pi * obs[..., THETA_CHANNEL],
+        phi=unsplit(obs[..., PHI_CHANNELS], math.pi),
+        v_xy=V_XY_MAX * obs[..., V_XY_CHANNEL],
+        v_yaw=unsplit(obs[..., V_YAW_CHANNELS], V_YAW_MAX),
+        v_z=unsplit(obs[..., V_Z_CHANNELS], V_Z_MAX),
+        depth=D_MIN / np.maximum(obs[..., DEPTH_CHANNELS], tiny),
+    )

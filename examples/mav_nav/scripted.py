@@ -16,12 +16,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from spikerl.coding import NeuroPlannerVelocityMap
 
-from mav_nav.observation import D_MIN, R_MIN
+from mav_nav.observation import denormalize, observation_size
 
-V_XY_RANGE = (0.05, 0.5)
-V_YAW_LIMIT = 1.8
-V_Z_LIMIT = 0.18
+# The env's action box (eq. 7's range), so the baselines command what an agent could.
+_EQ7 = NeuroPlannerVelocityMap()
+V_XY_RANGE = (float(_EQ7.low[0]), float(_EQ7.high[0]))
+V_YAW_LIMIT = float(_EQ7.high[1])
+V_Z_LIMIT = float(_EQ7.high[2])
 
 
 @dataclass(frozen=True)
@@ -36,15 +39,12 @@ class Decoded:
 
 def decode(obs: np.ndarray, grid: tuple[int, int] = (3, 4)) -> Decoded:
     """Invert eq. 2 on a batch of observations (see :mod:`mav_nav.observation` for the layout)."""
-    obs = np.asarray(obs, dtype=np.float64)
-    if obs.ndim != 2 or obs.shape[1] != 9 + grid[0] * grid[1]:
-        raise ValueError(f"obs must have shape [B, {9 + grid[0] * grid[1]}], got {obs.shape}")
-    tiny = 1e-6
-    distance = R_MIN / np.maximum(obs[:, 0], tiny)
-    theta = np.pi * obs[:, 1]
-    bearing = np.pi * (obs[:, 2] - obs[:, 3])
-    depth = (D_MIN / np.maximum(obs[:, 9:], tiny)).reshape(-1, *grid)
-    return Decoded(distance, distance * np.cos(theta), bearing, depth)
+    obs = np.asarray(obs)
+    channels = observation_size(grid[0] * grid[1])
+    if obs.ndim != 2 or obs.shape[1] != channels:
+        raise ValueError(f"obs must have shape [B, {channels}] for a {grid[0]} x {grid[1]} depth grid, got {obs.shape}")
+    state = denormalize(obs)
+    return Decoded(state.r, state.r * np.cos(state.theta), state.phi, state.depth.reshape(-1, *grid))
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,7 @@ class StraightLinePolicy:
     climb_gain: float = 0.6  # m/s per m of height error
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``[B, 3]`` = (v_xy, v_yaw, v_z) for observations ``obs`` ``[B, 21]``."""
         goal = decode(obs)
         yaw = np.clip(self.yaw_gain * goal.bearing, -V_YAW_LIMIT, V_YAW_LIMIT)
         # Full speed only when facing the goal; creep while turning (v_xy cannot go below 0.05).
@@ -113,6 +114,10 @@ class ScriptedPolicy:
         self._level = np.zeros(batch_size, dtype=int)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``[B, 3]`` = (v_xy, v_yaw, v_z) for observations ``obs`` ``[B, 21]``.
+
+        Advances each row's memory by one step, so call it once per control step.
+        """
         goal = decode(obs)
         rows = len(obs)
         if len(self._side) != rows:

@@ -55,11 +55,6 @@ class Timings:
     camera: float = 0.0
     steps: int = 0
 
-    def reset(self) -> None:
-        """Zero every counter."""
-        self.physics = self.control = self.camera = 0.0
-        self.steps = 0
-
 
 def connect(gui: bool = False) -> int:
     """A new pybullet client: GUI if asked and a display exists, otherwise DIRECT (warned)."""

@@ -19,7 +19,7 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from tqdm.auto import tqdm
 
-from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig
+from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig, load_agent
 from spikerl.agents.checkpoint import atomic_write_json
 from spikerl.coding import NeuroPlannerVelocityMap
 
@@ -56,17 +56,6 @@ def make_agent(agent: str, config: AgentConfig, world: str = "train-1") -> Actor
         env.close()
 
 
-def load_agent(path: str | Path, **overrides) -> ActorCriticAgent:
-    """Load an HDDPG or DDPG checkpoint, whichever it holds."""
-    from spikerl.agents.checkpoint import load_checkpoint
-
-    kind = load_checkpoint(path)["agent_class"]
-    classes = {cls.__name__: cls for cls in AGENTS.values()}
-    if kind not in classes:
-        raise ValueError(f"{path} holds a {kind} agent; expected one of {sorted(classes)}")
-    return classes[kind].load(path, **overrides)
-
-
 def _vector_env(world: str, count: int, max_steps: int) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
     return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps) for _ in range(count)],
@@ -88,6 +77,8 @@ def train(
 
     Returns the trained agent. The run directory's files are described in the module docstring.
     """
+    if not stages:
+        raise ValueError("stages must hold at least one Stage(world, episodes)")
     run_dir = Path(run_dir)
     checkpoint, progress_path = run_dir / "checkpoint.pt", run_dir / "progress.json"
     if checkpoint.exists() and not resume:
@@ -146,14 +137,30 @@ def train(
     return learner
 
 
-def policy_of(agent: ActorCriticAgent, seed: int = 0):
-    """A batched deterministic policy ``obs [B, 21] -> actions [B, 3]`` with a fixed encoder seed."""
-    generator = torch.Generator().manual_seed(seed)
+class EvaluationPolicy:
+    """A batched deterministic policy ``obs [B, 21] -> actions [B, 3]`` for :func:`evaluate_pairs`.
 
-    def policy(observations: np.ndarray) -> np.ndarray:
-        return agent.predict(observations, deterministic=True, generator=generator)[0]
+    Every episode gets its own encoder generator, seeded from ``seed`` and the episode's index
+    in the order :func:`evaluate_pairs` runs the pairs, so a pair's outcome does not depend on the
+    batch size or on which other pairs share its batch.
+    """
 
-    return policy
+    def __init__(self, agent: ActorCriticAgent, seed: int = 0):
+        self.agent, self.seed = agent, seed
+        self.generators: list[torch.Generator] = []
+        self.episodes_started = 0
+
+    def reset(self, batch_size: int) -> None:
+        """Called by :func:`evaluate_pairs` before each batch of ``batch_size`` episodes."""
+        first = self.episodes_started
+        self.generators = [torch.Generator().manual_seed(self.seed * 1_000_003 + first + k) for k in range(batch_size)]
+        self.episodes_started += batch_size
+
+    def __call__(self, observations: np.ndarray) -> np.ndarray:
+        """One batched actor call for all rows of the current batch."""
+        if len(self.generators) != len(observations):
+            raise RuntimeError(f"reset({len(observations)}) must be called before a batch of {len(observations)} episodes")
+        return self.agent.predict(observations, deterministic=True, generator=self.generators)[0]
 
 
 def outcome_record(outcome: EpisodeOutcome) -> dict:
@@ -178,7 +185,7 @@ def evaluate(
 
     agent = load_agent(checkpoint)
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
-    outcomes = evaluate_pairs(policy_of(agent, seed), world, chosen)
+    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with (out_dir / f"episodes-{world}.jsonl").open("w") as f:

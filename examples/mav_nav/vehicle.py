@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from spikerl.validation import check_int
+
 GRAVITY = 9.81
 
 
@@ -297,9 +299,7 @@ class Rates:
 
     def __post_init__(self) -> None:
         for name in ("physics_hz", "controller_hz", "control_hz"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive int, got {value!r}")
+            check_int(name, getattr(self, name), minimum=1)
         if self.physics_hz % self.controller_hz:
             raise ValueError(f"controller_hz must divide physics_hz={self.physics_hz}, got {self.controller_hz}")
         if self.controller_hz % self.control_hz:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
+from spikerl.agents.checkpoint import atomic_write
 
 WORLDS_DIR = Path(__file__).resolve().parent / "worlds"
 PAIRS_SUFFIX = ".pairs.json"
@@ -329,12 +330,16 @@ def pairs_path(world: World) -> Path:
 
 
 def save_pairs(world: World, pairs: Sequence[Pair], seed: int, path: Path | None = None) -> Path:
-    """Write pairs as JSON (``{"world", "seed", "pairs": [{"start", "goal"}]}``); returns the path."""
+    """Write pairs as JSON (``{"world", "seed", "pairs": [{"start", "goal"}]}``); returns the path.
+
+    The file is replaced atomically (temporary file, then rename).
+    """
     path = Path(path) if path is not None else pairs_path(world)
     head = json.dumps({"world": world.name, "seed": seed, "count": len(pairs)})[:-1]
     lines = [json.dumps({"start": list(p.start), "goal": list(p.goal)}) for p in pairs]
-    path.write_text(head + ', "pairs": [\n ' + ",\n ".join(lines) + "\n]}\n")  # one pair per line
-    return path
+    text = head + ', "pairs": [\n ' + ",\n ".join(lines) + "\n]}\n"  # one pair per line, for diffs
+    # Atomic: an interrupted regeneration must not leave a truncated file of evaluation pairs.
+    return atomic_write(path, lambda f: f.write(text.encode()))
 
 
 def load_pairs(world: str | Path | Mapping[str, Any] | World, path: Path | str | None = None) -> list[Pair]:

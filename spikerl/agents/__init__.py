@@ -1,12 +1,14 @@
 """Actor-critic agents: HDDPG (spiking actor + deep critic) and DDPG (ANN actor), one implementation."""
 
-from spikerl.agents.agent import DDPG, HDDPG, ActorCriticAgent
+from spikerl.agents.agent import AGENT_CLASSES, DDPG, HDDPG, ActorCriticAgent, load_agent
 from spikerl.agents.config import AgentConfig
+from spikerl.agents.evaluation import evaluate_episodes, mean_return
 from spikerl.agents.losses import actor_loss, critic_loss, soft_update_, td_target
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import Batch, ReplayBuffer
 
 __all__ = [
+    "AGENT_CLASSES",
     "ActorCriticAgent",
     "AgentConfig",
     "AnnActor",
@@ -18,6 +20,9 @@ __all__ = [
     "SpikingActor",
     "actor_loss",
     "critic_loss",
+    "evaluate_episodes",
+    "load_agent",
+    "mean_return",
     "soft_update_",
     "td_target",
 ]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import copy
 import time
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Optional, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -25,6 +25,7 @@ from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import ReplayBuffer
 from spikerl.coding import BoxActionMap, BoxNormalizer, PopulationNormalizer
+from spikerl.validation import check_int
 
 CHECKPOINT_FORMAT = 1
 Callback = Callable[["ActorCriticAgent", dict], Optional[bool]]
@@ -73,7 +74,7 @@ class ActorCriticAgent:
         who = type(self).__name__
         self.observation_space = _require_box("observation space", observation_space, who)
         self.action_space = _require_box("action space", action_space, who)
-        self.config = (config or AgentConfig()).replace(**overrides) if overrides else (config or AgentConfig())
+        self.config = (config or AgentConfig()).replace(**overrides)
         try:
             self.normalizer = normalizer or self._default_normalizer(observation_space)
             self.action_map = action_map or BoxActionMap.from_space(action_space, self.config.action_population)
@@ -90,7 +91,7 @@ class ActorCriticAgent:
             # nn.Linear initialises from the global RNG: seed it locally so that runs repeat
             # without touching the caller's random state.
             torch.manual_seed(cfg.seed)
-            self.actor = self._make_actor([state_dim, *cfg.actor_hidden, rate_dim])
+            self.actor = self._make_actor(self.actor_sizes)
             self.critic = Critic(state_dim, rate_dim, cfg.critic_hidden)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
@@ -109,6 +110,11 @@ class ActorCriticAgent:
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         raise NotImplementedError
 
+    @property
+    def actor_sizes(self) -> list[int]:
+        """Layer widths of the actor: normalized state channels, hidden widths, rate channels."""
+        return [self.normalizer.num_channels, *self.config.actor_hidden, self.action_map.channels]
+
     def _default_normalizer(self, space: gym.spaces.Box) -> Callable:
         if self.config.observation_population:
             return PopulationNormalizer.from_space(space, self.config.observation_population)
@@ -118,25 +124,33 @@ class ActorCriticAgent:
     def _states(self, observations: np.ndarray) -> torch.Tensor:
         return self.normalizer(observations).to(torch.float32)
 
-    def _explore(self, states: torch.Tensor) -> torch.Tensor:
-        """Rates to execute while training: random at first, then policy + κ (eq. 8), clipped."""
-        if self.num_timesteps < self.config.random_steps:
-            return torch.rand(states.shape[0], self.action_map.channels, generator=self.generator)
-        with torch.no_grad():
-            rates = self.actor(states, self.generator)
-        noise = torch.randn(rates.shape, generator=self.generator) * self.config.noise_at(self.num_timesteps)
+    def _with_noise(self, rates: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+        """a = f_DC(f_SAN(f_EC(s))) + κ with κ ~ N(0, σ²) at the current σ, clipped to [0, 1]."""
+        noise = torch.randn(rates.shape, generator=generator) * self.config.noise_at(self.num_timesteps)
         # eq. 8
         return (rates + noise).clamp(0.0, 1.0)
 
+    def _explore(self, states: torch.Tensor) -> torch.Tensor:
+        """Rates to execute while training: random at first, then the policy with noise (eq. 8)."""
+        if self.num_timesteps < self.config.random_steps:
+            return torch.rand(states.shape[0], self.action_map.channels, generator=self.generator)
+        with torch.no_grad():
+            return self._with_noise(self.actor(states, self.generator), self.generator)
+
     def predict(
-        self, observation: np.ndarray, deterministic: bool = True, generator: Optional[torch.Generator] = None
+        self,
+        observation: np.ndarray,
+        deterministic: bool = True,
+        generator: Optional[torch.Generator | Sequence[torch.Generator]] = None,
     ) -> tuple[np.ndarray, None]:
         """Actions for one observation or a batch, in Stable-Baselines3's form ``(action, None)``.
 
         ``deterministic=True`` omits the exploration noise κ; a spiking actor's Bernoulli
         encoder still draws from ``generator`` (default: the agent's own prediction generator),
         so pass a seeded generator for repeatable evaluation. A batch gives the same actions as
-        its observations passed one at a time from the same generator.
+        its observations passed one at a time from the same generator; a sequence of one
+        generator per row makes each row independent of the others in its batch (the noise of
+        ``deterministic=False`` then comes from the first).
         """
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.shape == self.observation_space.shape
@@ -149,8 +163,7 @@ class ActorCriticAgent:
         with torch.no_grad():
             rates = self.actor(self._states(batch), generator)
             if not deterministic:
-                noise = torch.randn(rates.shape, generator=generator) * self.config.noise_at(self.num_timesteps)
-                rates = (rates + noise).clamp(0.0, 1.0)
+                rates = self._with_noise(rates, generator[0] if isinstance(generator, Sequence) else generator)
             actions = self.action_map(rates).numpy().astype(self.action_space.dtype)
         return (actions[0] if single else actions), None
 
@@ -211,9 +224,11 @@ class ActorCriticAgent:
         training. ``log_path`` receives JSON-lines metrics; ``checkpoint_path`` is rewritten
         atomically every ``checkpoint_every`` steps and at the end.
         """
-        from spikerl.validation import check_int
-
         check_int("total_timesteps", total_timesteps)
+        if checkpoint_every is not None:
+            check_int("checkpoint_every", checkpoint_every)
+            if checkpoint_path is None:
+                raise ValueError("checkpoint_every needs a checkpoint_path to write to")
         envs, autoreset = self._as_vector_env(env)
         n = envs.num_envs
         cfg = self.config
@@ -305,10 +320,9 @@ class ActorCriticAgent:
 
     def _reset(self, envs: VectorEnv, mask: np.ndarray, observations: Optional[np.ndarray]) -> np.ndarray:
         seeds = [int(self.rng.integers(2**31 - 1)) if m else None for m in mask]
-        if observations is None or mask.all():
-            fresh, _ = envs.reset(seed=seeds)
-            return fresh
-        fresh, _ = envs.reset(seed=seeds, options={"reset_mask": mask})
+        # the first reset of a call resets every sub-env (a vector env needs it before a masked one)
+        options = None if observations is None else {"reset_mask": mask}
+        fresh, _ = envs.reset(seed=seeds, options=options)
         return fresh
 
     def _check_step(self, observations: np.ndarray, rewards: np.ndarray) -> None:
@@ -366,13 +380,21 @@ class ActorCriticAgent:
     def load(cls, path: str | Path, **overrides: Any) -> "ActorCriticAgent":
         """Rebuild an agent saved by :meth:`save`; ``overrides`` change config fields (e.g. backend).
 
-        Only the fields that do not change the architecture may be overridden.
+        Fields that shape the trained policy (``AgentConfig.POLICY_FIELDS``: sizes, T, neuron
+        parameters, codings) cannot be overridden.
         """
-        data = load_checkpoint(path)
+        return cls._from_checkpoint(load_checkpoint(path), path, **overrides)
+
+    @classmethod
+    def _from_checkpoint(cls, data: dict, path: str | Path, **overrides: Any) -> "ActorCriticAgent":
         if data.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{path} is not a spikerl agent checkpoint of format {CHECKPOINT_FORMAT}")
+            raise ValueError(f"{path} is not a spikerl agent checkpoint of format {CHECKPOINT_FORMAT} "
+                             f"(found format {data.get('format')!r})")
         if data["agent_class"] != cls.__name__:
             raise ValueError(f"{path} holds a {data['agent_class']} agent, not {cls.__name__}; use {data['agent_class']}.load")
+        fixed = sorted(set(overrides) & set(AgentConfig.POLICY_FIELDS))
+        if fixed:
+            raise ValueError(f"cannot override {fixed} when loading {path}: they shape the trained policy")
         config = AgentConfig.from_dict(data["config"])
         agent = cls(
             _box_from_spec(data["observation_space"]), _box_from_spec(data["action_space"]), config.replace(**overrides),
@@ -401,6 +423,7 @@ class ActorCriticAgent:
         counters = data["counters"]
         self.num_timesteps, self.num_updates, self.num_episodes = (
             counters["num_timesteps"], counters["num_updates"], counters["num_episodes"])
+        # a checkpoint saved without its buffer resumes with an empty one (and refills it)
         if data["replay"] is not None:
             self.replay.load_state_dict(data["replay"])
 
@@ -421,3 +444,15 @@ class DDPG(ActorCriticAgent):
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         return AnnActor(sizes)
+
+
+AGENT_CLASSES: dict[str, type[ActorCriticAgent]] = {"HDDPG": HDDPG, "DDPG": DDPG}
+
+
+def load_agent(path: str | Path, **overrides: Any) -> ActorCriticAgent:
+    """Load a checkpoint of either agent class (read once), whichever it holds."""
+    data = load_checkpoint(path)
+    kind = data.get("agent_class")
+    if kind not in AGENT_CLASSES:
+        raise ValueError(f"{path} holds a {kind!r} agent; expected one of {sorted(AGENT_CLASSES)}")
+    return AGENT_CLASSES[kind]._from_checkpoint(data, path, **overrides)

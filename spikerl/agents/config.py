@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +48,6 @@ class AgentConfig:
     log_interval: int = 1000  # environment steps between metric rows
     seed: int = 0
     check_inputs: bool = False  # scan actor inputs for 0/1 (the agent's own encoder makes them)
-    extra: dict = field(default_factory=dict)  # free-form notes carried into checkpoints
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "actor_hidden", tuple(self.actor_hidden))
@@ -68,11 +67,15 @@ class AgentConfig:
         check_unit_interval("gamma", self.gamma, closed_right=True)
         for name in ("noise_std", "noise_std_final"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and value >= 0):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and value >= 0):
                 raise ValueError(f"{name} must be a number >= 0, got {value!r}")
         if self.observation_population == 1:
             raise ValueError("observation_population must be 0 (eq. 2 channels) or >= 2 (a population), got 1")
         self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate
+
+    # Fields that shape the policy a checkpoint holds: a loaded agent must keep them.
+    POLICY_FIELDS = ("actor_hidden", "critic_hidden", "time_steps", "decay_current", "decay_voltage", "threshold",
+                     "surrogate", "observation_population", "action_population", "buffer_size")
 
     def neuron(self) -> TSLIF:
         """The TS-LIF parameters of every actor layer."""

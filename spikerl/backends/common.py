@@ -37,6 +37,11 @@ def compiled(fn: Callable) -> Callable:
     return torch.compile(fn)
 
 
+def maybe_compiled(fn: Callable, compile: bool) -> Callable:
+    """``fn`` itself, or its compiled form when ``compile`` (the opt-in fused backends)."""
+    return compiled(fn) if compile else fn
+
+
 def affine_backward(
     grad_current: torch.Tensor,
     spikes_in: torch.Tensor,

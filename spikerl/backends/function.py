@@ -5,8 +5,8 @@ written by hand and records no autograd graph. What differs between the two back
 *temporal credit*: the map from ∂L/∂Oᵗ (all t) to the gradient of the layer's input current
 Iᵗ = W Oₙ₋₁ᵗ + b (all t). It is passed in as a function.
 
-Saved for the backward: the input spikes as bool (one byte each), the voltages Uᵗ and a reference
-to the weight — nothing else; output spikes are recomputed as ``U > u_th``, which is exactly how
+Saved for the backward: the input spikes as bool (one byte each; a graded input is kept as it
+came), the voltages Uᵗ and a reference to the weight — nothing else; output spikes are recomputed as ``U > u_th``, which is exactly how
 the forward produced them.
 """
 
@@ -41,7 +41,11 @@ class TSLIFLayerFunction(torch.autograd.Function):
     ) -> torch.Tensor:
         current = affine_current(spikes, weight, bias)
         out, voltages = recurrence(current, neuron)
-        ctx.save_for_backward(compact_spikes(spikes), weight, voltages)
+        compact = compact_spikes(spikes)
+        # a graded input (possible when the caller switched the 0/1 scan off) must not be
+        # replayed as spikes in eq. 27: keep it as it came
+        saved = compact if torch.equal(compact.to(spikes.dtype), spikes) else spikes
+        ctx.save_for_backward(saved, weight, voltages)
         ctx.neuron = neuron
         ctx.temporal_credit = temporal_credit
         return out

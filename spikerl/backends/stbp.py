@@ -11,7 +11,7 @@ from typing import Optional
 
 import torch
 
-from spikerl.backends.common import compiled, tslif_forward
+from spikerl.backends.common import maybe_compiled, tslif_forward
 from spikerl.backends.function import TSLIFLayerFunction
 from spikerl.neurons import TSLIF
 
@@ -64,9 +64,11 @@ class StbpBackend:
     def __call__(
         self, spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
     ) -> torch.Tensor:
-        if self.compiled:
-            return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, compiled(tslif_forward), compiled(stbp_current_grad))
-        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, tslif_forward, stbp_current_grad)
+        """One TS-LIF layer: ``[T, B, in]`` spikes → ``[T, B, out]`` spikes, STBP gradient."""
+        return TSLIFLayerFunction.apply(
+            spikes, weight, bias, neuron,
+            maybe_compiled(tslif_forward, self.compiled), maybe_compiled(stbp_current_grad, self.compiled),
+        )
 
 
 stbp_layer = StbpBackend()

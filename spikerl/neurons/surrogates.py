@@ -36,6 +36,7 @@ class Rectangular(Surrogate):
         check_positive("Rectangular.width", self.width)
 
     def derivative(self, v: torch.Tensor) -> torch.Tensor:
+        """(1/m)·1[|v| < m/2]."""
         # eq. 28
         return (v.abs() < self.width / 2).to(v.dtype) / self.width
 
@@ -54,6 +55,7 @@ class ExponentialPDF(Surrogate):
         check_positive("ExponentialPDF.tau", self.tau)
 
     def derivative(self, v: torch.Tensor) -> torch.Tensor:
+        """exp(−|v|/τ)/(2τ)."""
         return torch.exp(-v.abs() / self.tau) / (2 * self.tau)
 
 
@@ -68,6 +70,7 @@ class FastSigmoid(Surrogate):
         check_positive("FastSigmoid.slope", self.slope)
 
     def derivative(self, v: torch.Tensor) -> torch.Tensor:
+        """1/(1 + k|v|)²."""
         return (1 + self.slope * v.abs()).pow(-2)
 
 
