@@ -72,8 +72,7 @@ class SpikingMLP(nn.Module):
             raise TypeError(f"backend must be a registered name {backends.available()} or a callable, got {spec!r}")
         self._backend_spec = spec
 
-    def layer_spikes(self, spikes: torch.Tensor) -> list[torch.Tensor]:
-        """The ``[T, B, Nₙ]`` output spikes of every layer, first to last."""
+    def _run(self, spikes: torch.Tensor, keep_all: bool) -> list[torch.Tensor]:
         check_spikes("spikes", spikes, self.sizes[0], check_values=self.check_inputs)
         dtype = self.layers[0].weight.dtype
         if spikes.dtype != dtype:
@@ -81,12 +80,17 @@ class SpikingMLP(nn.Module):
         outputs = []
         for layer, neuron in zip(self.layers, self.neurons):
             spikes = self._backend(spikes, layer.weight, layer.bias, neuron)
-            outputs.append(spikes)
+            # forward() lets each layer's output go as soon as the next layer has read it
+            outputs = [*outputs, spikes] if keep_all else [spikes]
         return outputs
+
+    def layer_spikes(self, spikes: torch.Tensor) -> list[torch.Tensor]:
+        """The ``[T, B, Nₙ]`` output spikes of every layer, first to last."""
+        return self._run(spikes, keep_all=True)
 
     def forward(self, spikes: torch.Tensor) -> torch.Tensor:
         """Map ``[T, B, in]`` spikes to ``[T, B, out]`` output spikes."""
-        return self.layer_spikes(spikes)[-1]
+        return self._run(spikes, keep_all=False)[-1]
 
     def extra_repr(self) -> str:
         return f"sizes={list(self.sizes)}, backend={self._backend_spec!r}, neurons={self.neurons[0] if len(set(self.neurons)) == 1 else self.neurons}"

@@ -697,3 +697,15 @@ def test_saved_input_is_compact_only_for_spikes(binary):
     with torch.autograd.graph.saved_tensors_hooks(lambda t: saved.append(t.dtype) or t, lambda t: t):
         net(x)
     assert saved[0] == (torch.bool if binary else torch.float32)
+
+
+def test_in_place_forward_equals_the_pure_loop():
+    """The eager (in-place) and compile-friendly storage plans run the same steps bit for bit."""
+    from spikerl.backends.common import tslif_forward, tslif_forward_in_place
+
+    current = torch.randn(9, 4, 7, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+    neuron = TSLIF(0.3, 0.8, 0.4)
+    spikes, voltages = tslif_forward(current, neuron)
+    spikes_ip, voltages_ip = tslif_forward_in_place(current.clone(), neuron)
+    assert 0 < spikes.mean() < 1
+    assert torch.equal(spikes, spikes_ip) and torch.equal(voltages, voltages_ip)

@@ -31,6 +31,22 @@ def tslif_forward(input_current: torch.Tensor, neuron: TSLIF) -> tuple[torch.Ten
     return torch.stack(spikes), torch.stack(voltages)
 
 
+def tslif_forward_in_place(input_current: torch.Tensor, neuron: TSLIF) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`tslif_forward` for eager use: the same steps, with each voltage written over the
+    input current it was made from (no longer needed), so a layer holds one ``[T, B, N]`` buffer
+    fewer. ``input_current`` is consumed; returns ``(spikes, voltages)`` with ``voltages`` that
+    buffer. (Slice writes stop ``torch.compile`` from fusing the loop, hence two storage plans
+    around the one update.)
+    """
+    spikes = torch.empty_like(input_current)
+    state = None
+    with torch.no_grad():
+        for t in range(input_current.shape[0]):
+            spikes[t], state = tslif_step(input_current[t], state, neuron)
+            input_current[t] = state.voltage
+    return spikes, input_current
+
+
 @functools.cache
 def compiled(fn: Callable) -> Callable:
     """``torch.compile(fn)``, built once per function on first use (compiling takes seconds)."""
@@ -40,6 +56,11 @@ def compiled(fn: Callable) -> Callable:
 def maybe_compiled(fn: Callable, compile: bool) -> Callable:
     """``fn`` itself, or its compiled form when ``compile`` (the opt-in fused backends)."""
     return compiled(fn) if compile else fn
+
+
+def forward_recurrence(compile: bool) -> Callable[[torch.Tensor, TSLIF], tuple[torch.Tensor, torch.Tensor]]:
+    """The eq. 5 loop for a hand-written backend: fused by torch.compile, or eager and in place."""
+    return compiled(tslif_forward) if compile else tslif_forward_in_place
 
 
 def affine_backward(
@@ -54,12 +75,12 @@ def affine_backward(
     """
     rows = grad_current.reshape(-1, grad_current.shape[-1])
     grad_in = grad_w = grad_b = None
+    if needs_input_grad[1]:
+        # eq. 27; first, so that the float copy of the input is gone before grad_in exists
+        grad_w = rows.t() @ spikes_in.reshape(-1, spikes_in.shape[-1]).to(rows.dtype)
     if needs_input_grad[0]:
         # eq. 18/24 spatial term: ∂L/∂Oₙ₋₁ᵗ = ∂L/∂Cₙᵗ · Wₙ
         grad_in = (rows @ weight).view(*grad_current.shape[:-1], weight.shape[1])
-    if needs_input_grad[1]:
-        # eq. 27
-        grad_w = rows.t() @ spikes_in.reshape(-1, spikes_in.shape[-1]).to(rows.dtype)
     if needs_input_grad[2]:
         # eq. 27
         grad_b = rows.sum(0)

@@ -44,7 +44,7 @@ class TSLIFLayerFunction(torch.autograd.Function):
         compact = compact_spikes(spikes)
         # a graded input (possible when the caller switched the 0/1 scan off) must not be
         # replayed as spikes in eq. 27: keep it as it came
-        saved = compact if torch.equal(compact.to(spikes.dtype), spikes) else spikes
+        saved = compact if bool(torch.eq(spikes, compact).all()) else spikes
         ctx.save_for_backward(saved, weight, voltages)
         ctx.neuron = neuron
         ctx.temporal_credit = temporal_credit

@@ -15,7 +15,7 @@ from typing import Optional
 
 import torch
 
-from spikerl.backends.common import maybe_compiled, tslif_forward
+from spikerl.backends.common import forward_recurrence
 from spikerl.backends.function import TSLIFLayerFunction
 from spikerl.neurons import TSLIF, ExponentialPDF, Surrogate, SurrogateLike, as_surrogate
 
@@ -65,5 +65,5 @@ class SlayerBackend:
         self, spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
     ) -> torch.Tensor:
         """One TS-LIF layer: ``[T, B, in]`` spikes → ``[T, B, out]`` spikes, SLAYER gradient."""
-        recurrence = maybe_compiled(tslif_forward, self.compiled)
+        recurrence = forward_recurrence(self.compiled)
         return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, recurrence, self.current_grad)

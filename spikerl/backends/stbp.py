@@ -11,7 +11,7 @@ from typing import Optional
 
 import torch
 
-from spikerl.backends.common import maybe_compiled, tslif_forward
+from spikerl.backends.common import forward_recurrence, maybe_compiled
 from spikerl.backends.function import TSLIFLayerFunction
 from spikerl.neurons import TSLIF
 
@@ -67,7 +67,7 @@ class StbpBackend:
         """One TS-LIF layer: ``[T, B, in]`` spikes → ``[T, B, out]`` spikes, STBP gradient."""
         return TSLIFLayerFunction.apply(
             spikes, weight, bias, neuron,
-            maybe_compiled(tslif_forward, self.compiled), maybe_compiled(stbp_current_grad, self.compiled),
+            forward_recurrence(self.compiled), maybe_compiled(stbp_current_grad, self.compiled),
         )
 
 
