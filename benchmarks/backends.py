@@ -4,7 +4,7 @@
     python benchmarks/backends.py --steps 5 25 --repeats 10
     python benchmarks/backends.py --no-compiled       # skip the opt-in torch.compile backends
 
-For each T: the median time of one forward+backward of the spiking actor 21→512→512→512→4
+For each T: the median time (all cells of a T timed in turns, round-robin) of one forward+backward of the spiking actor 21→512→512→512→4
 (uniform-encoded input spikes, rate decoding, a random upstream gradient on the rates) under
 each backend, its ratio to the same-size ANN actor (ReLU, sigmoid output) timed in the same
 process, the bytes autograd keeps for the backward, and the peak resident memory of one step
@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median_time, reset_peak_rss, rss_bytes, saved_for_backward_bytes  # noqa: E402
+from common import interleaved_median_times, reset_peak_rss, rss_bytes, saved_for_backward_bytes  # noqa: E402
 
 from spikerl import TSLIF, SpikingMLP, uniform_encode  # noqa: E402
 from spikerl.agents import AnnActor, SpikingActor  # noqa: E402
@@ -78,7 +78,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, nargs="+", default=[5, 10, 15, 20, 25], help="time steps T")
     parser.add_argument("--batch", type=int, default=256)
-    parser.add_argument("--repeats", type=int, default=15, help="timed repeats per cell (median)")
+    parser.add_argument("--repeats", type=int, default=21, help="timed repeats per cell, taken in turns (median)")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
     parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
     parser.add_argument("--no-compiled", dest="compiled", action="store_false",
@@ -113,29 +113,30 @@ def main() -> None:
     print("-" * len(header))
     rows = []
     for t in args.steps:
-        ann_loss, ann_step = make_step("ann", t, args.batch)
-        ann_ms = 1e3 * median_time(ann_step, args.repeats)
-        ann_saved = saved_for_backward_bytes(ann_loss) / 2**20
-        print(f"{t:>3} {'ANN':>15} {ann_ms:>10.2f} {1.0:>7.2f} {'':>7} {ann_saved:>10.1f} {child_peak('ann', t) / 2**20:>9.1f}")
-        for kind in [*BACKENDS, *(COMPILED if args.compiled else [])]:
-            loss, step = make_step(kind, t, args.batch)
-            ms = 1e3 * median_time(step, args.repeats)
+        kinds = ["ann", *BACKENDS, *(COMPILED if args.compiled else [])]
+        cells = {kind: make_step(kind, t, args.batch) for kind in kinds}
+        times = interleaved_median_times({kind: step for kind, (_, step) in cells.items()}, args.repeats)
+        ann_ms = 1e3 * times["ann"]
+        for kind in kinds:
+            loss, _ = cells[kind]
+            ms = 1e3 * times[kind]
             saved = saved_for_backward_bytes(loss) / 2**20
             # a fused path keeps what its eager twin keeps; its child would spend its time compiling
-            peak = child_peak(kind, t) / 2**20 if kind in BACKENDS else float("nan")
+            peak = child_peak(kind, t) / 2**20 if kind in ("ann", *BACKENDS) else float("nan")
             target = f"<={t}" if kind.startswith("stbp") else ""
             row = {"T": t, "backend": kind, "ms": ms, "ann_ms": ann_ms, "ratio_to_ann": ms / ann_ms,
                    "saved_mib": saved, "peak_mib": peak}
             if kind in COMPILED:
                 row["spike_agreement_with_eager"] = spike_agreement(kind, COMPILED[kind], t)
-            print(f"{t:>3} {kind:>15} {ms:>10.2f} {ms / ann_ms:>7.2f} {target:>7} {saved:>10.1f} {peak:>9.1f}"
+            name = "ANN" if kind == "ann" else kind
+            print(f"{t:>3} {name:>15} {ms:>10.2f} {ms / ann_ms:>7.2f} {target:>7} {saved:>10.1f} {peak:>9.1f}"
                   + (f"   spikes equal to {COMPILED[kind]}: {100 * row['spike_agreement_with_eager']:.4f} %" if kind in COMPILED else ""))
             rows.append(row)
         by = {r["backend"]: r for r in rows if r["T"] == t}
         print(
             f"    slayer/stbp time {by['slayer']['ms'] / by['stbp']['ms']:.2f} (target <= 1.2), "
-            f"stbp/bptt peak {by['stbp']['peak_mib'] / by['bptt']['peak_mib']:.2f}, "
-            f"saved {by['stbp']['saved_mib'] / by['bptt']['saved_mib']:.2f} (target <= 0.5 at T=25)"
+            f"stbp/bptt peak {by['stbp']['peak_mib'] / by['bptt']['peak_mib']:.2f} (target <= 0.5 at T=25), "
+            f"saved {by['stbp']['saved_mib'] / by['bptt']['saved_mib']:.2f}"
         )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))

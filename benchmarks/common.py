@@ -21,6 +21,21 @@ def median_time(fn: Callable[[], object], repeats: int, warmup: int = 3) -> floa
     return statistics.median(samples)
 
 
+def interleaved_median_times(fns: dict[str, Callable[[], object]], repeats: int, warmup: int = 3) -> dict[str, float]:
+    """Median wall time (s) of each ``fns[k]()``, timed in turns (round-robin) so that every
+    function sees the same machine: drifts in load hit all of them alike."""
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    samples: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for key, fn in fns.items():
+            start = time.perf_counter()
+            fn()
+            samples[key].append(time.perf_counter() - start)
+    return {k: statistics.median(v) for k, v in samples.items()}
+
+
 def saved_for_backward_bytes(fn: Callable[[], torch.Tensor]) -> int:
     """Bytes of distinct tensor storage that autograd keeps between ``fn()``'s forward and backward."""
     storages: dict[int, int] = {}

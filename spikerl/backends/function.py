@@ -42,9 +42,11 @@ class TSLIFLayerFunction(torch.autograd.Function):
         current = affine_current(spikes, weight, bias)
         out, voltages = recurrence(current, neuron)
         compact = compact_spikes(spikes)
-        # a graded input (possible when the caller switched the 0/1 scan off) must not be
-        # replayed as spikes in eq. 27: keep it as it came
-        saved = compact if bool(torch.eq(spikes, compact).all()) else spikes
+        # A graded input (possible when the caller switched the 0/1 scan off) must not be
+        # replayed as spikes in eq. 27: keep it as it came. The output of another layer of this
+        # kind is 0/1 by construction, so only outside inputs pay for the scan.
+        from_layer = isinstance(spikes.grad_fn, TSLIFLayerFunction._backward_cls)
+        saved = compact if from_layer or bool(torch.eq(spikes, compact).all()) else spikes
         ctx.save_for_backward(saved, weight, voltages)
         ctx.neuron = neuron
         ctx.temporal_credit = temporal_credit
@@ -57,3 +59,21 @@ class TSLIFLayerFunction(torch.autograd.Function):
         grad_current = ctx.temporal_credit(grad_spikes.contiguous(), voltages, ctx.neuron)
         grad_in, grad_w, grad_b = affine_backward(grad_current, spikes_in, weight, ctx.needs_input_grad[:3])
         return grad_in, grad_w, grad_b, None, None, None
+
+
+def tslif_layer(
+    spikes: torch.Tensor,
+    weight: torch.Tensor,
+    bias: Optional[torch.Tensor],
+    neuron: TSLIF,
+    recurrence: Recurrence,
+    temporal_credit: TemporalCredit,
+) -> torch.Tensor:
+    """A hand-written-backward TS-LIF layer; without a graph to build (no_grad, target or acting
+    networks) only the forward runs and nothing is saved."""
+    wants_graph = torch.is_grad_enabled() and (
+        spikes.requires_grad or weight.requires_grad or (bias is not None and bias.requires_grad)
+    )
+    if not wants_graph:
+        return recurrence(affine_current(spikes, weight, bias), neuron)[0]
+    return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, recurrence, temporal_credit)

@@ -16,7 +16,7 @@ from typing import Optional
 import torch
 
 from spikerl.backends.common import forward_recurrence
-from spikerl.backends.function import TSLIFLayerFunction
+from spikerl.backends.function import tslif_layer
 from spikerl.neurons import TSLIF, ExponentialPDF, Surrogate, SurrogateLike, as_surrogate
 
 
@@ -66,4 +66,4 @@ class SlayerBackend:
     ) -> torch.Tensor:
         """One TS-LIF layer: ``[T, B, in]`` spikes → ``[T, B, out]`` spikes, SLAYER gradient."""
         recurrence = forward_recurrence(self.compiled)
-        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, recurrence, self.current_grad)
+        return tslif_layer(spikes, weight, bias, neuron, recurrence, self.current_grad)

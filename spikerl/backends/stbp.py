@@ -12,7 +12,7 @@ from typing import Optional
 import torch
 
 from spikerl.backends.common import forward_recurrence, maybe_compiled
-from spikerl.backends.function import TSLIFLayerFunction
+from spikerl.backends.function import tslif_layer
 from spikerl.neurons import TSLIF
 
 
@@ -65,7 +65,7 @@ class StbpBackend:
         self, spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
     ) -> torch.Tensor:
         """One TS-LIF layer: ``[T, B, in]`` spikes → ``[T, B, out]`` spikes, STBP gradient."""
-        return TSLIFLayerFunction.apply(
+        return tslif_layer(
             spikes, weight, bias, neuron,
             forward_recurrence(self.compiled), maybe_compiled(stbp_current_grad, self.compiled),
         )
