@@ -1,6 +1,6 @@
 """Quickstart: train a spiking actor (HDDPG, STBP backend, T = 5) on gymnasium's Pendulum-v1.
 
-    python examples/quickstart.py                 # about 5 minutes on 2 CPU cores
+    python examples/quickstart.py                 # about 2 minutes on 2 CPU cores
     python examples/quickstart.py --steps 2000    # shorter
 
 Prints the mean return of 5 deterministic evaluation episodes before and after training and
