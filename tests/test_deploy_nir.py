@@ -12,7 +12,7 @@ import torch
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, SpikingMLP, TSLIF, backends
+from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, SpikingMLP, TSLIF
 from spikerl.deploy import (
     UnsupportedGraphError,
     check_metadata,

@@ -108,7 +108,7 @@ def test_sampled_pairs_follow_the_rules(seed, name):
     world = load_world(name)
     pair = sample_pair(world, np.random.default_rng(seed))
     assert pair_is_valid(world, pair)
-    (sx, sy, yaw), (gx, gy, gz) = pair.start, pair.goal
+    (sx, sy, yaw), (gx, gy, _gz) = pair.start, pair.goal
     assert -math.pi <= yaw < math.pi
     assert math.hypot(gx - sx, gy - sy) >= world.sampling.min_distance
     for p in world.pillars:

@@ -5,6 +5,11 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import matplotlib.axes
+
 from pathlib import Path
 
 from mav_nav.worlds import World, load_pairs, load_world, shipped_worlds

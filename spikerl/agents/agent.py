@@ -24,7 +24,7 @@ from spikerl.agents.losses import actor_loss, critic_loss, soft_update_, td_targ
 from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import ReplayBuffer
-from spikerl.coding import BoxActionMap, BoxNormalizer, PopulationNormalizer
+from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer
 from spikerl.validation import check_int
 
 CHECKPOINT_FORMAT = 1
@@ -68,7 +68,7 @@ class ActorCriticAgent:
         config: Optional[AgentConfig] = None,
         *,
         normalizer: Optional[Callable] = None,
-        action_map: Optional[Callable] = None,
+        action_map: Optional[ActionMap] = None,
         **overrides: Any,
     ):
         who = type(self).__name__
