@@ -264,6 +264,40 @@ def test_population_codes_from_config():
         AgentConfig(observation_population=1)
 
 
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_policy_file_acts_like_the_agent_and_keeps_no_training_state(cls, tmp_path):
+    from spikerl.agents import load_agent
+
+    env = pendulum()
+    agent = make(cls, env, seed=2)
+    agent.learn(pendulum(), 60, progress_bar=False)
+    agent.save(tmp_path / "full.pt")
+    agent.save_policy(tmp_path / "policy.pt")
+    shipped = load_agent(tmp_path / "policy.pt")
+    obs = np.stack([env.observation_space.sample() for _ in range(5)])
+    a, _ = agent.predict(obs, deterministic=True, generator=torch.Generator().manual_seed(1))
+    b, _ = shipped.predict(obs, deterministic=True, generator=torch.Generator().manual_seed(1))
+    np.testing.assert_array_equal(a, b)
+    assert shipped.num_timesteps == agent.num_timesteps == 60 and len(shipped.replay) == 0
+    for target, actor in zip(shipped.actor_target.parameters(), shipped.actor.parameters()):
+        assert torch.equal(target, actor)
+    data = torch.load(tmp_path / "policy.pt", weights_only=False)
+    assert set(data["modules"]) == {"actor"} and data["optimizers"] is None
+    assert (tmp_path / "policy.pt").stat().st_size < (tmp_path / "full.pt").stat().st_size / 2
+
+
+def test_episode_rows_report_is_success_when_the_env_does(tmp_path):
+    class GoalEnv(CounterEnv):
+        def step(self, action):
+            obs, reward, terminated, truncated, _ = super().step(action)
+            return obs, reward, terminated, truncated, {"is_success": bool(action[0] > 0)}
+
+    make(DDPG, GoalEnv(terminate=True)).learn(GoalEnv(terminate=True), 40, log_path=tmp_path / "g.jsonl", progress_bar=False)
+    make(DDPG, CounterEnv()).learn(CounterEnv(), 20, log_path=tmp_path / "c.jsonl", progress_bar=False)
+    assert {type(r.get("success")) for r in rows(tmp_path / "g.jsonl", "episode")} == {bool}
+    assert all("success" not in r for r in rows(tmp_path / "c.jsonl", "episode"))
+
+
 def test_load_refuses_policy_shaping_overrides(tmp_path):
     make(HDDPG, pendulum()).save(tmp_path / "h.pt")
     with pytest.raises(ValueError, match=r"cannot override \['time_steps'\]"):

@@ -252,7 +252,7 @@ class ActorCriticAgent:
                 states = self._states(observations)
                 rates = self._explore(states)
                 actions = self.action_map(rates).numpy().astype(self.action_space.dtype)
-                next_observations, rewards, terminated, truncated, _ = envs.step(actions)
+                next_observations, rewards, terminated, truncated, infos = envs.step(actions)
                 self._check_step(next_observations, rewards)
                 stored = ~is_reset_step
                 next_states = self._states(next_observations)
@@ -267,7 +267,9 @@ class ActorCriticAgent:
                     self.num_episodes += 1
                     logger.log({"kind": "episode", "step": self.num_timesteps + int(stored[: i + 1].sum()),
                                 "episode": self.num_episodes, "return": float(episode_return[i]),
-                                "length": int(episode_length[i]), "terminated": bool(terminated[i])})
+                                "length": int(episode_length[i]), "terminated": bool(terminated[i]),
+                                # gymnasium's convention for goal-reaching tasks (SB3 reads it too)
+                                **({"success": bool(infos["is_success"][i])} if "is_success" in infos else {})})
                     episode_return[i], episode_length[i] = 0.0, 0
                 if autoreset == AutoresetMode.DISABLED:
                     needs_reset = done.copy()
@@ -352,9 +354,22 @@ class ActorCriticAgent:
 
     def save(self, path: str | Path, include_replay_buffer: bool = True) -> Path:
         """Write the whole training state atomically (temp file + rename) to ``path``."""
+        return self._save(path, self._modules(), include_replay_buffer)
+
+    def save_policy(self, path: str | Path) -> Path:
+        """Write only what acting needs (actor, config, spaces, codings, counters) atomically.
+
+        A tenth of :meth:`save`'s size without the buffer, for shipping a trained policy. The
+        loaded agent predicts exactly as this one; its critic and optimizers start afresh, so
+        training it further begins with an untrained critic.
+        """
+        return self._save(path, {"actor": self.actor}, include_replay_buffer=False)
+
+    def _save(self, path: str | Path, modules: dict[str, torch.nn.Module], include_replay_buffer: bool) -> Path:
         if path is None:
             raise ValueError("path must be a file path, got None")
-        for name, module in self._modules().items():
+        policy_only = "critic" not in modules
+        for name, module in modules.items():
             for key, value in module.state_dict().items():
                 if not torch.isfinite(value).all():
                     raise FloatingPointError(f"refusing to save: {name}.{key} is not finite")
@@ -366,8 +381,9 @@ class ActorCriticAgent:
             "action_space": _box_spec(self.action_space),
             "normalizer": self.normalizer,
             "action_map": self.action_map,
-            "modules": {name: m.state_dict() for name, m in self._modules().items()},
-            "optimizers": {"actor": self.actor_optimizer.state_dict(), "critic": self.critic_optimizer.state_dict()},
+            "modules": {name: m.state_dict() for name, m in modules.items()},
+            "optimizers": None if policy_only else {"actor": self.actor_optimizer.state_dict(),
+                                                    "critic": self.critic_optimizer.state_dict()},
             "generator": self.generator.get_state(),
             "predict_generator": self.predict_generator.get_state(),
             "rng": self.rng.bit_generator.state,
@@ -404,19 +420,23 @@ class ActorCriticAgent:
         return agent
 
     def load_parameters(self, path: str | Path) -> None:
-        """Load a checkpoint's full training state into this agent; the architectures must match."""
+        """Load a checkpoint's training state (a policy file: its actor) into this agent; architectures must match."""
         data = load_checkpoint(path)
         if data["agent_class"] != type(self).__name__:
             raise ValueError(f"{path} holds a {data['agent_class']} agent, not {type(self).__name__}")
         self._restore(data)
 
     def _restore(self, data: dict) -> None:
-        for name, module in self._modules().items():
+        modules = {name: m for name, m in self._modules().items() if name in data["modules"]}
+        for name, module in modules.items():
             check_architecture(name, module, data["modules"][name])
-        for name, module in self._modules().items():
+        for name, module in modules.items():
             module.load_state_dict(data["modules"][name])
-        self.actor_optimizer.load_state_dict(data["optimizers"]["actor"])
-        self.critic_optimizer.load_state_dict(data["optimizers"]["critic"])
+        if data["optimizers"] is None:  # a policy file (save_policy): the target starts as the actor
+            self.actor_target.load_state_dict(self.actor.state_dict())
+        else:
+            self.actor_optimizer.load_state_dict(data["optimizers"]["actor"])
+            self.critic_optimizer.load_state_dict(data["optimizers"]["critic"])
         self.generator.set_state(data["generator"])
         self.predict_generator.set_state(data["predict_generator"])
         self.rng.bit_generator.state = data["rng"]
