@@ -16,28 +16,12 @@ from spikerl.agents import load_agent
 
 from mav_nav.cli import main
 from mav_nav.training import EvaluationPolicy, agent_config, make_agent
-
-TINY = {"actor_hidden": [16], "critic_hidden": [16], "batch_size": 16, "learning_starts": 20,
-        "buffer_size": 2000, "log_interval": 20}
-WORLD = {
-    "name": "tiny", "arena": {"size": [5.0, 5.0], "height": 3.0, "walls": True},
-    "pillars": [{"center": [0.0, 0.0], "size": [0.4, 0.4], "height": 3.0}],
-    "height_band": [0.3, 3.1], "takeoff_altitude": 1.2,
-    "sampling": {"pillar_clearance": 0.8, "wall_clearance": 0.8, "goal_height": [0.8, 2.0], "min_distance": 2.0},
-}
+from mav_tiny import TINY, train_args, write_tiny_files
 
 
 @pytest.fixture
 def files(tmp_path):
-    (tmp_path / "tiny.json").write_text(json.dumps(WORLD))
-    (tmp_path / "tiny-config.json").write_text(json.dumps(TINY))
-    return tmp_path
-
-
-def train_args(files, out, *extra):
-    return ["train", "--agent", "hddpg", "--worlds", str(files / "tiny.json"), str(files / "tiny.json"),
-            "--episodes", "2", "2", "--envs", "2", "--max-steps", "25", "--config", str(files / "tiny-config.json"),
-            "--out", str(out), "--no-progress", *extra]
+    return write_tiny_files(tmp_path)
 
 
 def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):

@@ -5,6 +5,10 @@
     python -m mav_nav evaluate --checkpoint runs/hddpg-stbp-T5-s0/checkpoint.pt --worlds eval-1 eval-2 --out results/
     python -m mav_nav export --checkpoint policies/hddpg-stbp-T5.pt --out actor.nir
     python -m mav_nav energy --checkpoint policies/hddpg-stbp-T5.pt policies/ddpg.pt --world eval-1
+    python -m mav_nav sweep --agents ddpg hddpg --backends stbp-compiled bptt slayer --time-steps 5 --seeds 0 1 2
+    python -m mav_nav plot --runs runs/* --out figures/
+    python -m mav_nav ship --run runs/hddpg-stbp-T5-s0 --out policies/hddpg-stbp-T5.pt --command-line "..."
+    python -m mav_nav demo
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ import numpy as np
 import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
+
+from mav_nav.training import DEFAULT_ENVS
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -137,6 +143,69 @@ def _energy(args: argparse.Namespace) -> None:
         atomic_write_json([{k: v for k, v in r.items() if k != "table"} for r in rows], args.json)
 
 
+def _sweep(args: argparse.Namespace) -> None:
+    from mav_nav.sweep import grid, run_sweep
+
+    cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
+    extra = ["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
+    status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
+                       pairs=args.pairs)
+    failed = sorted(name for name, code in status.items() if code != 0)
+    print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
+    if failed:
+        raise SystemExit(1)
+
+
+def _plot(args: argparse.Namespace) -> None:
+    from mav_nav.plots import all_figures
+    from mav_nav.results import markdown_table, write_digest
+
+    if args.results and not args.runs:
+        result = json.loads(args.results.read_text())
+    else:
+        if not args.runs:
+            raise SystemExit("give run directories (--runs) or a results digest (--results)")
+        runs = [d for d in args.runs if (d / "progress.json").is_file()]
+        if not runs:
+            raise SystemExit(f"none of {[str(d) for d in args.runs]} is a training run directory (no progress.json)")
+        result = write_digest(runs, args.results or args.out / "results.json")
+    for path in all_figures(result, args.out):
+        print(f"wrote {path}")
+    print(markdown_table(result))
+
+
+def _demo(args: argparse.Namespace) -> None:
+    from mav_nav.demo import run_demo
+
+    run_demo(args.out, pairs=args.pairs)
+
+
+def _ship(args: argparse.Namespace) -> None:
+    from mav_nav.demo import POLICY_DIR
+    from spikerl.agents import load_agent
+
+    progress = json.loads((args.run_dir / "progress.json").read_text())
+    if len(progress["completed"]) != len(progress["stages"]):
+        raise SystemExit(f"{args.run_dir} has finished {len(progress['completed'])} of {len(progress['stages'])} stages; "
+                         "ship a finished run")
+    agent = load_agent(args.run_dir / "checkpoint.pt")
+    out = args.out or POLICY_DIR / f"{args.run_dir.name}.pt"
+    agent.save_policy(out)
+    records_path = out.parent / "policies.json"
+    records = json.loads(records_path.read_text()) if records_path.is_file() else {}
+    config = progress["config"]
+    records[out.name] = {
+        "agent": progress["agent"], "backend": config["backend"] if agent.spiking else None,
+        "time_steps": config["time_steps"] if agent.spiking else None, "seed": config["seed"],
+        "command": args.command_line, "num_envs": progress["num_envs"],
+        "training_minutes": round(sum(s["seconds"] for s in progress["completed"]) / 60, 1),
+        "episodes": agent.num_episodes, "steps": agent.num_timesteps, "updates": agent.num_updates,
+        "stages": [{k: s[k] for k in ("world", "episodes", "seconds")} for s in progress["completed"]],
+    }
+    atomic_write_json(records, records_path)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) and its record in {records_path}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m mav_nav``."""
     parser = argparse.ArgumentParser(prog="python -m mav_nav", description=__doc__,
@@ -152,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--worlds", nargs="+", help="worlds (names or JSON paths) to train on in order "
                                                 "(default: the curriculum train-1..4)")
     p.add_argument("--episodes", type=int, nargs="+", help="episodes per world (default 100 200 300 400)")
-    p.add_argument("--envs", type=int, default=4, help="simulators stepped together (vector env)")
+    p.add_argument("--envs", type=int, default=DEFAULT_ENVS, help="simulators stepped together (vector env)")
     p.add_argument("--max-steps", type=int, default=1200, help="agent steps before an episode is truncated")
     p.add_argument("--gradient-steps", type=int, default=None, help="gradient updates per vector step")
     p.add_argument("--checkpoint-seconds", type=float, default=300.0, help="seconds between periodic checkpoints")
@@ -160,6 +229,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue the run in --out where it stopped")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
+
+    p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed, in parallel, resumably")
+    p.add_argument("--agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"])
+    p.add_argument("--backends", nargs="+", default=["stbp-compiled", "bptt", "slayer"])
+    p.add_argument("--time-steps", type=int, nargs="+", default=[5, 10, 15, 20, 25])
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--workers", type=int, default=2, help="cells trained at the same time")
+    p.add_argument("--threads", type=int, default=None, help="torch threads per cell (default: cores // workers)")
+    p.add_argument("--envs", type=int, default=DEFAULT_ENVS, help="vector envs per cell")
+    p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields for every cell")
+    p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
+    p.add_argument("--pairs", type=int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
+    p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
+    p.set_defaults(run=_sweep)
+
+    p = sub.add_parser("plot", help="Figs. 8-13 and the results table from run directories or a results digest")
+    p.add_argument("--runs", type=Path, nargs="*", default=[], help="run directories (their eval/ folders included)")
+    p.add_argument("--results", type=Path, help="digest JSON: written from --runs, or read when no --runs are given")
+    p.add_argument("--out", type=Path, required=True, help="directory for the PNG figures")
+    p.set_defaults(run=_plot)
+
+    p = sub.add_parser("demo", help="evaluate the shipped HDDPG-STBP T=5 and DDPG policies (the main job)")
+    p.add_argument("--pairs", type=int, default=None, help="use only the first N stored pairs (default: all 100)")
+    p.add_argument("--out", type=Path, default=Path("demo-output"), help="directory for evaluations and figures")
+    p.set_defaults(run=_demo)
+
+    p = sub.add_parser("ship", help="write a finished run's policy as a small file and record how it was made")
+    p.add_argument("--run", dest="run_dir", type=Path, required=True, help="a finished run directory")
+    p.add_argument("--out", type=Path, help="policy file (default: the package's policies/<run name>.pt)")
+    p.add_argument("--command-line", required=True, help="the train command that made the run, for the record")
+    p.set_defaults(run=_ship)
 
     p = sub.add_parser("evaluate", help="evaluate checkpoints on the stored start/goal pairs")
     p.add_argument("--checkpoint", nargs="+", required=True)

@@ -29,6 +29,8 @@ from mav_nav.worlds import load_world
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 CONFIG_FILE = Path(__file__).resolve().parent / "configs" / "neuro_planner.json"
+# with configs/'s one update per vector step, an update-to-data ratio of 1/8: the tuned default
+DEFAULT_ENVS = 8
 CURRICULUM: tuple[tuple[str, int], ...] = (("train-1", 100), ("train-2", 200), ("train-3", 300), ("train-4", 400))
 
 
@@ -67,7 +69,7 @@ def train(
     agent: str = "hddpg",
     config: Optional[AgentConfig] = None,
     stages: Sequence[Stage] = tuple(Stage(w, e) for w, e in CURRICULUM),
-    num_envs: int = 4,
+    num_envs: int = DEFAULT_ENVS,
     max_steps: int = DEFAULT_MAX_STEPS,
     resume: bool = False,
     checkpoint_seconds: float = 300.0,

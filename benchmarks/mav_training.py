@@ -1,0 +1,129 @@
+"""Where the MAV curriculum's training time goes: simulation, acting, updates, logging.
+
+    python benchmarks/mav_training.py                      # 1 and 2 torch threads
+    python benchmarks/mav_training.py --run runs/hddpg-stbp-T5-s0 --threads 1
+
+Times the parts of one vector step of ``python -m mav_nav train`` with the task's config
+(paper sizes, batch 256) for DDPG and HDDPG on the stbp and stbp-compiled backends: stepping
+``--envs`` simulators (take-off resets amortized at their measured rate), choosing the
+exploring actions for all of them, one gradient update (``gradient_steps`` per vector step),
+and the logging row every ``log_interval`` steps (amortized). All rows of a thread count are
+timed in turns so machine load hits them alike; medians after warm-up. With ``--run``, the
+curriculum's actual step count is read from that run directory and the projected wall time
+(steps / envs × per-vector-step time) is printed beside the time the run really took.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from mav_nav.env import MAVNavEnv
+from mav_nav.training import DEFAULT_ENVS, agent_config, make_agent
+
+ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-compiled", "hddpg", "stbp-compiled"))
+
+
+def simulation_ms(envs: int, steps: int, world: str = "train-2") -> float:
+    """Median wall ms of one vector step of ``envs`` simulators under random actions, resets included."""
+    vector = SyncVectorEnv([lambda: MAVNavEnv(world) for _ in range(envs)], autoreset_mode=AutoresetMode.NEXT_STEP)
+    vector.reset(seed=0)
+    vector.action_space.seed(0)
+    samples = []
+    for _ in range(steps):
+        action = vector.action_space.sample()
+        start = time.perf_counter()
+        vector.step(action)
+        samples.append(time.perf_counter() - start)
+    vector.close()
+    return 1e3 * float(np.mean(samples[steps // 10:]))  # mean: resets are rare but part of the cost
+
+
+def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int) -> dict[str, float]:
+    """Median ms of acting for ``envs`` observations, one update, and one logging row."""
+    agent = make_agent(agent_name, agent_config(agent_name, backend=backend))
+    cfg = agent.config
+    space = agent.observation_space
+    space.seed(0)
+    observations = np.stack([space.sample() for _ in range(cfg.buffer_size // 100)])
+    states = agent._states(observations)
+    n = len(states)
+    agent.replay.add(states, torch.rand(n, 4), torch.randn(n), states.roll(1, 0), torch.zeros(n, dtype=torch.bool))
+    batch = observations[:envs]
+
+    def act():
+        agent.predict(batch)
+
+    def update():
+        agent.train_step()
+
+    def log_row():
+        agent._train_row([], states[:cfg.batch_size], time.perf_counter())
+
+    parts = {}
+    for name, fn in (("act", act), ("update", update), ("log", log_row)):
+        for _ in range(3):
+            fn()
+        samples = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fn()
+            samples.append(time.perf_counter() - start)
+        parts[name] = 1e3 * statistics.median(samples)
+    parts["log"] *= envs / cfg.log_interval  # one row per log_interval env steps
+    parts["update"] *= cfg.gradient_steps
+    return parts
+
+
+def actual_run(run_dir: Path) -> tuple[int, float]:
+    """(env steps, wall seconds) of a finished or stopped run directory."""
+    progress = json.loads((run_dir / "progress.json").read_text())
+    steps = progress["completed"][-1]["steps_at_end"] if progress["completed"] else 0
+    return steps, sum(s["seconds"] for s in progress["completed"])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--envs", type=int, default=DEFAULT_ENVS)
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--sim-steps", type=int, default=300)
+    parser.add_argument("--run", type=Path, help="a run directory whose step count to project the curriculum from")
+    parser.add_argument("--json", type=Path, help="also write the table as JSON here")
+    args = parser.parse_args()
+
+    sim = simulation_ms(args.envs, args.sim_steps)
+    steps, seconds = actual_run(args.run) if args.run else (None, None)
+    print(f"simulation: {sim:.1f} ms per vector step of {args.envs} envs ({sim / args.envs:.2f} ms per env step)")
+    if steps:
+        print(f"{args.run}: {steps} env steps in {seconds / 60:.1f} min of training")
+    print(f"\n{'threads':>7} {'agent':>20} {'sim ms':>7} {'act ms':>7} {'update ms':>9} {'log ms':>7} "
+          f"{'total ms':>8} {'update %':>8} {'env steps/s':>11}" + (f" {'projected min':>13}" if steps else ""))
+    table = []
+    for threads in args.threads:
+        torch.set_num_threads(threads)
+        for label, name, backend in ROWS:
+            parts = agent_parts_ms(name, backend, args.envs, args.repeats)
+            total = sim + sum(parts.values())
+            row = {"threads": threads, "agent": label, "sim_ms": sim, **{f"{k}_ms": v for k, v in parts.items()},
+                   "total_ms": total, "env_steps_per_s": 1e3 * args.envs / total}
+            if steps:
+                row["projected_minutes"] = steps / args.envs * total / 6e4
+            table.append(row)
+            print(f"{threads:>7} {label:>20} {sim:>7.1f} {parts['act']:>7.1f} {parts['update']:>9.1f} {parts['log']:>7.2f} "
+                  f"{total:>8.1f} {100 * parts['update'] / total:>7.0f}% {row['env_steps_per_s']:>11.0f}"
+                  + (f" {row['projected_minutes']:>13.1f}" if steps else ""), flush=True)
+    if args.json:
+        args.json.write_text(json.dumps({"envs": args.envs, "run": str(args.run) if args.run else None,
+                                         "run_steps": steps, "run_seconds": seconds, "rows": table}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,208 @@
+"""The paper's Figs. 8–13, drawn from a results digest (:mod:`mav_nav.results`).
+
+Every figure is a function of the digest alone, so the committed ``results.json`` redraws them
+without run directories. Methods are coloured consistently across figures.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from mav_nav.results import REWARD_WINDOW, evaluated_worlds, method_rows
+from mav_nav.world_map import draw as draw_top_view
+from mav_nav.worlds import World, load_world
+
+if TYPE_CHECKING:
+    import matplotlib.axes
+    import matplotlib.figure
+
+COLORS = {"DDPG": "black", "HDDPG-STBP": "tab:blue", "HDDPG-BPTT": "tab:orange", "HDDPG-SLAYER": "tab:green"}
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: "matplotlib.figure.Figure", path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    _pyplot().close(fig)
+    return path
+
+
+def _label(method: str, t: int | None) -> str:
+    return method if t is None else f"{method} T={t}"
+
+
+def reward_curves(result: dict, path: Path) -> Path:
+    """Fig. 8: windowed average episode return per training world, per method and T (mean over seeds)."""
+    plt = _pyplot()
+    curves: dict[tuple[str, int | None, str], list[list[float]]] = {}
+    worlds: list[str] = []  # in curriculum order
+    for run in result["runs"]:
+        for stage in run["stages"]:
+            curves.setdefault((run["method"], run["time_steps"], stage["world"]), []).append(stage["reward_curve"])
+            if stage["world"] not in worlds:
+                worlds.append(stage["world"])
+    fig, axes = plt.subplots(1, len(worlds), figsize=(3.5 * len(worlds), 3.2), squeeze=False)
+    axes = axes[0]
+    for ax, world in zip(axes, worlds):
+        for (method, t, w), runs in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1] or 0)):
+            if w != world:
+                continue
+            length = min(len(c) for c in runs)
+            mean = np.mean([c[:length] for c in runs], axis=0)
+            episodes = np.arange(1, length + 1) * REWARD_WINDOW
+            style = "-" if t in (None, 5) else ":"
+            ax.plot(episodes, mean, style, color=COLORS.get(method), label=f"{_label(method, t)} ({len(runs)} seeds)", lw=1)
+        ax.set_title(world, fontsize=9)
+        ax.set_xlabel("episode of the stage", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0].set_ylabel("average return (10 episodes)", fontsize=8)
+    axes[-1].legend(fontsize=6, loc="lower right")
+    return _save(fig, path)
+
+
+def training_time(result: dict, path: Path) -> Path:
+    """Fig. 9: total curriculum wall time per method against T, DDPG as a horizontal reference."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for method, points in _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"]).items():
+        _draw_series(ax, method, points)
+    ax.set_xlabel("T (network time steps)", fontsize=8)
+    ax.set_ylabel("curriculum wall time (min)", fontsize=8)
+    ax.legend(fontsize=7)
+    ax.tick_params(labelsize=7)
+    return _save(fig, path)
+
+
+def _by_method(rows: Sequence[dict], value) -> dict[str, list[tuple[int | None, tuple[float, float, int]]]]:
+    series: dict[str, list] = {}
+    for row in rows:
+        series.setdefault(row["method"], []).append((row["time_steps"], value(row)))
+    return series
+
+
+def _draw_series(ax: "matplotlib.axes.Axes", method: str, points: list, scale: float = 1.0) -> None:
+    color = COLORS.get(method)
+    if method == "DDPG":
+        mean, std, n = points[0][1]
+        ax.axhline(scale * mean, color=color, ls="--", lw=1, label=f"DDPG ({n} seeds)")
+        if n > 1:
+            ax.axhspan(scale * (mean - std), scale * (mean + std), color=color, alpha=0.08)
+        return
+    points = sorted(points, key=lambda p: p[0])
+    ts = [p[0] for p in points]
+    means = np.array([p[1][0] for p in points]) * scale
+    stds = np.array([p[1][1] for p in points]) * scale
+    ax.errorbar(ts, means, yerr=stds, marker="o", ms=4, capsize=3, color=color, lw=1,
+                label=f"{method} (seeds: {'/'.join(str(p[1][2]) for p in points)})")
+
+
+def success_rates(result: dict, path: Path) -> Path:
+    """Fig. 10: success rate on each evaluation world against T; DDPG and the paper's DDPG as lines."""
+    plt = _pyplot()
+    rows, worlds = method_rows(result), evaluated_worlds(result)
+    fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.4), squeeze=False)
+    for ax, world in zip(axes[0], worlds):
+        for method, points in _by_method(rows, lambda r: r[world]["success_rate"]).items():
+            _draw_series(ax, method, points, scale=100)
+        ax.axhline(result["paper_success"][world]["DDPG"], color="0.6", ls=":", lw=1, label="paper's DDPG")
+        ax.set_title(world, fontsize=9)
+        ax.set_xlabel("T", fontsize=8)
+        ax.set_ylabel("success rate (%)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=6)
+    return _save(fig, path)
+
+
+def distance_speed(result: dict, path: Path) -> Path:
+    """Fig. 11: mean path length and mean speed of the successful episodes, per world, against T."""
+    plt = _pyplot()
+    rows, worlds = method_rows(result), evaluated_worlds(result)
+    fig, axes = plt.subplots(2, len(worlds), figsize=(5 * len(worlds), 6), squeeze=False)
+    for column, world in enumerate(worlds):
+        for row_index, (key, unit) in enumerate((("mean_path_length", "mean distance (m)"), ("mean_speed", "mean speed (m/s)"))):
+            ax = axes[row_index, column]
+            for method, points in _by_method(rows, lambda r: r[world][key]).items():
+                _draw_series(ax, method, points)
+            ax.set_title(world, fontsize=9)
+            ax.set_xlabel("T", fontsize=8)
+            ax.set_ylabel(unit, fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.legend(fontsize=6)
+    return _save(fig, path)
+
+
+def _draw_pillars_3d(ax, world: World) -> None:
+    top = min(world.height, world.height_band[1])
+    for p in world.pillars:
+        (cx, cy), (sx, sy) = p.center, p.size
+        ax.bar3d(cx - sx / 2, cy - sy / 2, 0, sx, sy, min(p.height, top), color="tab:orange", alpha=0.25, shade=False)
+
+
+def trajectories(result: dict, world: str, path: Path, runs: Sequence[str] | None = None) -> Path:
+    """Figs. 12–13: success and failure trajectories of each method in ``world``, 3D and top view.
+
+    One row per method (the first run of it in the digest, or the named ``runs``); columns:
+    successes in 3D, successes from above, failures in 3D, failures from above.
+    """
+    plt = _pyplot()
+    chosen, seen = [], set()
+    for run in result["runs"]:
+        if world in run["trajectories"] and (run["run"] in runs if runs else run["method"] not in seen):
+            chosen.append(run)
+            seen.add(run["method"])
+    if not chosen:
+        raise ValueError(f"no run in the digest has trajectories on {world!r}")
+    geometry = load_world(world)
+    fig = plt.figure(figsize=(13, 3.1 * len(chosen)))
+    for row, run in enumerate(chosen):
+        for kind_index, kind in enumerate(("success", "failure")):
+            episodes = run["trajectories"][world][kind]
+            ax3d = fig.add_subplot(len(chosen), 4, 4 * row + 2 * kind_index + 1, projection="3d")
+            ax2d = fig.add_subplot(len(chosen), 4, 4 * row + 2 * kind_index + 2)
+            _draw_pillars_3d(ax3d, geometry)
+            draw_top_view(ax2d, geometry, pairs=False)
+            color = "tab:blue" if kind == "success" else "tab:red"
+            for episode in episodes:
+                xyz = np.asarray(episode["xyz"])
+                ax3d.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], color=color, lw=0.7)
+                ax2d.plot(xyz[:, 0], xyz[:, 1], color=color, lw=0.7)
+                ax2d.plot(*episode["start"][:2], "o", color="k", ms=2)
+                ax2d.plot(*episode["goal"][:2], "*", color="gold", ms=5, mec="k", mew=0.3)
+            hx, hy = geometry.half_size
+            ax3d.set_xlim(-hx, hx)
+            ax3d.set_ylim(-hy, hy)
+            ax3d.set_zlim(0, geometry.height_band[1])
+            ax3d.tick_params(labelsize=5)
+            evaluation = run["evaluation"].get(world, {})
+            rate = f", success {100 * evaluation['success_rate']:.0f} %" if evaluation else ""
+            ax3d.set_title(f"{_label(run['method'], run['time_steps'])} s{run['seed']}: {kind} ({len(episodes)} shown{rate})",
+                           fontsize=7)
+            ax2d.set_title("top view", fontsize=7)
+    return _save(fig, path)
+
+
+def all_figures(result: dict, out_dir: str | Path) -> list[Path]:
+    """Every figure the digest supports, written as PNG into ``out_dir``; returns the files."""
+    out_dir = Path(out_dir)
+    written = [reward_curves(result, out_dir / "fig8-rewards.png")]
+    if any(run["finished"] for run in result["runs"]):
+        written.append(training_time(result, out_dir / "fig9-training-time.png"))
+    if method_rows(result):
+        written += [success_rates(result, out_dir / "fig10-success.png"),
+                    distance_speed(result, out_dir / "fig11-distance-speed.png")]
+    for number, world in zip((12, 13), ("eval-1", "eval-2")):
+        if any(world in run["trajectories"] for run in result["runs"]):
+            written.append(trajectories(result, world, out_dir / f"fig{number}-trajectories-{world}.png"))
+    return written

@@ -1,0 +1,163 @@
+"""Run directories → one small JSON digest → the tables of the paper's Sec. IV.
+
+The digest (``results.json``) is everything the figures and tables need and nothing more: per
+run, its identity, the wall time and size of each curriculum stage, the episode returns averaged
+over windows (Fig. 8's "average reward"), the evaluation summaries, and a few success and failure
+trajectories thinned out for plotting. It is small enough to commit, so figures can be redrawn
+without the run directories or any retraining.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Iterable, Optional, Sequence
+
+import numpy as np
+
+from spikerl.agents.checkpoint import atomic_write_json
+
+# The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
+# speeds (Fig. 11 is not reproduced in the source we have). "best" is the best T of that method.
+PAPER_SUCCESS: dict[str, dict[str, float]] = {
+    "eval-1": {"DDPG": 82.0, "HDDPG-STBP (best T)": 86.3},
+    "eval-2": {"DDPG": 77.0, "HDDPG-STBP (best T)": 82.3, "HDDPG-SLAYER (best T)": 81.0},
+}
+REWARD_WINDOW = 10  # episodes per point of a reward curve
+TRAJECTORIES_KEPT = 12  # per run, world and outcome (success / failure)
+TRAJECTORY_STRIDE = 5  # keep every 5th sample (0.5 s apart at 10 Hz)
+
+
+def method_label(agent: str, backend: Optional[str]) -> str:
+    """``DDPG`` or ``HDDPG-<BACKEND>``; a compiled backend is named after the gradient it computes."""
+    if agent.lower() == "ddpg" or backend is None:
+        return "DDPG"
+    return f"HDDPG-{backend.split('-')[0].upper()}"
+
+
+def _read_jsonl(path: Path) -> list[dict]:
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _windowed(values: Sequence[float], window: int) -> list[float]:
+    return [float(np.mean(values[i:i + window])) for i in range(0, len(values), window)]
+
+
+def _kept_trajectories(episodes: list[dict], success: bool) -> list[dict]:
+    chosen = [e for e in episodes if (e["outcome"] == "success") == success][:TRAJECTORIES_KEPT]
+    return [{"index": e["index"], "outcome": e["outcome"], "start": e["start"], "goal": e["goal"],
+             "xyz": [row[:3] for row in e["trajectory"][::TRAJECTORY_STRIDE] + e["trajectory"][-1:]]} for e in chosen]
+
+
+def digest_evaluation(eval_dir: str | Path) -> tuple[dict, dict]:
+    """Per world evaluated in ``eval_dir`` (``evaluate``'s output): its summary, and kept trajectories."""
+    eval_dir = Path(eval_dir)
+    evaluation, trajectories = {}, {}
+    for summary_path in sorted(eval_dir.glob("summary-*.json")):
+        summary = json.loads(summary_path.read_text())
+        world = summary["world"]
+        evaluation[world] = {key: summary[key] for key in ("episodes", "success_rate", "collision_rate",
+                                                           "out_of_bounds_rate", "truncated_rate", "mean_path_length",
+                                                           "mean_speed")}
+        episodes = _read_jsonl(eval_dir / f"episodes-{world}.jsonl")
+        trajectories[world] = {"success": _kept_trajectories(episodes, True), "failure": _kept_trajectories(episodes, False)}
+    return evaluation, trajectories
+
+
+def digest_run(run_dir: str | Path) -> dict:
+    """The digest entry of one run directory (see the module docstring)."""
+    run_dir = Path(run_dir)
+    progress_path = run_dir / "progress.json"
+    if not progress_path.is_file():
+        raise FileNotFoundError(f"{run_dir} is not a training run directory: it has no progress.json")
+    progress = json.loads(progress_path.read_text())
+    config = progress["config"]
+    spiking = progress["agent"] != "ddpg"
+    returns = {row["episode"]: row["return"] for row in _read_jsonl(run_dir / "metrics.jsonl") if row["kind"] == "episode"}
+    stages = []
+    for stage in progress["completed"]:
+        episode_returns = [returns[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in returns]
+        stages.append({key: stage[key] for key in ("world", "episodes", "seconds", "steps_at_end", "updates_at_end")}
+                      | {"reward_curve": _windowed(episode_returns, REWARD_WINDOW)})
+    evaluation, trajectories = digest_evaluation(run_dir / "eval")
+    return {
+        "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
+        "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
+        "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
+        "finished": len(progress["completed"]) == len(progress["stages"]), "stages": stages,
+        "training_seconds": float(sum(s["seconds"] for s in progress["completed"])),
+        "evaluation": evaluation, "trajectories": trajectories,
+    }
+
+
+def digest(run_dirs: Iterable[str | Path]) -> dict:
+    """The digest of several run directories, with the paper's numbers alongside."""
+    runs = [digest_run(d) for d in run_dirs]
+    if not runs:
+        raise ValueError("run_dirs must name at least one training run directory")
+    return {"runs": sorted(runs, key=lambda r: (r["method"], r["time_steps"] or 0, r["seed"])), "paper_success": PAPER_SUCCESS}
+
+
+def write_digest(run_dirs: Iterable[str | Path], path: str | Path) -> dict:
+    """Digest ``run_dirs`` and write the JSON atomically to ``path``; returns the digest."""
+    result = digest(run_dirs)
+    atomic_write_json(result, path)
+    return result
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float, int]:
+    values = [v for v in values if v is not None and np.isfinite(v)]
+    if not values:
+        return float("nan"), float("nan"), 0
+    return float(np.mean(values)), float(np.std(values)), len(values)
+
+
+def evaluated_worlds(result: dict) -> list[str]:
+    """The worlds any run of the digest was evaluated on, in name order."""
+    return sorted({world for run in result["runs"] for world in run["evaluation"]})
+
+
+def method_rows(result: dict, worlds: Optional[Sequence[str]] = None) -> list[dict]:
+    """Mean and std over seeds per (method, T) of the finished runs evaluated on all ``worlds``
+    (default: :func:`evaluated_worlds`)."""
+    worlds = evaluated_worlds(result) if worlds is None else worlds
+    groups: dict[tuple[str, Optional[int]], list[dict]] = {}
+    for run in result["runs"]:
+        if run["finished"] and all(w in run["evaluation"] for w in worlds):
+            groups.setdefault((run["method"], run["time_steps"]), []).append(run)
+    rows = []
+    for (method, t), runs in sorted(groups.items(), key=lambda kv: (kv[0][0] != "DDPG", kv[0][0], kv[0][1] or 0)):
+        row = {"method": method, "time_steps": t, "seeds": sorted(r["seed"] for r in runs),
+               "training_minutes": _mean_std([r["training_seconds"] / 60 for r in runs])}
+        for w in worlds:
+            row[w] = {key: _mean_std([r["evaluation"][w][key] for r in runs])
+                      for key in ("success_rate", "mean_path_length", "mean_speed")}
+        rows.append(row)
+    return rows
+
+
+def _cell(stat: tuple[float, float, int], scale: float = 1.0, digits: int = 1) -> str:
+    mean, std, n = stat
+    if n == 0:
+        return "–"
+    return f"{scale * mean:.{digits}f} ± {scale * std:.{digits}f}" if n > 1 else f"{scale * mean:.{digits}f}"
+
+
+def markdown_table(result: dict, worlds: Optional[Sequence[str]] = None) -> str:
+    """The README's results table: success %, distance m and speed m/s per world, training minutes."""
+    worlds = evaluated_worlds(result) if worlds is None else worlds
+    header = ["method", "T", "seeds"]
+    for w in worlds:
+        header += [f"{w} success %", f"{w} distance m", f"{w} speed m/s"]
+    header += ["training min"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in method_rows(result, worlds):
+        cells = [row["method"], str(row["time_steps"] or "–"), ",".join(map(str, row["seeds"]))]
+        for w in worlds:
+            cells += [_cell(row[w]["success_rate"], 100), _cell(row[w]["mean_path_length"], digits=2),
+                      _cell(row[w]["mean_speed"], digits=2)]
+        cells.append(_cell(row["training_minutes"], digits=0))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)

@@ -1,0 +1,149 @@
+"""The paper's grid, agent × backend × T × seed, as resumable training runs in parallel processes.
+
+Each cell is one run directory ``<root>/<cell name>`` trained by ``python -m mav_nav train`` (so a
+sweep and a hand-started run are the same thing) and then evaluated into ``<cell>/eval/``. A cell
+whose curriculum is complete is not trained again, a stopped one is resumed with ``--resume``, and
+a cell whose evaluation summaries exist is not evaluated again, so rerunning the same sweep
+command after an interruption only does what is left.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional, Sequence
+
+EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One training run of the grid; DDPG has no backend and no T."""
+
+    agent: str
+    seed: int
+    backend: Optional[str] = None
+    time_steps: Optional[int] = None
+
+    @property
+    def name(self) -> str:
+        """The run directory's name, e.g. ``hddpg-stbp-T5-s0`` or ``ddpg-s1``."""
+        if self.agent == "ddpg":
+            return f"ddpg-s{self.seed}"
+        return f"{self.agent}-{self.backend}-T{self.time_steps}-s{self.seed}"
+
+    def train_args(self) -> list[str]:
+        """The ``train`` subcommand's arguments that pick this cell."""
+        args = ["--agent", self.agent, "--seed", str(self.seed)]
+        if self.agent != "ddpg":
+            args += ["--backend", str(self.backend), "--time-steps", str(self.time_steps)]
+        return args
+
+
+def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[int], seeds: Sequence[int]) -> list[Cell]:
+    """Every cell of agents × backends × T × seeds; DDPG contributes one cell per seed."""
+    for name, values in (("agents", agents), ("seeds", seeds)):
+        if not values:
+            raise ValueError(f"{name} must not be empty")
+    cells: list[Cell] = []
+    for agent in agents:
+        if agent == "ddpg":
+            cells += [Cell("ddpg", seed) for seed in seeds]
+            continue
+        if not backends or not time_steps:
+            raise ValueError(f"agent {agent!r} needs at least one backend and one T, got {list(backends)} and {list(time_steps)}")
+        cells += [Cell(agent, seed, backend, t) for backend in backends for t in time_steps for seed in seeds]
+    return cells
+
+
+def training_finished(run_dir: Path) -> bool:
+    """Whether the run in ``run_dir`` has completed every stage of its curriculum."""
+    progress = run_dir / "progress.json"
+    if not progress.is_file():
+        return False
+    stored = json.loads(progress.read_text())
+    return len(stored["completed"]) == len(stored["stages"])
+
+
+def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS) -> bool:
+    """Whether ``run_dir/eval`` holds a summary for every world in ``worlds``."""
+    return all((run_dir / "eval" / f"summary-{world}.json").is_file() for world in worlds)
+
+
+def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
+                  pairs: Optional[int] = None) -> list[list[str]]:
+    """The commands still needed for ``cell``: train (fresh or ``--resume``), then evaluate."""
+    run_dir = root / cell.name
+    python = [sys.executable, "-m", "mav_nav"]
+    commands = []
+    if not training_finished(run_dir):
+        train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra]
+        if (run_dir / "checkpoint.pt").is_file():
+            train.append("--resume")
+        commands.append(train)
+    if worlds and not evaluation_finished(run_dir, worlds):
+        commands.append(python + ["evaluate", "--checkpoint", str(run_dir / "checkpoint.pt"), "--worlds", *worlds,
+                                  "--out", str(run_dir / "eval"), *(["--pairs", str(pairs)] if pairs else [])])
+    return commands
+
+
+def run_sweep(
+    cells: Sequence[Cell],
+    root: str | Path,
+    workers: int = 2,
+    train_extra: Sequence[str] = (),
+    worlds: Sequence[str] = EVALUATION_WORLDS,
+    threads: Optional[int] = None,
+    pairs: Optional[int] = None,
+    poll_seconds: float = 2.0,
+) -> dict[str, int]:
+    """Run the cells' remaining commands, at most ``workers`` cells at a time.
+
+    Each cell's commands run in order in one child process chain with its output in
+    ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
+    count, so that workers do not oversubscribe the cores. Returns each cell's exit status
+    (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs only.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    root = Path(root)
+    threads = threads or max(1, (os.cpu_count() or 1) // workers)
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs)) for cell in cells]
+    status = {cell.name: 0 for cell, commands in pending if not commands}
+    for name in status:
+        print(f"[sweep] {name}: finished, skipped", flush=True)
+    queue = [(cell, commands) for cell, commands in pending if commands]
+    running: dict[str, tuple[subprocess.Popen, list[list[str]], object]] = {}
+
+    def start(cell: Cell, commands: list[list[str]]) -> None:
+        log_dir = root / cell.name
+        log_dir.mkdir(parents=True, exist_ok=True)
+        log = (log_dir / "sweep.log").open("a")
+        print(f"[sweep] {cell.name}: {' '.join(commands[0][2:])}", flush=True)
+        running[cell.name] = (subprocess.Popen(commands[0], stdout=log, stderr=subprocess.STDOUT, env=env),
+                              commands[1:], log)
+
+    while queue or running:
+        while queue and len(running) < workers:
+            start(*queue.pop(0))
+        time.sleep(poll_seconds)
+        for name, (process, rest, log) in list(running.items()):
+            code = process.poll()
+            if code is None:
+                continue
+            del running[name]
+            if code == 0 and rest:
+                log.close()
+                start(next(c for c, _ in pending if c.name == name), rest)
+                continue
+            log.close()
+            status[name] = code
+            print(f"[sweep] {name}: {'done' if code == 0 else f'failed with exit status {code}, see its sweep.log'}",
+                  flush=True)
+    return status

@@ -1,0 +1,149 @@
+"""The experiment pipeline on tiny settings: sweep → digest → figures and table → ship → demo."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from spikerl.agents import load_agent
+
+from mav_nav.cli import main
+from mav_nav.demo import run_demo, shipped_policy_records
+from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows
+from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
+from mav_tiny import tiny_schedule, write_tiny_files
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def test_grid_spans_agent_backend_t_and_seed():
+    cells = grid(["ddpg", "hddpg"], ["stbp", "slayer"], [5, 25], [0, 1])
+    names = [c.name for c in cells]
+    assert names[:2] == ["ddpg-s0", "ddpg-s1"]  # DDPG has no backend or T: one cell per seed
+    assert len(cells) == 2 + 2 * 2 * 2 and len(set(names)) == len(names)
+    assert "hddpg-slayer-T25-s1" in names
+    assert Cell("hddpg", 1, "slayer", 25).train_args() == ["--agent", "hddpg", "--seed", "1", "--backend", "slayer",
+                                                          "--time-steps", "25"]
+    with pytest.raises(ValueError, match="seeds must not be empty"):
+        grid(["ddpg"], ["stbp"], [5], [])
+    with pytest.raises(ValueError, match="needs at least one backend"):
+        grid(["hddpg"], [], [5], [0])
+
+
+def _progress(run_dir, done: int, stages: int = 2):
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "progress.json").write_text(json.dumps({"stages": [{}] * stages, "completed": [{}] * done}))
+    (run_dir / "checkpoint.pt").write_bytes(b"")
+
+
+def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
+    cell = Cell("ddpg", 0)
+    fresh = cell_commands(cell, tmp_path)
+    assert [c[3] for c in fresh] == ["train", "evaluate"] and "--resume" not in fresh[0]
+    _progress(tmp_path / cell.name, done=1)
+    stopped = cell_commands(cell, tmp_path, pairs=3)
+    assert stopped[0][-1] == "--resume" and stopped[1][-2:] == ["--pairs", "3"]
+    _progress(tmp_path / cell.name, done=2)
+    assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
+    for world in ("eval-1", "eval-2"):
+        (tmp_path / cell.name / "eval").mkdir(exist_ok=True)
+        (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text("{}")
+    assert cell_commands(cell, tmp_path) == []
+    with pytest.raises(ValueError, match="workers must be >= 1, got 0"):
+        run_sweep([cell], tmp_path, workers=0)
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """Two tiny cells (DDPG and HDDPG-STBP T=5) trained and evaluated on 2 pairs of eval-1 by the sweep."""
+    root = tmp_path_factory.mktemp("sweep")
+    files = write_tiny_files(root)
+    cells = grid(["ddpg", "hddpg"], ["stbp"], [5], [0])
+    status = run_sweep(cells, root / "runs", workers=2, train_extra=tiny_schedule(files), worlds=["eval-1"], pairs=2,
+                       poll_seconds=0.2)
+    assert status == {"ddpg-s0": 0, "hddpg-stbp-T5-s0": 0}, [(root / "runs" / n / "sweep.log").read_text() for n in status]
+    return root / "runs", cells
+
+
+def test_sweep_trains_evaluates_and_then_skips_finished_cells(swept, capsys):
+    runs, cells = swept
+    for cell in cells:
+        progress = json.loads((runs / cell.name / "progress.json").read_text())
+        assert len(progress["completed"]) == 2
+        assert json.loads((runs / cell.name / "eval" / "summary-eval-1.json").read_text())["episodes"] == 2
+    stamps = {c.name: (runs / c.name / "checkpoint.pt").stat().st_mtime_ns for c in cells}
+    assert run_sweep(cells, runs, workers=2, worlds=["eval-1"], poll_seconds=0.2) == {c.name: 0 for c in cells}
+    assert "ddpg-s0: finished, skipped" in capsys.readouterr().out
+    assert stamps == {c.name: (runs / c.name / "checkpoint.pt").stat().st_mtime_ns for c in cells}
+
+
+def test_digest_and_table_aggregate_runs_by_method(swept):
+    runs, cells = swept
+    result = digest(runs / c.name for c in cells)
+    assert [r["method"] for r in result["runs"]] == ["DDPG", "HDDPG-STBP"]
+    hddpg = result["runs"][1]
+    assert hddpg["time_steps"] == 5 and hddpg["finished"] and len(hddpg["stages"]) == 2
+    assert hddpg["training_seconds"] == pytest.approx(sum(s["seconds"] for s in hddpg["stages"]))
+    kept = hddpg["trajectories"]["eval-1"]
+    assert len(kept["success"]) + len(kept["failure"]) == 2 and np.asarray(kept["failure"][0]["xyz"]).shape[1] == 3
+    rows = method_rows(result, worlds=["eval-1"])
+    assert [(r["method"], r["time_steps"], r["seeds"]) for r in rows] == [("DDPG", None, [0]), ("HDDPG-STBP", 5, [0])]
+    table = markdown_table(result, worlds=["eval-1"])
+    assert table.splitlines()[0].startswith("| method | T | seeds | eval-1 success %") and "| HDDPG-STBP | 5 | 0 |" in table
+    assert result["paper_success"] == PAPER_SUCCESS
+    with pytest.raises(FileNotFoundError, match="no progress.json"):
+        digest([runs])
+
+
+def test_method_label_names_the_gradient_not_the_compilation():
+    assert method_label("hddpg", "stbp-compiled") == method_label("hddpg", "stbp") == "HDDPG-STBP"
+    assert method_label("ddpg", None) == "DDPG" and method_label("hddpg", "slayer") == "HDDPG-SLAYER"
+
+
+def test_plot_draws_every_figure_from_runs_and_again_from_the_digest(swept, tmp_path, capsys):
+    runs, cells = swept
+    figures = tmp_path / "figures"
+    main(["plot", "--runs", *[str(runs / c.name) for c in cells], "--out", str(figures)])
+    drawn = sorted(p.name for p in figures.glob("*.png"))
+    assert drawn == ["fig10-success.png", "fig11-distance-speed.png", "fig12-trajectories-eval-1.png",
+                     "fig8-rewards.png", "fig9-training-time.png"]
+    assert all((figures / name).read_bytes().startswith(PNG_SIGNATURE) for name in drawn)
+    assert "| HDDPG-STBP | 5 | 0 |" in capsys.readouterr().out
+    again = tmp_path / "again"
+    main(["plot", "--results", str(figures / "results.json"), "--out", str(again)])
+    assert sorted(p.name for p in again.glob("*.png")) == drawn
+    with pytest.raises(SystemExit, match="no progress.json"):
+        main(["plot", "--runs", str(tmp_path), "--out", str(again)])
+
+
+def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it(swept, tmp_path, capsys):
+    runs, _ = swept
+    policies = tmp_path / "policies"
+    policies.mkdir()
+    main(["ship", "--run", str(runs / "hddpg-stbp-T5-s0"), "--out", str(policies / "hddpg-stbp-T5.pt"),
+          "--command-line", "python -m mav_nav train ..."])
+    main(["ship", "--run", str(runs / "ddpg-s0"), "--out", str(policies / "ddpg.pt"), "--command-line", "ddpg cmd"])
+    record = shipped_policy_records(policies)["hddpg-stbp-T5.pt"]
+    assert record["agent"] == "hddpg" and record["time_steps"] == 5 and record["command"] == "python -m mav_nav train ..."
+    full, shipped = load_agent(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt"), load_agent(policies / "hddpg-stbp-T5.pt")
+    full.observation_space.seed(0)
+    observations = np.stack([full.observation_space.sample() for _ in range(6)])
+    generator = lambda: [torch.Generator().manual_seed(k) for k in range(6)]  # noqa: E731
+    np.testing.assert_array_equal(full.predict(observations, deterministic=True, generator=generator())[0],
+                                  shipped.predict(observations, deterministic=True, generator=generator())[0])
+    assert (policies / "hddpg-stbp-T5.pt").stat().st_size < (runs / "hddpg-stbp-T5-s0" / "checkpoint.pt").stat().st_size / 2
+
+    result = run_demo(tmp_path / "demo", pairs=2, policy_dir=policies, worlds=["eval-1"])
+    out = capsys.readouterr().out
+    assert "| HDDPG-STBP T=5 | eval-1 |" in out and f"| {PAPER_SUCCESS['eval-1']['DDPG']:.1f} |" in out
+    assert [r["method"] for r in result["runs"]] == ["HDDPG-STBP", "DDPG"]
+    assert (tmp_path / "demo" / "trajectories-eval-1.png").read_bytes().startswith(PNG_SIGNATURE)
+
+
+def test_ship_refuses_an_unfinished_run(tmp_path):
+    _progress(tmp_path / "half", done=1)
+    with pytest.raises(SystemExit, match="finished 1 of 2 stages"):
+        main(["ship", "--run", str(tmp_path / "half"), "--command-line", "x"])
