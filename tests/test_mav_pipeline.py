@@ -87,12 +87,17 @@ def test_digest_and_table_aggregate_runs_by_method(swept):
     hddpg = result["runs"][1]
     assert hddpg["time_steps"] == 5 and hddpg["finished"] and len(hddpg["stages"]) == 2
     assert hddpg["training_seconds"] == pytest.approx(sum(s["seconds"] for s in hddpg["stages"]))
+    curve = hddpg["stages"][0]["success_curve"]
+    assert len(curve) == len(hddpg["stages"][0]["reward_curve"]) and all(0 <= x <= 1 for x in curve)
     kept = hddpg["trajectories"]["eval-1"]
     assert len(kept["success"]) + len(kept["failure"]) == 2 and np.asarray(kept["failure"][0]["xyz"]).shape[1] == 3
     rows = method_rows(result, worlds=["eval-1"])
     assert [(r["method"], r["time_steps"], r["seeds"]) for r in rows] == [("DDPG", None, [0]), ("HDDPG-STBP", 5, [0])]
+    tiny = "actor_hidden=[16], batch_size=16, buffer_size=2000, critic_hidden=[16], learning_starts=20, envs=2"
+    assert hddpg["variant"] == tiny  # every departure from the task's config, so unlike runs are not averaged
     table = markdown_table(result, worlds=["eval-1"])
-    assert table.splitlines()[0].startswith("| method | T | seeds | eval-1 success %") and "| HDDPG-STBP | 5 | 0 |" in table
+    assert table.splitlines()[0].startswith("| method | T | seeds | eval-1 success %")
+    assert f"| HDDPG-STBP ({tiny}) | 5 | 0 |" in table
     assert result["paper_success"] == PAPER_SUCCESS
     with pytest.raises(FileNotFoundError, match="no progress.json"):
         digest([runs])
@@ -111,7 +116,7 @@ def test_plot_draws_every_figure_from_runs_and_again_from_the_digest(swept, tmp_
     assert drawn == ["fig10-success.png", "fig11-distance-speed.png", "fig12-trajectories-eval-1.png",
                      "fig8-rewards.png", "fig9-training-time.png"]
     assert all((figures / name).read_bytes().startswith(PNG_SIGNATURE) for name in drawn)
-    assert "| HDDPG-STBP | 5 | 0 |" in capsys.readouterr().out
+    assert "| HDDPG-STBP (actor_hidden=[16]" in capsys.readouterr().out
     again = tmp_path / "again"
     main(["plot", "--results", str(figures / "results.json"), "--out", str(again)])
     assert sorted(p.name for p in again.glob("*.png")) == drawn

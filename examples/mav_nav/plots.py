@@ -44,31 +44,37 @@ def _label(method: str, t: int | None) -> str:
 
 
 def reward_curves(result: dict, path: Path) -> Path:
-    """Fig. 8: windowed average episode return per training world, per method and T (mean over seeds)."""
+    """Fig. 8: windowed average episode return per training world, per method and T (mean over
+    seeds); a second row gives the windowed success rate where the runs logged it."""
     plt = _pyplot()
-    curves: dict[tuple[str, int | None, str], list[list[float]]] = {}
+    curves: dict[tuple[str, str, int | None, str], list[list[float]]] = {}
     worlds: list[str] = []  # in curriculum order
     for run in result["runs"]:
         for stage in run["stages"]:
-            curves.setdefault((run["method"], run["time_steps"], stage["world"]), []).append(stage["reward_curve"])
+            for key in ("reward_curve", "success_curve"):
+                if key in stage:
+                    name = run["method"] + (f" ({run['variant']})" if run.get("variant") else "")
+                    curves.setdefault((key, name, run["time_steps"], stage["world"]), []).append(stage[key])
             if stage["world"] not in worlds:
                 worlds.append(stage["world"])
-    fig, axes = plt.subplots(1, len(worlds), figsize=(3.5 * len(worlds), 3.2), squeeze=False)
-    axes = axes[0]
-    for ax, world in zip(axes, worlds):
-        for (method, t, w), runs in sorted(curves.items(), key=lambda kv: (kv[0][0], kv[0][1] or 0)):
-            if w != world:
-                continue
-            length = min(len(c) for c in runs)
-            mean = np.mean([c[:length] for c in runs], axis=0)
-            episodes = np.arange(1, length + 1) * REWARD_WINDOW
-            style = "-" if t in (None, 5) else ":"
-            ax.plot(episodes, mean, style, color=COLORS.get(method), label=f"{_label(method, t)} ({len(runs)} seeds)", lw=1)
-        ax.set_title(world, fontsize=9)
-        ax.set_xlabel("episode of the stage", fontsize=8)
-        ax.tick_params(labelsize=7)
-    axes[0].set_ylabel("average return (10 episodes)", fontsize=8)
-    axes[-1].legend(fontsize=6, loc="lower right")
+    rows = ["reward_curve"] + (["success_curve"] if any(k[0] == "success_curve" for k in curves) else [])
+    fig, axes = plt.subplots(len(rows), len(worlds), figsize=(3.5 * len(worlds), 3.2 * len(rows)), squeeze=False)
+    for row, key in enumerate(rows):
+        for ax, world in zip(axes[row], worlds):
+            for (k, method, t, w), runs in sorted(curves.items(), key=lambda kv: (kv[0][1], kv[0][2] or 0)):
+                if k != key or w != world:
+                    continue
+                length = min(len(c) for c in runs)
+                mean = np.mean([c[:length] for c in runs], axis=0)
+                episodes = np.arange(1, length + 1) * REWARD_WINDOW
+                style = "-" if t in (None, 5) else ":"
+                ax.plot(episodes, mean, style, color=COLORS.get(method.split(" ")[0]), label=f"{_label(method, t)} ({len(runs)} seeds)", lw=1)
+            ax.set_title(world, fontsize=9)
+            ax.set_xlabel("episode of the stage", fontsize=8)
+            ax.tick_params(labelsize=7)
+        label = "average return" if key == "reward_curve" else "success rate"
+        axes[row][0].set_ylabel(f"{label} ({REWARD_WINDOW} episodes)", fontsize=8)
+    axes[0][-1].legend(fontsize=6, loc="lower right")
     return _save(fig, path)
 
 
@@ -76,8 +82,8 @@ def training_time(result: dict, path: Path) -> Path:
     """Fig. 9: total curriculum wall time per method against T, DDPG as a horizontal reference."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    for method, points in _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"]).items():
-        _draw_series(ax, method, points)
+    for key, points in _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"]).items():
+        _draw_series(ax, key, points)
     ax.set_xlabel("T (network time steps)", fontsize=8)
     ax.set_ylabel("curriculum wall time (min)", fontsize=8)
     ax.legend(fontsize=7)
@@ -85,18 +91,20 @@ def training_time(result: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _by_method(rows: Sequence[dict], value) -> dict[str, list[tuple[int | None, tuple[float, float, int]]]]:
-    series: dict[str, list] = {}
+def _by_method(rows: Sequence[dict], value) -> dict[tuple[str, str], list[tuple[int | None, tuple[float, float, int]]]]:
+    series: dict[tuple[str, str], list] = {}
     for row in rows:
-        series.setdefault(row["method"], []).append((row["time_steps"], value(row)))
+        series.setdefault((row["method"], row.get("variant", "")), []).append((row["time_steps"], value(row)))
     return series
 
 
-def _draw_series(ax: "matplotlib.axes.Axes", method: str, points: list, scale: float = 1.0) -> None:
-    color = COLORS.get(method)
+def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list, scale: float = 1.0) -> None:
+    method, setup = key
+    name = method + (f" ({setup})" if setup else "")
+    color, dashes = COLORS.get(method), ":" if setup else "-"
     if method == "DDPG":
         mean, std, n = points[0][1]
-        ax.axhline(scale * mean, color=color, ls="--", lw=1, label=f"DDPG ({n} seeds)")
+        ax.axhline(scale * mean, color=color, ls="--" if not setup else ":", lw=1, label=f"{name} ({n} seeds)")
         if n > 1:
             ax.axhspan(scale * (mean - std), scale * (mean + std), color=color, alpha=0.08)
         return
@@ -104,8 +112,8 @@ def _draw_series(ax: "matplotlib.axes.Axes", method: str, points: list, scale: f
     ts = [p[0] for p in points]
     means = np.array([p[1][0] for p in points]) * scale
     stds = np.array([p[1][1] for p in points]) * scale
-    ax.errorbar(ts, means, yerr=stds, marker="o", ms=4, capsize=3, color=color, lw=1,
-                label=f"{method} (seeds: {'/'.join(str(p[1][2]) for p in points)})")
+    ax.errorbar(ts, means, yerr=stds, marker="o", ms=4, capsize=3, color=color, lw=1, ls=dashes,
+                label=f"{name} (seeds: {'/'.join(str(p[1][2]) for p in points)})")
 
 
 def success_rates(result: dict, path: Path) -> Path:
@@ -114,8 +122,8 @@ def success_rates(result: dict, path: Path) -> Path:
     rows, worlds = method_rows(result), evaluated_worlds(result)
     fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.4), squeeze=False)
     for ax, world in zip(axes[0], worlds):
-        for method, points in _by_method(rows, lambda r: r[world]["success_rate"]).items():
-            _draw_series(ax, method, points, scale=100)
+        for key, points in _by_method(rows, lambda r: r[world]["success_rate"]).items():
+            _draw_series(ax, key, points, scale=100)
         ax.axhline(result["paper_success"][world]["DDPG"], color="0.6", ls=":", lw=1, label="paper's DDPG")
         ax.set_title(world, fontsize=9)
         ax.set_xlabel("T", fontsize=8)
@@ -133,8 +141,8 @@ def distance_speed(result: dict, path: Path) -> Path:
     for column, world in enumerate(worlds):
         for row_index, (key, unit) in enumerate((("mean_path_length", "mean distance (m)"), ("mean_speed", "mean speed (m/s)"))):
             ax = axes[row_index, column]
-            for method, points in _by_method(rows, lambda r: r[world][key]).items():
-                _draw_series(ax, method, points)
+            for series, points in _by_method(rows, lambda r: r[world][key]).items():
+                _draw_series(ax, series, points)
             ax.set_title(world, fontsize=9)
             ax.set_xlabel("T", fontsize=8)
             ax.set_ylabel(unit, fontsize=8)

@@ -51,6 +51,25 @@ def _kept_trajectories(episodes: list[dict], success: bool) -> list[dict]:
              "xyz": [row[:3] for row in e["trajectory"][::TRAJECTORY_STRIDE] + e["trajectory"][-1:]]} for e in chosen]
 
 
+# Fields that name a run's cell rather than its setup: not a departure from the task's config.
+CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
+
+
+def variant(agent: str, config: dict, num_envs: int) -> str:
+    """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
+    ``"surrogate=rectangular"``: runs of different variants are never averaged together."""
+    from mav_nav.training import DEFAULT_ENVS, agent_config
+
+    reference = agent_config(agent).to_dict()
+    if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
+        reference |= {k: config[k] for k in ("surrogate", "decay_current", "decay_voltage", "threshold",
+                                             "observation_population", "action_population") if k in config}
+    changed = [f"{k}={config[k]}" for k in sorted(reference) if k not in CELL_FIELDS and config.get(k) != reference[k]]
+    if num_envs != DEFAULT_ENVS:
+        changed.append(f"envs={num_envs}")
+    return ", ".join(changed)
+
+
 def digest_evaluation(eval_dir: str | Path) -> tuple[dict, dict]:
     """Per world evaluated in ``eval_dir`` (``evaluate``'s output): its summary, and kept trajectories."""
     eval_dir = Path(eval_dir)
@@ -75,15 +94,19 @@ def digest_run(run_dir: str | Path) -> dict:
     progress = json.loads(progress_path.read_text())
     config = progress["config"]
     spiking = progress["agent"] != "ddpg"
-    returns = {row["episode"]: row["return"] for row in _read_jsonl(run_dir / "metrics.jsonl") if row["kind"] == "episode"}
+    episodes = {row["episode"]: row for row in _read_jsonl(run_dir / "metrics.jsonl") if row["kind"] == "episode"}
     stages = []
     for stage in progress["completed"]:
-        episode_returns = [returns[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in returns]
-        stages.append({key: stage[key] for key in ("world", "episodes", "seconds", "steps_at_end", "updates_at_end")}
-                      | {"reward_curve": _windowed(episode_returns, REWARD_WINDOW)})
+        rows = [episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
+        entry = {key: stage[key] for key in ("world", "episodes", "seconds", "steps_at_end", "updates_at_end")}
+        entry["reward_curve"] = _windowed([r["return"] for r in rows], REWARD_WINDOW)
+        if rows and all("success" in r for r in rows):  # runs logged before episode rows carried it have none
+            entry["success_curve"] = _windowed([float(r["success"]) for r in rows], REWARD_WINDOW)
+        stages.append(entry)
     evaluation, trajectories = digest_evaluation(run_dir / "eval")
     return {
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
+        "variant": variant(progress["agent"], config, progress["num_envs"]),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": len(progress["completed"]) == len(progress["stages"]), "stages": stages,
@@ -97,7 +120,8 @@ def digest(run_dirs: Iterable[str | Path]) -> dict:
     runs = [digest_run(d) for d in run_dirs]
     if not runs:
         raise ValueError("run_dirs must name at least one training run directory")
-    return {"runs": sorted(runs, key=lambda r: (r["method"], r["time_steps"] or 0, r["seed"])), "paper_success": PAPER_SUCCESS}
+    return {"runs": sorted(runs, key=lambda r: (r["method"], r["variant"], r["time_steps"] or 0, r["seed"])),
+            "paper_success": PAPER_SUCCESS}
 
 
 def write_digest(run_dirs: Iterable[str | Path], path: str | Path) -> dict:
@@ -123,13 +147,13 @@ def method_rows(result: dict, worlds: Optional[Sequence[str]] = None) -> list[di
     """Mean and std over seeds per (method, T) of the finished runs evaluated on all ``worlds``
     (default: :func:`evaluated_worlds`)."""
     worlds = evaluated_worlds(result) if worlds is None else worlds
-    groups: dict[tuple[str, Optional[int]], list[dict]] = {}
+    groups: dict[tuple[str, Optional[int], str], list[dict]] = {}
     for run in result["runs"]:
         if run["finished"] and all(w in run["evaluation"] for w in worlds):
-            groups.setdefault((run["method"], run["time_steps"]), []).append(run)
+            groups.setdefault((run["method"], run["time_steps"], run["variant"]), []).append(run)
     rows = []
-    for (method, t), runs in sorted(groups.items(), key=lambda kv: (kv[0][0] != "DDPG", kv[0][0], kv[0][1] or 0)):
-        row = {"method": method, "time_steps": t, "seeds": sorted(r["seed"] for r in runs),
+    for (method, t, setup), runs in sorted(groups.items(), key=lambda kv: (kv[0][0] != "DDPG", kv[0][0], kv[0][2], kv[0][1] or 0)):
+        row = {"method": method, "time_steps": t, "variant": setup, "seeds": sorted(r["seed"] for r in runs),
                "training_minutes": _mean_std([r["training_seconds"] / 60 for r in runs])}
         for w in worlds:
             row[w] = {key: _mean_std([r["evaluation"][w][key] for r in runs])
@@ -154,7 +178,8 @@ def markdown_table(result: dict, worlds: Optional[Sequence[str]] = None) -> str:
     header += ["training min"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in method_rows(result, worlds):
-        cells = [row["method"], str(row["time_steps"] or "–"), ",".join(map(str, row["seeds"]))]
+        label = row["method"] + (f" ({row['variant']})" if row["variant"] else "")
+        cells = [label, str(row["time_steps"] or "–"), ",".join(map(str, row["seeds"]))]
         for w in worlds:
             cells += [_cell(row[w]["success_rate"], 100), _cell(row[w]["mean_path_length"], digits=2),
                       _cell(row[w]["mean_speed"], digits=2)]
