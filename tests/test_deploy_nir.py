@@ -12,7 +12,7 @@ import torch
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, SpikingMLP, TSLIF
+from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, PopulationNormalizer, SpikingMLP, TSLIF
 from spikerl.deploy import (
     UnsupportedGraphError,
     check_metadata,
@@ -241,6 +241,20 @@ def test_deployment_metadata_survives_write_and_read(tmp_path):
     assert stored["world"]["scale"] == [1.0, 2.5]  # a mixed list is stored as floats, as HDF5 would
     # dt is taken from the metadata
     assert load_nir(tmp_path / "actor.nir").neurons == net.neurons
+
+
+def test_population_coding_metadata_survives_write_and_read_and_recomputes_the_code(tmp_path):
+    normalizer = PopulationNormalizer([-1.0, 0.0, 2.0], [1.0, 4.0, 3.0], size=5)
+    metadata = deployment_metadata(5, normalizer=normalizer, action_map=NeuroPlannerVelocityMap())
+    save_nir(random_net([15, 4], TSLIF(), seed=0), tmp_path / "actor.nir", metadata=metadata)
+    stored = nir_metadata(tmp_path / "actor.nir")["encoding"]["normalizer"]
+    assert stored["name"] == "population" and stored["channels"] == 15 and stored["fields_per_dim"] == 5
+    # a deployment recomputes the code from the record alone, as its equation says
+    x = np.array([[0.3, 1.0, 2.9]])
+    k = stored["fields_per_dim"]
+    centres, sigma = np.asarray(stored["centres"]).reshape(-1, k), np.asarray(stored["sigma"])[:, None]
+    np.testing.assert_allclose(np.exp(-0.5 * ((x[0][:, None] - centres) / sigma) ** 2).flatten(),
+                               normalizer(x).numpy()[0], rtol=1e-6)
 
 
 def test_box_action_map_metadata():

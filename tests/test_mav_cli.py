@@ -34,7 +34,7 @@ def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
     episodes = [r for r in map(json.loads, open(out / "metrics.jsonl")) if r["kind"] == "episode"]
     assert len(episodes) >= 4
     agent = load_agent(out / "checkpoint.pt")
-    assert agent.actor.net.sizes == (21, 16, 4) and agent.num_updates > 0
+    assert agent.actor.net.sizes == (21 * 10, 16, 4) and agent.num_updates > 0  # the task's 10-field population code
     with pytest.raises(FileExistsError, match="--resume"):
         main(train_args(files, out))
 
@@ -106,7 +106,7 @@ def test_energy_prints_sops_macs_and_ratio(checkpoints, capsys):
     rows = json.loads(out.read_text())
     snn, ann = rows
     assert snn["actor"] == "SNN T=5" and snn["sops"] > 0 and ann["actor"] == "ANN"
-    assert ann["macs"] == 21 * 16 + 16 * 4 and snn["macs"] == ann["macs"]
+    assert ann["macs"] == 21 * 16 + 16 * 4 and snn["macs"] == 21 * 10 * 16 + 16 * 4  # the SNN sees the population
     assert ann["energy_uj"] == pytest.approx(ann["macs"] * 4.6e-6)
     assert "uJ/inference" in capsys.readouterr().out
 

@@ -111,10 +111,12 @@ def normalizer_metadata(normalizer: Union[BoxNormalizer, PopulationNormalizer]) 
     if isinstance(normalizer, PopulationNormalizer):
         return {
             "name": "population",
-            "centres": normalizer.centres.tolist(),
+            # flat, row-major: HDF5 metadata holds only flat lists
+            "centres": normalizer.centres.flatten().tolist(),
+            "fields_per_dim": normalizer.size,
             "sigma": normalizer.sigma[:, 0].tolist(),
             "channels": normalizer.num_channels,
-            "equation": "channel (d, k) = exp(-0.5*((x[d] - centres[d][k])/sigma[d])**2), dims in order, k fastest",
+            "equation": "channel d*K + k = exp(-0.5*((x[d] - centres[d*K + k])/sigma[d])**2) with K = fields_per_dim",
         }
     return {
         "name": "box",
