@@ -81,9 +81,7 @@ def _export(args: argparse.Namespace) -> None:
 def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: int = 0) -> np.ndarray:
     """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs."""
     from mav_nav.batched import evaluate_pairs
-    from spikerl.agents import load_agent
-
-    from mav_nav.training import EvaluationPolicy
+    from mav_nav.training import EvaluationPolicy, load_for_inference
     from mav_nav.worlds import load_pairs
 
     class Recording(EvaluationPolicy):
@@ -95,7 +93,7 @@ def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: i
             self.seen.append(np.array(observations))
             return super().__call__(observations)
 
-    policy = Recording(load_agent(checkpoint), seed)
+    policy = Recording(load_for_inference(checkpoint), seed)
     evaluate_pairs(policy, world, load_pairs(world)[:pairs])
     return np.concatenate(policy.seen)
 

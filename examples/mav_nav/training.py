@@ -139,6 +139,16 @@ def train(
     return learner
 
 
+def load_for_inference(checkpoint: str | Path) -> ActorCriticAgent:
+    """Load a checkpoint to fly it: a compiled backend runs as its eager twin, which emits the
+    same spikes (tests/test_compiled.py) without the first call's compile (~20 s) and a
+    recompile whenever the batch of episodes still flying changes size."""
+    agent = load_agent(checkpoint)
+    if agent.spiking and agent.config.backend.endswith("-compiled"):
+        agent.actor.net.backend = agent.config.backend.removesuffix("-compiled")
+    return agent
+
+
 class EvaluationPolicy:
     """A batched deterministic policy ``obs [B, 21] -> actions [B, 3]`` for :func:`evaluate_pairs`.
 
@@ -185,7 +195,7 @@ def evaluate(
     """
     from mav_nav.worlds import load_pairs
 
-    agent = load_agent(checkpoint)
+    agent = load_for_inference(checkpoint)
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
     outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen)
     out_dir = Path(out_dir)
