@@ -85,6 +85,15 @@ def test_evaluate_writes_episodes_and_summary(checkpoints, capsys):
     assert "hddpg.pt on eval-1: success" in capsys.readouterr().out
 
 
+def test_evaluate_keeps_checkpoints_of_the_same_name_apart(checkpoints):
+    for run in ("a", "b"):
+        (checkpoints / run).mkdir()
+        (checkpoints / run / "checkpoint.pt").write_bytes((checkpoints / "hddpg.pt").read_bytes())
+    main(["evaluate", "--checkpoint", str(checkpoints / "a" / "checkpoint.pt"), str(checkpoints / "b" / "checkpoint.pt"),
+          str(checkpoints / "ddpg.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(checkpoints / "eval")])
+    assert sorted(p.name for p in (checkpoints / "eval").iterdir()) == ["a-checkpoint", "b-checkpoint", "ddpg"]
+
+
 def test_export_round_trips_the_actor(checkpoints):
     from spikerl.deploy import load_nir, nir_metadata
 

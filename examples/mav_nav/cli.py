@@ -55,8 +55,12 @@ def _train(args: argparse.Namespace) -> None:
 def _evaluate(args: argparse.Namespace) -> None:
     from mav_nav.training import evaluate
 
+    stems = [Path(c).stem for c in args.checkpoint]
     for checkpoint in args.checkpoint:
-        out = args.out / Path(checkpoint).stem if len(args.checkpoint) > 1 else args.out
+        path = Path(checkpoint)
+        # one folder per checkpoint: by file name, or by run and file name when names repeat
+        name = path.stem if stems.count(path.stem) == 1 else f"{path.resolve().parent.name}-{path.stem}"
+        out = args.out / name if len(args.checkpoint) > 1 else args.out
         for world in args.worlds:
             s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed)
             print(f"{Path(checkpoint).name} on {world}: success {100 * s['success_rate']:.1f} % "
