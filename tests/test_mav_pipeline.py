@@ -11,7 +11,8 @@ import torch
 from spikerl.agents import load_agent
 
 from mav_nav.cli import main
-from mav_nav.demo import run_demo, shipped_policy_records
+from mav_nav.env import MAVNavEnv
+from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows
 from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
 from mav_tiny import tiny_schedule, write_tiny_files
@@ -152,3 +153,32 @@ def test_ship_refuses_an_unfinished_run(tmp_path):
     _progress(tmp_path / "half", done=1)
     with pytest.raises(SystemExit, match="finished 1 of 2 stages"):
         main(["ship", "--run", str(tmp_path / "half"), "--command-line", "x"])
+
+
+def test_load_for_inference_flies_a_compiled_backend_as_its_eager_twin(tmp_path):
+    from mav_nav.training import agent_config, load_for_inference, make_agent
+    from mav_tiny import TINY
+
+    make_agent("hddpg", agent_config("hddpg", backend="stbp-compiled", **TINY)).save(tmp_path / "h.pt")
+    agent = load_for_inference(tmp_path / "h.pt")
+    assert agent.actor.net.backend == "stbp" and agent.config.backend == "stbp-compiled"
+    make_agent("hddpg", agent_config("hddpg", backend="slayer", **TINY)).save(tmp_path / "s.pt")
+    assert load_for_inference(tmp_path / "s.pt").actor.net.backend == "slayer"
+
+
+@pytest.mark.parametrize("name", SHIPPED_POLICIES)
+def test_shipped_policies_load_into_the_current_code_and_fly(name):
+    from mav_nav.training import load_for_inference
+
+    record = shipped_policy_records()[name]
+    agent = load_for_inference(POLICY_DIR / name)  # the eager twin of a compiled backend: no compile in the test
+    assert agent.spiking == (record["agent"] == "hddpg") and agent.num_episodes == record["episodes"]
+    if agent.spiking:
+        assert agent.config.time_steps == record["time_steps"] == 5
+    env = MAVNavEnv("eval-1")
+    try:
+        observation, _ = env.reset(seed=0)
+        action, _ = agent.predict(observation, deterministic=True)
+        assert env.action_space.contains(action)
+    finally:
+        env.close()

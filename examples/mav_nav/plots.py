@@ -19,6 +19,7 @@ if TYPE_CHECKING:
     import matplotlib.axes
     import matplotlib.figure
 
+T_GRID = (5, 10, 15, 20, 25)  # the paper's time steps
 COLORS = {"DDPG": "black", "HDDPG-STBP": "tab:blue", "HDDPG-BPTT": "tab:orange", "HDDPG-SLAYER": "tab:green"}
 
 
@@ -37,6 +38,12 @@ def _save(fig: "matplotlib.figure.Figure", path: Path) -> Path:
     fig.savefig(path, dpi=120)
     _pyplot().close(fig)
     return path
+
+
+def _t_axis(ax: "matplotlib.axes.Axes") -> None:
+    ax.set_xticks(T_GRID)
+    ax.set_xlim(T_GRID[0] - 2, T_GRID[-1] + 2)
+    ax.set_xlabel("T (network time steps)", fontsize=8)
 
 
 def _label(method: str, t: int | None) -> str:
@@ -67,14 +74,15 @@ def reward_curves(result: dict, path: Path) -> Path:
                 length = min(len(c) for c in runs)
                 mean = np.mean([c[:length] for c in runs], axis=0)
                 episodes = np.arange(1, length + 1) * REWARD_WINDOW
-                style = "-" if t in (None, 5) else ":"
+                # a variant (a departure from the task config) dashed; T above 5 dotted
+                style = "--" if "(" in method else "-" if t in (None, 5) else ":"
                 ax.plot(episodes, mean, style, color=COLORS.get(method.split(" ")[0]), label=f"{_label(method, t)} ({len(runs)} seeds)", lw=1)
             ax.set_title(world, fontsize=9)
             ax.set_xlabel("episode of the stage", fontsize=8)
             ax.tick_params(labelsize=7)
         label = "average return" if key == "reward_curve" else "success rate"
         axes[row][0].set_ylabel(f"{label} ({REWARD_WINDOW} episodes)", fontsize=8)
-    axes[0][-1].legend(fontsize=6, loc="lower right")
+    axes[0][0].legend(fontsize=6, loc="lower right")  # every run has a first stage
     return _save(fig, path)
 
 
@@ -84,7 +92,7 @@ def training_time(result: dict, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(5, 3.2))
     for key, points in _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"]).items():
         _draw_series(ax, key, points)
-    ax.set_xlabel("T (network time steps)", fontsize=8)
+    _t_axis(ax)
     ax.set_ylabel("curriculum wall time (min)", fontsize=8)
     ax.legend(fontsize=7)
     ax.tick_params(labelsize=7)
@@ -126,7 +134,7 @@ def success_rates(result: dict, path: Path) -> Path:
             _draw_series(ax, key, points, scale=100)
         ax.axhline(result["paper_success"][world]["DDPG"], color="0.6", ls=":", lw=1, label="paper's DDPG")
         ax.set_title(world, fontsize=9)
-        ax.set_xlabel("T", fontsize=8)
+        _t_axis(ax)
         ax.set_ylabel("success rate (%)", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=6)
@@ -144,7 +152,7 @@ def distance_speed(result: dict, path: Path) -> Path:
             for series, points in _by_method(rows, lambda r: r[world][key]).items():
                 _draw_series(ax, series, points)
             ax.set_title(world, fontsize=9)
-            ax.set_xlabel("T", fontsize=8)
+            _t_axis(ax)
             ax.set_ylabel(unit, fontsize=8)
             ax.tick_params(labelsize=7)
             ax.legend(fontsize=6)

@@ -48,7 +48,7 @@ def _windowed(values: Sequence[float], window: int) -> list[float]:
 def _kept_trajectories(episodes: list[dict], success: bool) -> list[dict]:
     chosen = [e for e in episodes if (e["outcome"] == "success") == success][:TRAJECTORIES_KEPT]
     return [{"index": e["index"], "outcome": e["outcome"], "start": e["start"], "goal": e["goal"],
-             "xyz": [row[:3] for row in e["trajectory"][::TRAJECTORY_STRIDE] + e["trajectory"][-1:]]} for e in chosen]
+             "xyz": [[round(v, 2) for v in row[:3]] for row in e["trajectory"][::TRAJECTORY_STRIDE] + e["trajectory"][-1:]]} for e in chosen]
 
 
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
