@@ -24,8 +24,8 @@ PAPER_SUCCESS: dict[str, dict[str, float]] = {
     "eval-2": {"DDPG": 77.0, "HDDPG-STBP (best T)": 82.3, "HDDPG-SLAYER (best T)": 81.0},
 }
 REWARD_WINDOW = 10  # episodes per point of a reward curve
-TRAJECTORIES_KEPT = 12  # per run, world and outcome (success / failure)
-TRAJECTORY_STRIDE = 5  # keep every 5th sample (0.5 s apart at 10 Hz)
+TRAJECTORIES_KEPT = 8  # per run, world and outcome (success / failure)
+TRAJECTORY_STRIDE = 10  # keep every 10th sample (1 s apart at 10 Hz)
 
 
 def method_label(agent: str, backend: Optional[str]) -> str:
