@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +27,9 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from mav_nav.env import MAVNavEnv
 from mav_nav.training import DEFAULT_ENVS, agent_config, make_agent
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import median_time  # noqa: E402
 
 ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-compiled", "hddpg", "stbp-compiled"))
 
@@ -67,16 +70,7 @@ def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int
     def log_row():
         agent._train_row([], states[:cfg.batch_size], time.perf_counter())
 
-    parts = {}
-    for name, fn in (("act", act), ("update", update), ("log", log_row)):
-        for _ in range(3):
-            fn()
-        samples = []
-        for _ in range(repeats):
-            start = time.perf_counter()
-            fn()
-            samples.append(time.perf_counter() - start)
-        parts[name] = 1e3 * statistics.median(samples)
+    parts = {name: 1e3 * median_time(fn, repeats) for name, fn in (("act", act), ("update", update), ("log", log_row))}
     parts["log"] *= envs / cfg.log_interval  # one row per log_interval env steps
     parts["update"] *= cfg.gradient_steps
     return parts
