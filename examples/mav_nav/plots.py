@@ -20,6 +20,7 @@ if TYPE_CHECKING:
     import matplotlib.figure
 
 T_GRID = (5, 10, 15, 20, 25)  # the paper's time steps
+VARIANT_DASHES = ("--", "-.", (0, (1, 1)), (0, (5, 1, 1, 1, 1, 1)))
 COLORS = {"DDPG": "black", "HDDPG-STBP": "tab:blue", "HDDPG-BPTT": "tab:orange", "HDDPG-SLAYER": "tab:green"}
 
 
@@ -65,6 +66,10 @@ def reward_curves(result: dict, path: Path) -> Path:
             if stage["world"] not in worlds:
                 worlds.append(stage["world"])
     rows = ["reward_curve"] + (["success_curve"] if any(k[0] == "success_curve" for k in curves) else [])
+    # the task config's runs solid (T above 5 dotted); each variant (a departure from it) its own dash pattern
+    variants = sorted({(m, t) for _, m, t, _ in curves if "(" in m})
+    styles = {(m, t): "-" if t in (None, 5) else ":" for _, m, t, _ in curves}
+    styles |= {key: VARIANT_DASHES[i % len(VARIANT_DASHES)] for i, key in enumerate(variants)}
     fig, axes = plt.subplots(len(rows), len(worlds), figsize=(3.5 * len(worlds), 3.2 * len(rows)), squeeze=False)
     for row, key in enumerate(rows):
         for ax, world in zip(axes[row], worlds):
@@ -74,9 +79,8 @@ def reward_curves(result: dict, path: Path) -> Path:
                 length = min(len(c) for c in runs)
                 mean = np.mean([c[:length] for c in runs], axis=0)
                 episodes = np.arange(1, length + 1) * REWARD_WINDOW
-                # a variant (a departure from the task config) dashed; T above 5 dotted
-                style = "--" if "(" in method else "-" if t in (None, 5) else ":"
-                ax.plot(episodes, mean, style, color=COLORS.get(method.split(" ")[0]), label=f"{_label(method, t)} ({len(runs)} seeds)", lw=1)
+                ax.plot(episodes, mean, ls=styles[(method, t)], color=COLORS.get(method.split(" ")[0]),
+                        label=f"{_label(method, t)} ({len(runs)} seeds)", lw=1)
             ax.set_title(world, fontsize=9)
             ax.set_xlabel("episode of the stage", fontsize=8)
             ax.tick_params(labelsize=7)
