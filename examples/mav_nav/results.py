@@ -17,6 +17,8 @@ import numpy as np
 
 from spikerl.agents.checkpoint import atomic_write_json
 
+from mav_nav.training import DEFAULT_ENVS, agent_config
+
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
 # speeds (Fig. 11 is not reproduced in the source we have). "best" is the best T of that method.
 PAPER_SUCCESS: dict[str, dict[str, float]] = {
@@ -58,8 +60,6 @@ CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
 def variant(agent: str, config: dict, num_envs: int) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together."""
-    from mav_nav.training import DEFAULT_ENVS, agent_config
-
     reference = agent_config(agent).to_dict()
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
         reference |= {k: config[k] for k in ("surrogate", "decay_current", "decay_voltage", "threshold",

@@ -119,31 +119,28 @@ def run_sweep(
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)
     queue = [(cell, commands) for cell, commands in pending if commands]
-    running: dict[str, tuple[subprocess.Popen, list[list[str]], object]] = {}
+    running: dict[Cell, tuple[subprocess.Popen, list[list[str]]]] = {}
 
     def start(cell: Cell, commands: list[list[str]]) -> None:
         log_dir = root / cell.name
         log_dir.mkdir(parents=True, exist_ok=True)
-        log = (log_dir / "sweep.log").open("a")
         print(f"[sweep] {cell.name}: {' '.join(commands[0][2:])}", flush=True)
-        running[cell.name] = (subprocess.Popen(commands[0], stdout=log, stderr=subprocess.STDOUT, env=env),
-                              commands[1:], log)
+        with (log_dir / "sweep.log").open("a") as log:  # the child keeps its own handle
+            running[cell] = (subprocess.Popen(commands[0], stdout=log, stderr=subprocess.STDOUT, env=env), commands[1:])
 
     while queue or running:
         while queue and len(running) < workers:
             start(*queue.pop(0))
         time.sleep(poll_seconds)
-        for name, (process, rest, log) in list(running.items()):
+        for cell, (process, rest) in list(running.items()):
             code = process.poll()
             if code is None:
                 continue
-            del running[name]
+            del running[cell]
             if code == 0 and rest:
-                log.close()
-                start(next(c for c, _ in pending if c.name == name), rest)
+                start(cell, rest)
                 continue
-            log.close()
-            status[name] = code
-            print(f"[sweep] {name}: {'done' if code == 0 else f'failed with exit status {code}, see its sweep.log'}",
+            status[cell.name] = code
+            print(f"[sweep] {cell.name}: {'done' if code == 0 else f'failed with exit status {code}, see its sweep.log'}",
                   flush=True)
     return status
