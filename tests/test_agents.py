@@ -254,6 +254,19 @@ def test_config_validation_and_json(tmp_path):
     assert AgentConfig(noise_decay_steps=100).noise_at(50) == pytest.approx(0.275)
 
 
+def test_restart_exploration_starts_the_noise_schedule_over_and_survives_a_checkpoint(tmp_path):
+    env = pendulum()
+    agent = make(DDPG, env, noise_std=0.6, noise_std_final=0.1, noise_decay_steps=40)
+    agent.learn(env, 40, progress_bar=False)
+    assert agent.noise_std == pytest.approx(0.1)
+    agent.restart_exploration()
+    assert agent.noise_std == pytest.approx(0.6)
+    agent.learn(env, 20, progress_bar=False)
+    assert agent.noise_std == pytest.approx(0.35)  # halfway down the schedule again, 20 steps after the restart
+    agent.save(tmp_path / "a.pt")
+    assert DDPG.load(tmp_path / "a.pt").noise_std == pytest.approx(0.35)
+
+
 def test_population_codes_from_config():
     env = pendulum()
     agent = make(HDDPG, env, observation_population=4, action_population=3)

@@ -15,7 +15,7 @@ import torch
 from spikerl.agents import load_agent
 
 from mav_nav.cli import main
-from mav_nav.training import EvaluationPolicy, agent_config, make_agent
+from mav_nav.training import EvaluationPolicy, Stage, agent_config, make_agent, train
 from mav_tiny import TINY, train_args, write_tiny_files
 
 
@@ -37,6 +37,20 @@ def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
     assert agent.actor.net.sizes == (21 * 10, 16, 4) and agent.num_updates > 0  # the task's 10-field population code
     with pytest.raises(FileExistsError, match="--resume"):
         main(train_args(files, out))
+
+
+def test_restart_noise_starts_each_stage_at_the_initial_noise(files):
+    out = files / "restarted"
+    main(train_args(files, out, "--restart-noise"))
+    progress = json.loads((out / "progress.json").read_text())
+    assert progress["restart_noise"] is True
+    agent = load_agent(out / "checkpoint.pt")
+    assert agent.exploration_start == progress["completed"][0]["steps_at_end"] > 0
+    noise = [r["noise_std"] for r in map(json.loads, open(out / "metrics.jsonl")) if r["kind"] == "train"]
+    assert any(later > earlier for earlier, later in zip(noise, noise[1:]))  # σ rose again at the second stage
+    with pytest.raises(ValueError, match="restart_noise=True"):
+        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
+              restart_noise=False)
 
 
 def test_resume_continues_a_killed_run(files):

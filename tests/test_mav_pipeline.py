@@ -12,8 +12,9 @@ from spikerl.agents import load_agent
 
 from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
+from mav_nav.training import DEFAULT_ENVS, agent_config
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
-from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows
+from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows, variant
 from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
 from mav_tiny import tiny_schedule, write_tiny_files
 
@@ -102,6 +103,14 @@ def test_digest_and_table_aggregate_runs_by_method(swept):
     assert result["paper_success"] == PAPER_SUCCESS
     with pytest.raises(FileNotFoundError, match="no progress.json"):
         digest([runs])
+
+
+def test_variant_names_every_departure_from_the_task_setup():
+    config = agent_config("hddpg").to_dict()
+    assert variant("hddpg", config, DEFAULT_ENVS) == ""
+    assert variant("hddpg", {**config, "seed": 3, "backend": "bptt"}, DEFAULT_ENVS) == ""  # the cell, not the setup
+    assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
+        "actor_lr=3e-05, envs=4, noise restarted each stage")
 
 
 def test_method_label_names_the_gradient_not_the_compilation():

@@ -47,7 +47,8 @@ def _train(args: argparse.Namespace) -> None:
                                  ("gradient_steps", args.gradient_steps)) if v is not None})
     agent = train(args.out, args.agent if config is not None else stored["agent"], config, stages,
                   num_envs=args.envs, max_steps=args.max_steps, resume=args.resume,
-                  checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress)
+                  checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
+                  restart_noise=args.restart_noise or None)
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
           f"{agent.num_updates} updates; checkpoint {args.out / 'checkpoint.pt'}")
 
@@ -149,7 +150,8 @@ def _sweep(args: argparse.Namespace) -> None:
     from mav_nav.sweep import grid, run_sweep
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
-    extra = ["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
+    extra = (["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
+             + (["--restart-noise"] if args.restart_noise else []))
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
                        pairs=args.pairs)
     failed = sorted(name for name, code in status.items() if code != 0)
@@ -227,6 +229,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=int, default=1200, help="agent steps before an episode is truncated")
     p.add_argument("--gradient-steps", type=int, default=None, help="gradient updates per vector step")
     p.add_argument("--checkpoint-seconds", type=float, default=300.0, help="seconds between periodic checkpoints")
+    p.add_argument("--restart-noise", action="store_true",
+                   help="start the exploration noise's schedule over at every stage (a resumed run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out where it stopped")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -241,6 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=None, help="torch threads per cell (default: cores // workers)")
     p.add_argument("--envs", type=int, default=DEFAULT_ENVS, help="vector envs per cell")
     p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields for every cell")
+    p.add_argument("--restart-noise", action="store_true", help="every cell restarts its exploration noise at each stage")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

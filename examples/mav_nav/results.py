@@ -57,7 +57,7 @@ def _kept_trajectories(episodes: list[dict], success: bool) -> list[dict]:
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
 
 
-def variant(agent: str, config: dict, num_envs: int) -> str:
+def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together."""
     reference = agent_config(agent).to_dict()
@@ -67,6 +67,8 @@ def variant(agent: str, config: dict, num_envs: int) -> str:
     changed = [f"{k}={config[k]}" for k in sorted(reference) if k not in CELL_FIELDS and config.get(k) != reference[k]]
     if num_envs != DEFAULT_ENVS:
         changed.append(f"envs={num_envs}")
+    if restart_noise:
+        changed.append("noise restarted each stage")
     return ", ".join(changed)
 
 
@@ -106,7 +108,7 @@ def digest_run(run_dir: str | Path) -> dict:
     evaluation, trajectories = digest_evaluation(run_dir / "eval")
     return {
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
-        "variant": variant(progress["agent"], config, progress["num_envs"]),
+        "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": len(progress["completed"]) == len(progress["stages"]), "stages": stages,

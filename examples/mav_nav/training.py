@@ -3,7 +3,7 @@
 A run directory holds everything a run needs to continue: ``checkpoint.pt`` (the latest agent,
 rewritten atomically every few minutes and at every stage end), ``stage-<k>-<world name>.pt`` (the
 agent at the end of stage k), ``progress.json`` (stages done, episode counts and wall time per
-stage) and ``metrics.jsonl`` (the agent's per-episode and training rows).
+stage, the run's settings) and ``metrics.jsonl`` (the agent's per-episode and training rows).
 """
 
 from __future__ import annotations
@@ -74,10 +74,14 @@ def train(
     resume: bool = False,
     checkpoint_seconds: float = 300.0,
     progress_bar: bool = True,
+    restart_noise: Optional[bool] = None,
 ) -> ActorCriticAgent:
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was.
 
-    Returns the trained agent. The run directory's files are described in the module docstring.
+    ``restart_noise`` starts the exploration noise's schedule over at every stage
+    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`); default off, and a resumed run
+    keeps the setting it was started with. Returns the trained agent. The run directory's files
+    are described in the module docstring.
     """
     if not stages:
         raise ValueError("stages must hold at least one Stage(world, episodes)")
@@ -90,13 +94,16 @@ def train(
         progress = json.loads(progress_path.read_text())
         if [Stage(**s) for s in progress["stages"]] != list(stages):
             raise ValueError(f"{run_dir} was started with stages {progress['stages']}, not {[vars(s) for s in stages]}")
+        stored = progress.setdefault("restart_noise", False)  # runs from before the setting existed had it off
+        if restart_noise is not None and restart_noise != stored:
+            raise ValueError(f"{run_dir} was started with restart_noise={stored}, not {restart_noise}")
     else:
         for stage in stages:
             load_world(stage.world)  # fail now on a bad world, not after hours
         learner = make_agent(agent, config or agent_config(agent), stages[0].world)
         progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                     "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
-                    "max_steps": max_steps}
+                    "max_steps": max_steps, "restart_noise": bool(restart_noise)}
 
     def save() -> None:
         learner.save(checkpoint)
@@ -105,6 +112,8 @@ def train(
     for index in range(len(progress["completed"]), len(stages)):
         stage = stages[index]
         target = progress["stage_start_episode"] + stage.episodes
+        if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
+            learner.restart_exploration()  # idempotent when a run resumes at a stage's start
         envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"])
         bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                    desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",

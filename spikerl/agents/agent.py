@@ -106,6 +106,7 @@ class ActorCriticAgent:
         self.num_timesteps = 0
         self.num_updates = 0
         self.num_episodes = 0
+        self.exploration_start = 0  # the step σ's schedule counts from (see restart_exploration)
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         raise NotImplementedError
@@ -124,9 +125,22 @@ class ActorCriticAgent:
     def _states(self, observations: np.ndarray) -> torch.Tensor:
         return self.normalizer(observations).to(torch.float32)
 
+    @property
+    def noise_std(self) -> float:
+        """σ of the exploration noise now: the config's schedule, counted from ``exploration_start``."""
+        return self.config.noise_at(self.num_timesteps - self.exploration_start)
+
+    def restart_exploration(self) -> None:
+        """Start σ's schedule over from ``config.noise_std`` at the current step.
+
+        A curriculum calls this at each new stage (SDDPG's code resets its ε there), so that a
+        harder world is explored as widely as the first one was, not at the floor σ reached by then.
+        """
+        self.exploration_start = self.num_timesteps
+
     def _with_noise(self, rates: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         """a = f_DC(f_SAN(f_EC(s))) + κ with κ ~ N(0, σ²) at the current σ, clipped to [0, 1]."""
-        noise = torch.randn(rates.shape, generator=generator) * self.config.noise_at(self.num_timesteps)
+        noise = torch.randn(rates.shape, generator=generator) * self.noise_std
         # eq. 8
         return (rates + noise).clamp(0.0, 1.0)
 
@@ -339,7 +353,7 @@ class ActorCriticAgent:
 
     def _train_row(self, losses: list[dict], states: torch.Tensor, start_time: float) -> dict:
         row: dict = {"kind": "train", "step": self.num_timesteps, "updates": self.num_updates,
-                     "episodes": self.num_episodes, "noise_std": self.config.noise_at(self.num_timesteps),
+                     "episodes": self.num_episodes, "noise_std": self.noise_std,
                      "wall_time": time.perf_counter() - start_time}
         for key in ("critic_loss", "actor_loss", "mean_q"):
             if losses:
@@ -387,7 +401,8 @@ class ActorCriticAgent:
             "generator": self.generator.get_state(),
             "predict_generator": self.predict_generator.get_state(),
             "rng": self.rng.bit_generator.state,
-            "counters": {"num_timesteps": self.num_timesteps, "num_updates": self.num_updates, "num_episodes": self.num_episodes},
+            "counters": {"num_timesteps": self.num_timesteps, "num_updates": self.num_updates, "num_episodes": self.num_episodes,
+                         "exploration_start": self.exploration_start},
             "replay": self.replay.state_dict() if include_replay_buffer else None,
         }
         return atomic_save(data, path)
@@ -443,6 +458,7 @@ class ActorCriticAgent:
         counters = data["counters"]
         self.num_timesteps, self.num_updates, self.num_episodes = (
             counters["num_timesteps"], counters["num_updates"], counters["num_episodes"])
+        self.exploration_start = counters.get("exploration_start", 0)  # absent from checkpoints before it existed
         # a checkpoint saved without its buffer resumes with an empty one (and refills it)
         if data["replay"] is not None:
             self.replay.load_state_dict(data["replay"])
