@@ -27,9 +27,9 @@ import statistics
 import time
 
 import numpy as np
-import pybullet as p
 
 from mav_nav import MAVNavEnv, Rates, ScriptedPolicy, evaluate_pairs, load_pairs
+from mav_nav.bullet import p
 from mav_nav.camera import CameraConfig, camera_pose, projection_matrix
 from mav_nav.simulator import build_scene
 from mav_nav.vehicle import rotation_matrix

@@ -3,9 +3,9 @@
 import math
 
 import numpy as np
-import pybullet as p
 import pytest
 
+from mav_nav.bullet import p
 from mav_nav.camera import CameraConfig, pixel_rays, pool_depth, projection_matrix, render_depth, zbuffer_to_metres
 from mav_nav.simulator import MAVSimulator, build_scene
 from mav_nav.vehicle import rotation_matrix

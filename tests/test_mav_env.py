@@ -2,16 +2,18 @@
 
 import importlib
 import math
+import subprocess
+import sys
 import warnings
 
 import gymnasium
 import numpy as np
-import pybullet as p
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 import mav_nav
 from mav_nav import DEFAULT_MAX_STEPS, MAVNavEnv, NeuroPlannerVelocityMap, load_pairs, load_world, shipped_worlds
+from mav_nav.bullet import p
 from mav_nav.env import ACTION_TOLERANCE
 from mav_nav.observation import normalize_state
 from mav_nav.simulator import MAVSimulator
@@ -213,3 +215,8 @@ def test_the_simulator_is_deterministic_across_instances():
         states.append(sim.measure())
         sim.close()
     assert states[0] == states[1]
+
+
+def test_importing_the_simulator_prints_nothing():
+    result = subprocess.run([sys.executable, "-c", "import mav_nav.simulator"], capture_output=True, text=True, check=True)
+    assert result.stdout == "" and result.stderr == ""

@@ -17,8 +17,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 from spikerl.validation import check_int
+
+from mav_nav.bullet import p
 
 
 MISS_ZBUFFER = 1.0 - 1e-7

@@ -21,8 +21,8 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
+from mav_nav.bullet import p
 from mav_nav.camera import CameraConfig, projection_matrix, render_depth
 from mav_nav.vehicle import (
     GRAVITY,
