@@ -1,0 +1,70 @@
+"""Is a trained actor bang-bang? The share of its rate outputs pinned at the ends of [0, 1].
+
+    python benchmarks/actor_saturation.py --checkpoints runs/*/checkpoint.pt --json benchmarks/results/actor-saturation.json
+
+For each checkpoint saved with its replay buffer, runs the actor without exploration noise on
+``--states`` states drawn from the buffer (the last 100 000 transitions the run met: the later
+curriculum worlds) and prints, per rate channel, the share of outputs ≥ 0.99 and ≤ 0.01, and
+the mean and spread of the vertical velocity command (eq. 7: v_z = α3 (a4 − a3)). A sigmoid
+output pinned at an end has almost no gradient left; a spiking output neuron that fires at every
+step or never has its membrane mostly far from threshold, where the rectangular surrogate
+(eq. 28) is zero. A share near 1 is an output the actor loss can hardly move any more. One
+thread; the same states per checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from mav_nav.training import load_for_inference
+
+PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
+
+
+def saturation(checkpoint: Path, count: int, seed: int) -> dict:
+    """The row of one checkpoint: pinned shares per rate channel and the v_z command's statistics."""
+    agent = load_for_inference(checkpoint)
+    if len(agent.replay) < count:
+        raise SystemExit(f"{checkpoint} holds {len(agent.replay)} stored transitions, fewer than --states {count}")
+    index = np.random.default_rng(seed).choice(len(agent.replay), count, replace=False)
+    states = torch.as_tensor(agent.replay.states[index])
+    with torch.no_grad():
+        rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
+        v_z = agent.action_map(rates)[:, 2].numpy()
+    rates = rates.numpy()
+    return {"checkpoint": str(checkpoint), "agent": type(agent).__name__,
+            "pinned_high": (rates >= 1 - PINNED).mean(0).tolist(), "pinned_low": (rates <= PINNED).mean(0).tolist(),
+            "pinned": float(((rates >= 1 - PINNED) | (rates <= PINNED)).mean()),
+            "v_z_mean": float(v_z.mean()), "v_z_std": float(v_z.std())}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoints", type=Path, nargs="+", required=True, help="checkpoints saved with their buffer")
+    parser.add_argument("--states", type=int, default=3000, help="buffer states per checkpoint")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+
+    print(f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
+          f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8}")
+    rows = []
+    for checkpoint in args.checkpoints:
+        row = saturation(checkpoint, args.states, args.seed)
+        rows.append(row)
+        high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))
+        print(f"{str(checkpoint):>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "
+              f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f}", flush=True)
+    if args.json:
+        args.json.write_text(json.dumps({"states": args.states, "seed": args.seed, "pinned_within": PINNED,
+                                         "rows": rows}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
