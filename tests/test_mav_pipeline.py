@@ -105,6 +105,21 @@ def test_digest_and_table_aggregate_runs_by_method(swept):
         digest([runs])
 
 
+def test_seeds_of_one_setup_are_averaged_with_their_sample_std_and_other_setups_kept_apart():
+    def run(seed, success, variant=""):
+        evaluation = {"eval-1": {"success_rate": success, "mean_path_length": 8.0, "mean_speed": 0.4}}
+        return {"method": "HDDPG-STBP", "time_steps": 5, "variant": variant, "seed": seed, "finished": True,
+                "training_seconds": 60.0 * (40 + seed), "evaluation": evaluation}
+
+    result = {"runs": [run(0, 0.24), run(1, 0.17), run(2, 0.17), run(0, 0.5, "actor_lr=3e-05"),
+                       {**run(3, 0.9), "finished": False}]}
+    rows = method_rows(result)
+    assert [(r["variant"], r["seeds"]) for r in rows] == [("", [0, 1, 2]), ("actor_lr=3e-05", [0])]
+    mean, std, n = rows[0]["eval-1"]["success_rate"]
+    assert (mean, n) == (pytest.approx(0.19333, abs=1e-4), 3) and std == pytest.approx(0.040415, abs=1e-5)
+    assert "| HDDPG-STBP | 5 | 0,1,2 | 19.3 ± 4.0 | 8.00 ± 0.00 | 0.40 ± 0.00 | 41 ± 1 |" in markdown_table(result)
+
+
 def test_variant_names_every_departure_from_the_task_setup():
     config = agent_config("hddpg").to_dict()
     assert variant("hddpg", config, DEFAULT_ENVS) == ""

@@ -137,7 +137,8 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float, int]:
     values = [v for v in values if v is not None and np.isfinite(v)]
     if not values:
         return float("nan"), float("nan"), 0
-    return float(np.mean(values)), float(np.std(values)), len(values)
+    # the sample std (ddof 1): over 2-3 seeds the population std would understate the spread
+    return float(np.mean(values)), float(np.std(values, ddof=1)) if len(values) > 1 else 0.0, len(values)
 
 
 def evaluated_worlds(result: dict) -> list[str]:
