@@ -5,7 +5,7 @@
     python -m mav_nav evaluate --checkpoint runs/hddpg-stbp-T5-s0/checkpoint.pt --worlds eval-1 eval-2 --out results/
     python -m mav_nav export --checkpoint policies/hddpg-stbp-T5.pt --out actor.nir
     python -m mav_nav energy --checkpoint policies/hddpg-stbp-T5.pt policies/ddpg.pt --world eval-1
-    python -m mav_nav sweep --agents ddpg hddpg --backends stbp-compiled bptt slayer --time-steps 5 --seeds 0 1 2
+    python -m mav_nav sweep --agents ddpg hddpg --backends stbp-compiled bptt slayer-compiled --time-steps 5 --seeds 0 1 2
     python -m mav_nav plot --runs runs/* --out figures/
     python -m mav_nav ship --run runs/hddpg-stbp-T5-s0 --out policies/hddpg-stbp-T5.pt --command-line "..."
     python -m mav_nav demo
@@ -238,7 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed, in parallel, resumably")
     p.add_argument("--agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"])
-    p.add_argument("--backends", nargs="+", default=["stbp-compiled", "bptt", "slayer"])
+    p.add_argument("--backends", nargs="+", default=["stbp-compiled", "bptt", "slayer-compiled"],
+                   help="spiking backends (a compiled one computes its eager twin's gradient, faster)")
     p.add_argument("--time-steps", type=int, nargs="+", default=[5, 10, 15, 20, 25])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--workers", type=int, default=2, help="cells trained at the same time")
