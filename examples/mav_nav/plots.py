@@ -36,9 +36,15 @@ def _pyplot():
 def _save(fig: "matplotlib.figure.Figure", path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")  # "tight" takes in the legend below the axes
     _pyplot().close(fig)
     return path
+
+
+def _legend_below(fig: "matplotlib.figure.Figure", ax: "matplotlib.axes.Axes") -> None:
+    # one legend under the figure: a variant's label (its departures) is too long to sit in an axes
+    fig.legend(*ax.get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0.0), fontsize=6,
+               frameon=False)
 
 
 def _t_axis(ax: "matplotlib.axes.Axes") -> None:
@@ -86,7 +92,7 @@ def reward_curves(result: dict, path: Path) -> Path:
             ax.tick_params(labelsize=7)
         label = "average return" if key == "reward_curve" else "success rate"
         axes[row][0].set_ylabel(f"{label} ({REWARD_WINDOW} episodes)", fontsize=8)
-    axes[0][0].legend(fontsize=6, loc="lower right")  # every run has a first stage
+    _legend_below(fig, axes[0][0])  # every run has a first stage
     return _save(fig, path)
 
 
@@ -94,11 +100,12 @@ def training_time(result: dict, path: Path) -> Path:
     """Fig. 9: total curriculum wall time per method against T, DDPG as a horizontal reference."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    for key, points in _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"]).items():
-        _draw_series(ax, key, points)
+    series = _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"])
+    for key, points in series.items():
+        _draw_series(ax, key, points, _dashes(series)[key])
     _t_axis(ax)
     ax.set_ylabel("curriculum wall time (min)", fontsize=8)
-    ax.legend(fontsize=7)
+    _legend_below(fig, ax)
     ax.tick_params(labelsize=7)
     return _save(fig, path)
 
@@ -110,13 +117,21 @@ def _by_method(rows: Sequence[dict], value) -> dict[tuple[str, str], list[tuple[
     return series
 
 
-def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list, scale: float = 1.0) -> None:
+def _dashes(series: dict[tuple[str, str], list]) -> dict[tuple[str, str], object]:
+    """Line style per (method, variant): the task config's runs solid, each variant its own dash pattern."""
+    variants = sorted(key for key in series if key[1])
+    styles: dict[tuple[str, str], object] = {key: "-" for key in series if not key[1]}
+    return styles | {key: VARIANT_DASHES[i % len(VARIANT_DASHES)] for i, key in enumerate(variants)}
+
+
+def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list, dashes: object,
+                 scale: float = 1.0) -> None:
     method, setup = key
     name = method + (f" ({setup})" if setup else "")
-    color, dashes = COLORS.get(method), ":" if setup else "-"
+    color = COLORS.get(method)
     if method == "DDPG":
         mean, std, n = points[0][1]
-        ax.axhline(scale * mean, color=color, ls="--" if not setup else ":", lw=1, label=f"{name} ({n} seeds)")
+        ax.axhline(scale * mean, color=color, ls=dashes, lw=1, label=f"{name} ({n} seeds)")
         if n > 1:
             ax.axhspan(scale * (mean - std), scale * (mean + std), color=color, alpha=0.08)
         return
@@ -134,14 +149,15 @@ def success_rates(result: dict, path: Path) -> Path:
     rows, worlds = method_rows(result), evaluated_worlds(result)
     fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.4), squeeze=False)
     for ax, world in zip(axes[0], worlds):
-        for key, points in _by_method(rows, lambda r: r[world]["success_rate"]).items():
-            _draw_series(ax, key, points, scale=100)
+        series = _by_method(rows, lambda r: r[world]["success_rate"])
+        for key, points in series.items():
+            _draw_series(ax, key, points, _dashes(series)[key], scale=100)
         ax.axhline(result["paper_success"][world]["DDPG"], color="0.6", ls=":", lw=1, label="paper's DDPG")
         ax.set_title(world, fontsize=9)
         _t_axis(ax)
         ax.set_ylabel("success rate (%)", fontsize=8)
         ax.tick_params(labelsize=7)
-        ax.legend(fontsize=6)
+    _legend_below(fig, axes[0][0])
     return _save(fig, path)
 
 
@@ -153,13 +169,14 @@ def distance_speed(result: dict, path: Path) -> Path:
     for column, world in enumerate(worlds):
         for row_index, (key, unit) in enumerate((("mean_path_length", "mean distance (m)"), ("mean_speed", "mean speed (m/s)"))):
             ax = axes[row_index, column]
-            for series, points in _by_method(rows, lambda r: r[world][key]).items():
-                _draw_series(ax, series, points)
+            series = _by_method(rows, lambda r: r[world][key])
+            for name, points in series.items():
+                _draw_series(ax, name, points, _dashes(series)[name])
             ax.set_title(world, fontsize=9)
             _t_axis(ax)
             ax.set_ylabel(unit, fontsize=8)
             ax.tick_params(labelsize=7)
-            ax.legend(fontsize=6)
+    _legend_below(fig, axes[0][0])
     return _save(fig, path)
 
 
