@@ -101,8 +101,9 @@ def training_time(result: dict, path: Path) -> Path:
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.2))
     series = _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"])
+    styles = _dashes(series)
     for key, points in series.items():
-        _draw_series(ax, key, points, _dashes(series)[key])
+        _draw_series(ax, key, points, styles[key])
     _t_axis(ax)
     ax.set_ylabel("curriculum wall time (min)", fontsize=8)
     _legend_below(fig, ax)
@@ -150,8 +151,9 @@ def success_rates(result: dict, path: Path) -> Path:
     fig, axes = plt.subplots(1, len(worlds), figsize=(5 * len(worlds), 3.4), squeeze=False)
     for ax, world in zip(axes[0], worlds):
         series = _by_method(rows, lambda r: r[world]["success_rate"])
+        styles = _dashes(series)
         for key, points in series.items():
-            _draw_series(ax, key, points, _dashes(series)[key], scale=100)
+            _draw_series(ax, key, points, styles[key], scale=100)
         ax.axhline(result["paper_success"][world]["DDPG"], color="0.6", ls=":", lw=1, label="paper's DDPG")
         ax.set_title(world, fontsize=9)
         _t_axis(ax)
@@ -170,8 +172,9 @@ def distance_speed(result: dict, path: Path) -> Path:
         for row_index, (key, unit) in enumerate((("mean_path_length", "mean distance (m)"), ("mean_speed", "mean speed (m/s)"))):
             ax = axes[row_index, column]
             series = _by_method(rows, lambda r: r[world][key])
+            styles = _dashes(series)
             for name, points in series.items():
-                _draw_series(ax, name, points, _dashes(series)[name])
+                _draw_series(ax, name, points, styles[name])
             ax.set_title(world, fontsize=9)
             _t_axis(ax)
             ax.set_ylabel(unit, fontsize=8)
