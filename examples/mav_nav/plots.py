@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from mav_nav.results import REWARD_WINDOW, evaluated_worlds, method_rows
+from mav_nav.results import REWARD_WINDOW, evaluated_worlds, method_rows, run_label
 from mav_nav.world_map import draw as draw_top_view
 from mav_nav.worlds import World, load_world
 
@@ -67,7 +67,7 @@ def reward_curves(result: dict, path: Path) -> Path:
         for stage in run["stages"]:
             for key in ("reward_curve", "success_curve"):
                 if key in stage:
-                    name = run["method"] + (f" ({run['variant']})" if run.get("variant") else "")
+                    name = run_label(run["method"], run.get("variant", ""))
                     curves.setdefault((key, name, run["time_steps"], stage["world"]), []).append(stage[key])
             if stage["world"] not in worlds:
                 worlds.append(stage["world"])
@@ -128,7 +128,7 @@ def _dashes(series: dict[tuple[str, str], list]) -> dict[tuple[str, str], object
 def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list, dashes: object,
                  scale: float = 1.0) -> None:
     method, setup = key
-    name = method + (f" ({setup})" if setup else "")
+    name = run_label(method, setup)
     color = COLORS.get(method)
     if method == "DDPG":
         mean, std, n = points[0][1]

@@ -53,6 +53,11 @@ def _kept_trajectories(episodes: list[dict], success: bool) -> list[dict]:
              "xyz": [[round(v, 2) for v in row[:3]] for row in e["trajectory"][::TRAJECTORY_STRIDE] + e["trajectory"][-1:]]} for e in chosen]
 
 
+def run_label(method: str, setup: str) -> str:
+    """A method's name in tables and legends, with its variant (departures) in parentheses."""
+    return method + (f" ({setup})" if setup else "")
+
+
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
 
@@ -181,7 +186,7 @@ def markdown_table(result: dict, worlds: Optional[Sequence[str]] = None) -> str:
     header += ["training min"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in method_rows(result, worlds):
-        label = row["method"] + (f" ({row['variant']})" if row["variant"] else "")
+        label = run_label(row["method"], row["variant"])
         cells = [label, str(row["time_steps"] or "–"), ",".join(map(str, row["seeds"]))]
         for w in worlds:
             cells += [_cell(row[w]["success_rate"], 100), _cell(row[w]["mean_path_length"], digits=2),
