@@ -113,3 +113,11 @@ def test_scripted_baseline_solves_most_stored_pairs(world):
     scripted = summarize(evaluate_pairs(ScriptedPolicy(), world))["success_rate"]
     straight = summarize(evaluate_pairs(StraightLinePolicy(), world))["success_rate"]
     assert scripted >= 0.55 and straight <= 0.3 and scripted > straight + 0.3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("world", ["eval-1", "eval-2"])
+def test_the_same_reflexes_without_memory_fail_most_pairs(world):
+    """The README's numbers: without its memory the scripted policy does hardly better than flying straight."""
+    memoryless = summarize(evaluate_pairs(ScriptedPolicy(hold_steps=0, climb_steps=0, level_steps=0), world))
+    assert memoryless["success_rate"] <= 0.3 and memoryless["collision_rate"] >= 0.6

@@ -53,6 +53,23 @@ def test_restart_noise_starts_each_stage_at_the_initial_noise(files):
               restart_noise=False)
 
 
+def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(files, capsys):
+    out = files / "history"
+    main(train_args(files, out, "--history", "3", "6"))
+    progress = json.loads((out / "progress.json").read_text())
+    assert progress["history"] == [3, 6]
+    assert load_agent(out / "checkpoint.pt").actor.net.sizes == (3 * 21 * 10, 16, 4)
+    # evaluate finds the history in the run's progress.json, and refuses one the actor was not trained with
+    main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
+    assert json.loads((out / "eval" / "summary-eval-1.json").read_text())["history"] == [3, 6]
+    with pytest.raises(ValueError, match="takes 63-channel observations; history=\\[\\] gives 21"):
+        main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1",
+              "--out", str(out / "eval"), "--history"])
+    with pytest.raises(ValueError, match="started with history=\\[3, 6\\], not \\[3\\]"):
+        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
+              history=[3])
+
+
 def test_resume_continues_a_killed_run(files):
     out = files / "killed"
     cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", "0")]

@@ -220,3 +220,26 @@ def test_the_simulator_is_deterministic_across_instances():
 def test_importing_the_simulator_prints_nothing():
     result = subprocess.run([sys.executable, "-c", "import mav_nav.simulator"], capture_output=True, text=True, check=True)
     assert result.stdout == "" and result.stderr == ""
+
+
+def test_history_appends_the_observations_of_earlier_steps_and_restarts_with_each_episode():
+    e = MAVNavEnv("train-2", history=(2, 5))
+    assert e.observation_space.shape == (63,) == (MAVNavEnv.observation_channels((2, 5)),)
+    first = e.reset(seed=3)[0]
+    assert np.array_equal(first[21:42], first[:21]) and np.array_equal(first[42:], first[:21])  # nothing before the start
+    current = [first[:21]]
+    for _ in range(7):
+        obs = e.step(np.array([0.5, 1.2, 0.1], dtype=np.float32))[0]
+        current.append(obs[:21])
+        t = len(current) - 1
+        assert np.array_equal(obs[21:42], current[max(t - 2, 0)]) and np.array_equal(obs[42:], current[max(t - 5, 0)])
+    assert not np.array_equal(current[-1], current[-3])  # the stacked frames did differ
+    again = e.reset(seed=4)[0]
+    assert np.array_equal(again[21:42], again[:21]) and np.array_equal(again[42:], again[:21])  # no frame of the last episode
+    e.close()
+
+
+@pytest.mark.parametrize("history", [(0,), (5, 2), (3, 3), (1.5,), (True,)])
+def test_bad_history_is_refused(history):
+    with pytest.raises(ValueError, match="history must be strictly increasing step offsets >= 1"):
+        MAVNavEnv("train-1", history=history)

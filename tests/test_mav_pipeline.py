@@ -126,6 +126,7 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", {**config, "seed": 3, "backend": "bptt"}, DEFAULT_ENVS) == ""  # the cell, not the setup
     assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
         "actor_lr=3e-05, envs=4, noise restarted each stage")
+    assert variant("ddpg", agent_config("ddpg").to_dict(), DEFAULT_ENVS, history=[10, 20, 40]) == "history 10/20/40 steps"
 
 
 def test_method_label_names_the_gradient_not_the_compilation():

@@ -48,7 +48,7 @@ def _train(args: argparse.Namespace) -> None:
     agent = train(args.out, args.agent if config is not None else stored["agent"], config, stages,
                   num_envs=args.envs, max_steps=args.max_steps, resume=args.resume,
                   checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
-                  restart_noise=args.restart_noise or None)
+                  restart_noise=args.restart_noise or None, history=args.history)
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
           f"{agent.num_updates} updates; checkpoint {args.out / 'checkpoint.pt'}")
 
@@ -63,7 +63,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         name = path.stem if stems.count(path.stem) == 1 else f"{path.resolve().parent.name}-{path.stem}"
         out = args.out / name if len(args.checkpoint) > 1 else args.out
         for world in args.worlds:
-            s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed)
+            s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed, history=args.history)
             print(f"{Path(checkpoint).name} on {world}: success {100 * s['success_rate']:.1f} % "
                   f"(collision {100 * s['collision_rate']:.1f} %, out of bounds {100 * s['out_of_bounds_rate']:.1f} %, "
                   f"timeout {100 * s['truncated_rate']:.1f} %), mean path {s['mean_path_length']:.2f} m, "
@@ -86,7 +86,7 @@ def _export(args: argparse.Namespace) -> None:
 def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: int = 0) -> np.ndarray:
     """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs."""
     from mav_nav.batched import evaluate_pairs
-    from mav_nav.training import EvaluationPolicy, load_for_inference
+    from mav_nav.training import EvaluationPolicy, load_for_inference, run_history
     from mav_nav.worlds import load_pairs
 
     class Recording(EvaluationPolicy):
@@ -99,7 +99,7 @@ def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: i
             return super().__call__(observations)
 
     policy = Recording(load_for_inference(checkpoint), seed)
-    evaluate_pairs(policy, world, load_pairs(world)[:pairs])
+    evaluate_pairs(policy, world, load_pairs(world)[:pairs], env_kwargs={"history": run_history(checkpoint)})
     return np.concatenate(policy.seen)
 
 
@@ -151,7 +151,8 @@ def _sweep(args: argparse.Namespace) -> None:
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
     extra = (["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
-             + (["--restart-noise"] if args.restart_noise else []))
+             + (["--restart-noise"] if args.restart_noise else [])
+             + (["--history", *map(str, args.history)] if args.history else []))
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
                        pairs=args.pairs)
     failed = sorted(name for name, code in status.items() if code != 0)
@@ -231,6 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-seconds", type=float, default=300.0, help="seconds between periodic checkpoints")
     p.add_argument("--restart-noise", action="store_true",
                    help="start the exploration noise's schedule over at every stage (a resumed run keeps its setting)")
+    p.add_argument("--history", type=int, nargs="+", default=None, metavar="K",
+                   help="append the observations of K steps before, e.g. 10 20 40 (not in the paper; a resumed run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out where it stopped")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -247,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--envs", type=int, default=DEFAULT_ENVS, help="vector envs per cell")
     p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields for every cell")
     p.add_argument("--restart-noise", action="store_true", help="every cell restarts its exploration noise at each stage")
+    p.add_argument("--history", type=int, nargs="+", default=None, metavar="K", help="every cell's observation history (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
@@ -274,6 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2"])
     p.add_argument("--pairs", type=int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the spiking encoder")
+    p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
+                   help="the observation history the checkpoints were trained with (default: their run's progress.json)")
     p.add_argument("--out", type=Path, required=True, help="directory for episodes-<world>.jsonl and summary-<world>.json")
     p.set_defaults(run=_evaluate)
 

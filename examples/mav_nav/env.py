@@ -1,6 +1,8 @@
 """``MAVNavEnv``: the gymnasium environment of the paper's point-to-point 3D navigation task.
 
-Observation: ``Box(0, 1, (21,), float32)``, the normalized state of eq. 2 (:mod:`mav_nav.observation`).
+Observation: ``Box(0, 1, (21,), float32)``, the normalized state of eq. 2 (:mod:`mav_nav.observation`);
+with ``history=(k₁, k₂, …)`` it is followed by the observations of k₁, k₂, … steps before
+(``Box(0, 1, (21 · (1 + len(history)),))``), a departure from the paper's memoryless state.
 Action: ``Box`` (v_xy ∈ [0.05, 0.5] m/s forward, v_yaw ∈ [−1.8, 1.8] rad/s, v_z ∈ [−0.18, 0.18]
 m/s), the range of the paper's eq. 7 map (:class:`spikerl.coding.NeuroPlannerVelocityMap`).
 Each step holds the setpoint for 1/control_hz seconds (0.1 s by default).
@@ -16,7 +18,8 @@ Reset options (``env.reset(seed=..., options=...)``):
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections import deque
+from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -36,6 +39,15 @@ DEFAULT_MAX_STEPS = 1200
 ACTION_TOLERANCE = 1e-5  # float32 rounding of eq. 7's output may overshoot the bounds slightly
 
 
+def check_history(history: Sequence[int]) -> tuple[int, ...]:
+    """``history`` as a tuple, or a ValueError unless it is strictly increasing integers ≥ 1."""
+    offsets = tuple(history)
+    if any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1 for k in offsets) \
+            or list(offsets) != sorted(set(offsets)):
+        raise ValueError(f"history must be strictly increasing step offsets >= 1, e.g. (10, 20, 40), got {list(offsets)}")
+    return tuple(int(k) for k in offsets)
+
+
 class MAVNavEnv(gym.Env):
     """A quadrotor with a forward depth camera flying from a start to a goal among pillars.
 
@@ -51,6 +63,10 @@ class MAVNavEnv(gym.Env):
         include_depth_image: put the ``[H, W]`` metric depth image in ``info["depth_image"]``.
         collision_distance: the Fig. 6 threshold ε_obs,th in metres.
         profile: accumulate physics/control/camera seconds in ``self.sim.timings``.
+        history: strictly increasing step offsets k ≥ 1; the observation appends the normalized
+            observations of k steps before (the first observation stands in before the episode
+            began). The forward camera sees 58°: a pillar beside the MAV is out of view while
+            still within the collision distance, and a memoryless policy cannot know it is there.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -59,12 +75,13 @@ class MAVNavEnv(gym.Env):
                  max_steps: int = DEFAULT_MAX_STEPS, camera: CameraConfig | None = None, rates: Rates | None = None,
                  vehicle: VehicleParams | None = None, gains: ControllerGains | None = None,
                  include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
-                 profile: bool = False):
+                 profile: bool = False, history: Sequence[int] = ()):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         max_steps = check_int("max_steps", max_steps, minimum=1)
         if not collision_distance > 0:
             raise ValueError(f"collision_distance must be > 0 metres, got {collision_distance!r}")
+        self.history = check_history(history)
         self.world = load_world(world)
         self.render_mode = render_mode
         self.max_steps = max_steps
@@ -76,10 +93,17 @@ class MAVNavEnv(gym.Env):
         velocity_map = NeuroPlannerVelocityMap()
         self.action_space = gym.spaces.Box(velocity_map.low, velocity_map.high, dtype=np.float32)
         self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
-        self.observation_space = gym.spaces.Box(0.0, 1.0, (observation_size(self.camera.patches),), dtype=np.float32)
+        channels = self.observation_channels(self.history, self.camera)
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (channels,), dtype=np.float32)
+        self._past: deque[np.ndarray] = deque(maxlen=max(self.history, default=1))
         self._pairs: list[Pair] | None = None
         self._goal: tuple[float, float, float] | None = None
         self.pair: Pair | None = None
+
+    @staticmethod
+    def observation_channels(history: Sequence[int] = (), camera: CameraConfig | None = None) -> int:
+        """Length of the observation with ``history`` and ``camera`` (default: 21 for the defaults)."""
+        return (1 + len(check_history(history))) * observation_size((camera or CameraConfig()).patches)
 
     # -- episode ----------------------------------------------------------------------------------
 
@@ -133,6 +157,7 @@ class MAVNavEnv(gym.Env):
         self._position = meas.position
         self._distance = math.dist(meas.position, self._goal)
         self._steps, self._path_length = 0, 0.0
+        self._past.clear()
         obs, info = self._observe(meas)
         info.update(is_success=False, collision=False, out_of_bounds=False, takeoff_time=self.takeoff_time)
         return obs, info
@@ -190,7 +215,16 @@ class MAVNavEnv(gym.Env):
         }
         if self.include_depth_image:
             info["depth_image"] = depth
-        return normalize_state(state), info
+        return self._with_history(normalize_state(state)), info
+
+    def _with_history(self, current: np.ndarray) -> np.ndarray:
+        if not self.history:
+            return current
+        if not self._past:  # the episode's first observation stands in for the steps before it
+            self._past.extend([current] * self._past.maxlen)
+        stacked = np.concatenate([current, *(self._past[-k] for k in self.history)])
+        self._past.append(current)
+        return stacked
 
     # -- gymnasium plumbing -----------------------------------------------------------------------
 

@@ -62,7 +62,7 @@ def run_label(method: str, setup: str) -> str:
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
 
 
-def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False) -> str:
+def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False, history: Sequence[int] = ()) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together."""
     reference = agent_config(agent).to_dict()
@@ -74,6 +74,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append(f"envs={num_envs}")
     if restart_noise:
         changed.append("noise restarted each stage")
+    if history:
+        changed.append(f"history {'/'.join(map(str, history))} steps")
     return ", ".join(changed)
 
 
@@ -113,7 +115,8 @@ def digest_run(run_dir: str | Path) -> dict:
     evaluation, trajectories = digest_evaluation(run_dir / "eval")
     return {
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
-        "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False)),
+        "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
+                           progress.get("history", [])),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": len(progress["completed"]) == len(progress["stages"]), "stages": stages,

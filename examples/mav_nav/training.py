@@ -24,7 +24,7 @@ from spikerl.agents.checkpoint import atomic_write_json
 from spikerl.coding import NeuroPlannerVelocityMap
 
 from mav_nav.batched import EpisodeOutcome, evaluate_pairs, summarize
-from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv
+from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv, check_history
 from mav_nav.worlds import load_world
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
@@ -49,18 +49,19 @@ def agent_config(agent: str, **overrides) -> AgentConfig:
     return AgentConfig.from_json(CONFIG_FILE, agent).replace(**{k: v for k, v in overrides.items() if v is not None})
 
 
-def make_agent(agent: str, config: AgentConfig, world: str = "train-1") -> ActorCriticAgent:
-    """An agent for the MAV spaces with the paper's eq. 7 action map (4 rates → 3 velocities)."""
-    env = MAVNavEnv(world)
+def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history: Sequence[int] = ()) -> ActorCriticAgent:
+    """An agent for the MAV spaces (with ``history``, :class:`MAVNavEnv`'s) with the paper's eq. 7
+    action map (4 rates → 3 velocities)."""
+    env = MAVNavEnv(world, history=history)
     try:
         return AGENTS[agent](env.observation_space, env.action_space, config, action_map=NeuroPlannerVelocityMap())
     finally:
         env.close()
 
 
-def _vector_env(world: str, count: int, max_steps: int) -> SyncVectorEnv:
+def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int]) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
-    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps) for _ in range(count)],
+    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history) for _ in range(count)],
                          autoreset_mode=AutoresetMode.DISABLED)
 
 
@@ -75,13 +76,15 @@ def train(
     checkpoint_seconds: float = 300.0,
     progress_bar: bool = True,
     restart_noise: Optional[bool] = None,
+    history: Optional[Sequence[int]] = None,
 ) -> ActorCriticAgent:
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was.
 
     ``restart_noise`` starts the exploration noise's schedule over at every stage
-    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`); default off, and a resumed run
-    keeps the setting it was started with. Returns the trained agent. The run directory's files
-    are described in the module docstring.
+    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`); ``history`` gives the agent
+    the observations of that many steps before (:class:`MAVNavEnv`'s ``history``). Both default
+    off, and a resumed run keeps the settings it was started with. Returns the trained agent.
+    The run directory's files are described in the module docstring.
     """
     if not stages:
         raise ValueError("stages must hold at least one Stage(world, episodes)")
@@ -97,13 +100,18 @@ def train(
         stored = progress.setdefault("restart_noise", False)  # runs from before the setting existed had it off
         if restart_noise is not None and restart_noise != stored:
             raise ValueError(f"{run_dir} was started with restart_noise={stored}, not {restart_noise}")
+        stored = progress.setdefault("history", [])  # as for restart_noise
+        if history is not None and list(check_history(history)) != stored:
+            raise ValueError(f"{run_dir} was started with history={stored}, not {list(history)}")
     else:
+        history = check_history(history or ())
         for stage in stages:
             load_world(stage.world)  # fail now on a bad world, not after hours
-        learner = make_agent(agent, config or agent_config(agent), stages[0].world)
+        learner = make_agent(agent, config or agent_config(agent), stages[0].world, history)
         progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                     "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
-                    "max_steps": max_steps, "restart_noise": bool(restart_noise)}
+                    "max_steps": max_steps, "restart_noise": bool(restart_noise),
+                    "history": list(history)}
 
     def save() -> None:
         learner.save(checkpoint)
@@ -114,7 +122,7 @@ def train(
         target = progress["stage_start_episode"] + stage.episodes
         if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
             learner.restart_exploration()  # idempotent when a run resumes at a stage's start
-        envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"])
+        envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"])
         bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                    desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
                    disable=not progress_bar)
@@ -194,19 +202,33 @@ def outcome_record(outcome: EpisodeOutcome) -> dict:
     }
 
 
+def run_history(checkpoint: str | Path) -> tuple[int, ...]:
+    """The observation history a checkpoint was trained with: its run's ``progress.json`` says,
+    and a checkpoint outside a run directory (a shipped policy) was trained without one."""
+    progress = Path(checkpoint).parent / "progress.json"
+    return tuple(json.loads(progress.read_text()).get("history", [])) if progress.is_file() else ()
+
+
 def evaluate(
     checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Optional[int] = None, seed: int = 0,
+    history: Optional[Sequence[int]] = None,
 ) -> dict:
     """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all).
 
+    ``history`` (default: :func:`run_history`) must be the one the agent was trained with.
     Writes ``episodes-<world>.jsonl`` (one row per episode, with its trajectory) and
     ``summary-<world>.json`` into ``out_dir`` and returns the summary.
     """
     from mav_nav.worlds import load_pairs
 
     agent = load_for_inference(checkpoint)
+    history = check_history(run_history(checkpoint) if history is None else history)
+    expected = agent.observation_space.shape[0]
+    received = MAVNavEnv.observation_channels(history)
+    if received != expected:
+        raise ValueError(f"{checkpoint} takes {expected}-channel observations; history={list(history)} gives {received}")
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
-    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen)
+    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs={"history": history})
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with (out_dir / f"episodes-{world}.jsonl").open("w") as f:
@@ -214,6 +236,7 @@ def evaluate(
             f.write(json.dumps(outcome_record(outcome)) + "\n")
     summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": world,
                "backend": agent.config.backend if agent.spiking else None,
-               "time_steps": agent.config.time_steps if agent.spiking else None, **summarize(outcomes)}
+               "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(history),
+               **summarize(outcomes)}
     atomic_write_json(summary, out_dir / f"summary-{world}.json")
     return summary
