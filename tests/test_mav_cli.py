@@ -15,7 +15,7 @@ import torch
 from spikerl.agents import load_agent
 
 from mav_nav.cli import main
-from mav_nav.training import EvaluationPolicy, Stage, agent_config, make_agent, train
+from mav_nav.training import EvaluationPolicy, Stage, agent_config, make_agent, run_history, train
 from mav_tiny import TINY, train_args, write_tiny_files
 
 
@@ -68,6 +68,11 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
     with pytest.raises(ValueError, match="started with history=\\[3, 6\\], not \\[3\\]"):
         train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
               history=[3])
+    # a shipped copy keeps the history in its record, and is flown with it
+    main(["ship", "--run", str(out), "--out", str(files / "policies" / "h.pt"), "--command-line", "train --history 3 6"])
+    assert run_history(files / "policies" / "h.pt") == (3, 6)
+    main(["evaluate", "--checkpoint", str(files / "policies" / "h.pt"), "--worlds", "eval-1", "--pairs", "1",
+          "--out", str(files / "shipped-eval")])
 
 
 def test_resume_continues_a_killed_run(files):

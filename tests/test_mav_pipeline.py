@@ -12,7 +12,7 @@ from spikerl.agents import load_agent
 
 from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
-from mav_nav.training import DEFAULT_ENVS, agent_config
+from mav_nav.training import DEFAULT_ENVS, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows, variant
 from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
@@ -200,7 +200,7 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
     assert agent.spiking == (record["agent"] == "hddpg") and agent.num_episodes == record["episodes"]
     if agent.spiking:
         assert agent.config.time_steps == record["time_steps"] == 5
-    env = MAVNavEnv("eval-1")
+    env = MAVNavEnv("eval-1", history=run_history(POLICY_DIR / name))  # the observations it was trained on
     try:
         observation, _ = env.reset(seed=0)
         action, _ = agent.predict(observation, deterministic=True)

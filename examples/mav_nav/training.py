@@ -203,10 +203,16 @@ def outcome_record(outcome: EpisodeOutcome) -> dict:
 
 
 def run_history(checkpoint: str | Path) -> tuple[int, ...]:
-    """The observation history a checkpoint was trained with: its run's ``progress.json`` says,
-    and a checkpoint outside a run directory (a shipped policy) was trained without one."""
-    progress = Path(checkpoint).parent / "progress.json"
-    return tuple(json.loads(progress.read_text()).get("history", [])) if progress.is_file() else ()
+    """The observation history a checkpoint was trained with, as recorded beside it: by its run's
+    ``progress.json``, or for a shipped policy by the ``policies.json`` that ``ship`` writes;
+    none where neither records one."""
+    checkpoint = Path(checkpoint)
+    progress, records = checkpoint.parent / "progress.json", checkpoint.parent / "policies.json"
+    if progress.is_file():
+        return tuple(json.loads(progress.read_text()).get("history", []))
+    if records.is_file():
+        return tuple(json.loads(records.read_text()).get(checkpoint.name, {}).get("history", []))
+    return ()
 
 
 def evaluate(
