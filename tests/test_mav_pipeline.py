@@ -15,6 +15,7 @@ from mav_nav.env import MAVNavEnv
 from mav_nav.training import DEFAULT_ENVS, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows, variant
+from mav_nav.plots import variant_dashes
 from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
 from mav_tiny import tiny_schedule, write_tiny_files
 
@@ -127,6 +128,11 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
         "actor_lr=3e-05, envs=4, noise restarted each stage")
     assert variant("ddpg", agent_config("ddpg").to_dict(), DEFAULT_ENVS, history=[10, 20, 40]) == "history 10/20/40 steps"
+
+
+def test_every_variant_of_a_figure_gets_its_own_dashes():
+    styles = [variant_dashes(i) for i in range(12)]  # more variants than the four named patterns
+    assert len({repr(s) for s in styles}) == len(styles)
 
 
 def test_method_label_names_the_gradient_not_the_compilation():

@@ -24,6 +24,14 @@ VARIANT_DASHES = ("--", "-.", (0, (1, 1)), (0, (5, 1, 1, 1, 1, 1)))
 COLORS = {"DDPG": "black", "HDDPG-STBP": "tab:blue", "HDDPG-BPTT": "tab:orange", "HDDPG-SLAYER": "tab:green"}
 
 
+def variant_dashes(index: int) -> object:
+    """The line style of a figure's ``index``-th variant: distinct for every index (a variant's
+    colour is its method's, so the dashes alone tell two variants of one method apart)."""
+    if index < len(VARIANT_DASHES):
+        return VARIANT_DASHES[index]
+    return (0, (2 + 2 * (index - len(VARIANT_DASHES)), 1.5, 1, 1.5, 1, 1.5))  # dash-dot-dot, longer each time
+
+
 def _pyplot():
     import matplotlib
 
@@ -75,7 +83,7 @@ def reward_curves(result: dict, path: Path) -> Path:
     # the task config's runs solid (T above 5 dotted); each variant (a departure from it) its own dash pattern
     variants = sorted({(m, t) for _, m, t, _ in curves if "(" in m})
     styles = {(m, t): "-" if t in (None, 5) else ":" for _, m, t, _ in curves}
-    styles |= {key: VARIANT_DASHES[i % len(VARIANT_DASHES)] for i, key in enumerate(variants)}
+    styles |= {key: variant_dashes(i) for i, key in enumerate(variants)}
     fig, axes = plt.subplots(len(rows), len(worlds), figsize=(3.5 * len(worlds), 3.2 * len(rows)), squeeze=False)
     for row, key in enumerate(rows):
         for ax, world in zip(axes[row], worlds):
@@ -122,7 +130,7 @@ def _dashes(series: dict[tuple[str, str], list]) -> dict[tuple[str, str], object
     """Line style per (method, variant): the task config's runs solid, each variant its own dash pattern."""
     variants = sorted(key for key in series if key[1])
     styles: dict[tuple[str, str], object] = {key: "-" for key in series if not key[1]}
-    return styles | {key: VARIANT_DASHES[i % len(VARIANT_DASHES)] for i, key in enumerate(variants)}
+    return styles | {key: variant_dashes(i) for i, key in enumerate(variants)}
 
 
 def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list, dashes: object,
