@@ -163,7 +163,12 @@ class PopulationNormalizer:
         """Return the ``[B, D·size]`` rates for ``[B, *shape]`` observations."""
         obs = self._box.checked(observation)  # [B, D], finite and inside the box (or clipped)
         z = (obs[:, :, None] - self.centres[None]) / self.sigma[None]
-        return torch.exp(-0.5 * z * z).flatten(1).to(torch.get_default_dtype())
+        rates = torch.exp(-0.5 * z * z).flatten(1).to(torch.get_default_dtype())
+        # A field ~7 spacings away has a rate in float32's subnormal range (e^-87 … e^-103), and
+        # every multiply by a subnormal takes a slow microcode path on x86: the critic, which
+        # reads these rates, ran its first-layer matmuls up to 75× slower. As a spike probability
+        # such a rate is 0.
+        return rates.masked_fill(rates < torch.finfo(rates.dtype).tiny, 0.0)
 
 
 class ActionMap(Protocol):

@@ -480,6 +480,30 @@ def test_population_normalizer_output_in_unit_interval(values):
     assert bool(((rates >= 0) & (rates <= 1)).all())
 
 
+@given(st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4))
+@settings(max_examples=50, deadline=None)
+def test_population_rates_are_never_subnormal_and_otherwise_exact(values):
+    # subnormal rates make every matmul that reads them (the critic's) run many times slower
+    from spikerl.coding import PopulationNormalizer
+
+    pop = PopulationNormalizer([0.0] * 4, [1.0] * 4, size=10)
+    rates = pop(np.array([values]))
+    tiny = torch.finfo(rates.dtype).tiny
+    assert not bool(((rates > 0) & (rates < tiny)).any())
+    z = (torch.tensor(values, dtype=torch.float64)[:, None] - pop.centres) / pop.sigma
+    exact = torch.exp(-0.5 * z * z).flatten().to(rates.dtype)
+    assert torch.allclose(rates[0], exact, rtol=0, atol=tiny)
+
+
+def test_population_normalizer_flushes_the_far_fields_subnormal_rates_to_zero():
+    from spikerl.coding import PopulationNormalizer
+
+    pop = PopulationNormalizer([0.0], [1.0], size=10)  # spacing 1/9, sigma 1/18
+    far = 13.5 / 18  # z = 13.5 from the first centre: exp(-91.1) is subnormal in float32
+    assert 0 < np.float32(np.exp(-0.5 * 13.5 ** 2)) < np.finfo(np.float32).tiny
+    assert pop(np.array([[far]]))[0, 0].item() == 0.0
+
+
 def test_population_normalizer_refuses_bad_input():
     from spikerl.coding import PopulationNormalizer
 
