@@ -2,6 +2,7 @@
 
     python benchmarks/mav_training.py                      # 1 and 2 torch threads
     python benchmarks/mav_training.py --run runs/hddpg-stbp-T5-s0 --threads 1
+    python benchmarks/mav_training.py --history --run runs/hddpg-stbp-compiled-T5-s0   # the paper's state
 
 Times the parts of one vector step of ``python -m mav_nav train`` with the task's config
 (paper sizes, batch 256) for DDPG and HDDPG on the stbp and stbp-compiled backends: stepping
@@ -10,7 +11,8 @@ exploring actions for all of them, one gradient update (``gradient_steps`` per v
 and the logging row every ``log_interval`` steps (amortized). All rows of a thread count are
 timed in turns so machine load hits them alike; medians after warm-up. With ``--run``, the
 curriculum's actual step count is read from that run directory and the projected wall time
-(steps / envs × per-vector-step time) is printed beside the time the run really took.
+(steps / envs × per-vector-step time) is printed beside the time the run really took. With
+``--history``, simulators and agents take :class:`MAVNavEnv`'s observations with that history.
 """
 
 from __future__ import annotations
@@ -20,13 +22,14 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from mav_nav.env import MAVNavEnv
-from mav_nav.training import DEFAULT_ENVS, agent_config, make_agent
+from mav_nav.env import MAVNavEnv, check_history
+from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, make_agent
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_time  # noqa: E402
@@ -34,9 +37,10 @@ from common import median_time  # noqa: E402
 ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-compiled", "hddpg", "stbp-compiled"))
 
 
-def simulation_ms(envs: int, steps: int, world: str = "train-2") -> float:
-    """Median wall ms of one vector step of ``envs`` simulators under random actions, resets included."""
-    vector = SyncVectorEnv([lambda: MAVNavEnv(world) for _ in range(envs)], autoreset_mode=AutoresetMode.NEXT_STEP)
+def simulation_ms(envs: int, steps: int, history: Sequence[int], world: str = "train-2") -> float:
+    """Mean wall ms of one vector step of ``envs`` simulators under random actions, resets included."""
+    vector = SyncVectorEnv([lambda: MAVNavEnv(world, history=history) for _ in range(envs)],
+                           autoreset_mode=AutoresetMode.NEXT_STEP)
     vector.reset(seed=0)
     vector.action_space.seed(0)
     samples = []
@@ -49,9 +53,10 @@ def simulation_ms(envs: int, steps: int, world: str = "train-2") -> float:
     return 1e3 * float(np.mean(samples[steps // 10:]))  # mean: resets are rare but part of the cost
 
 
-def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int) -> dict[str, float]:
+def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int,
+                   history: Sequence[int]) -> dict[str, float]:
     """Median ms of acting for ``envs`` observations, one update, and one logging row."""
-    agent = make_agent(agent_name, agent_config(agent_name, backend=backend))
+    agent = make_agent(agent_name, agent_config(agent_name, backend=backend), history=history)
     cfg = agent.config
     space = agent.observation_space
     space.seed(0)
@@ -89,12 +94,16 @@ def main() -> None:
     parser.add_argument("--envs", type=int, default=DEFAULT_ENVS)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--sim-steps", type=int, default=300)
+    parser.add_argument("--history", type=int, nargs="*", default=list(DEFAULT_HISTORY),
+                        help="MAVNavEnv's history offsets (default: training's; none: the paper's state)")
     parser.add_argument("--run", type=Path, help="a run directory whose step count to project the curriculum from")
     parser.add_argument("--json", type=Path, help="also write the table as JSON here")
     args = parser.parse_args()
 
-    sim = simulation_ms(args.envs, args.sim_steps)
+    history = check_history(args.history)
+    sim = simulation_ms(args.envs, args.sim_steps, history)
     steps, seconds = actual_run(args.run) if args.run else (None, None)
+    print(f"history: {list(history) or 'none'}")
     print(f"simulation: {sim:.1f} ms per vector step of {args.envs} envs ({sim / args.envs:.2f} ms per env step)")
     if steps:
         print(f"{args.run}: {steps} env steps in {seconds / 60:.1f} min of training")
@@ -104,7 +113,7 @@ def main() -> None:
     for threads in args.threads:
         torch.set_num_threads(threads)
         for label, name, backend in ROWS:
-            parts = agent_parts_ms(name, backend, args.envs, args.repeats)
+            parts = agent_parts_ms(name, backend, args.envs, args.repeats, history)
             total = sim + sum(parts.values())
             row = {"threads": threads, "agent": label, "sim_ms": sim, **{f"{k}_ms": v for k, v in parts.items()},
                    "total_ms": total, "env_steps_per_s": 1e3 * args.envs / total}
@@ -115,7 +124,7 @@ def main() -> None:
                   f"{total:>8.1f} {100 * parts['update'] / total:>7.0f}% {row['env_steps_per_s']:>11.0f}"
                   + (f" {row['projected_minutes']:>13.1f}" if steps else ""), flush=True)
     if args.json:
-        args.json.write_text(json.dumps({"envs": args.envs, "run": str(args.run) if args.run else None,
+        args.json.write_text(json.dumps({"envs": args.envs, "history": list(history), "run": str(args.run) if args.run else None,
                                          "run_steps": steps, "run_seconds": seconds, "rows": table}, indent=1))
 
 

@@ -15,7 +15,7 @@ import torch
 from spikerl.agents import load_agent
 
 from mav_nav.cli import main
-from mav_nav.training import EvaluationPolicy, Stage, agent_config, make_agent, run_history, train
+from mav_nav.training import DEFAULT_HISTORY, EvaluationPolicy, Stage, agent_config, make_agent, run_history, train
 from mav_tiny import TINY, train_args, write_tiny_files
 
 
@@ -34,9 +34,18 @@ def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
     episodes = [r for r in map(json.loads, open(out / "metrics.jsonl")) if r["kind"] == "episode"]
     assert len(episodes) >= 4
     agent = load_agent(out / "checkpoint.pt")
-    assert agent.actor.net.sizes == (21 * 10, 16, 4) and agent.num_updates > 0  # the task's 10-field population code
+    # the task's 10-field population code of the state and of its default history's 3 earlier ones
+    assert progress["history"] == list(DEFAULT_HISTORY) == [10, 20, 40]
+    assert agent.actor.net.sizes == (4 * 21 * 10, 16, 4) and agent.num_updates > 0
     with pytest.raises(FileExistsError, match="--resume"):
         main(train_args(files, out))
+
+
+def test_history_alone_trains_on_the_papers_memoryless_state(files):
+    out = files / "memoryless"
+    main(train_args(files, out, "--history"))
+    assert json.loads((out / "progress.json").read_text())["history"] == []
+    assert load_agent(out / "checkpoint.pt").actor.net.sizes == (21 * 10, 16, 4)
 
 
 def test_restart_noise_starts_each_stage_at_the_initial_noise(files):

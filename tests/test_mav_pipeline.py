@@ -12,7 +12,7 @@ from spikerl.agents import load_agent
 
 from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
-from mav_nav.training import DEFAULT_ENVS, agent_config, run_history
+from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows, variant
 from mav_nav.plots import variant_dashes
@@ -36,9 +36,10 @@ def test_grid_spans_agent_backend_t_and_seed():
         grid(["hddpg"], [], [5], [0])
 
 
-def _progress(run_dir, done: int, stages: int = 2):
+def _progress(run_dir, done: int, stages: int = 2, history=DEFAULT_HISTORY):
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "progress.json").write_text(json.dumps({"stages": [{}] * stages, "completed": [{}] * done}))
+    (run_dir / "progress.json").write_text(json.dumps({"stages": [{}] * stages, "completed": [{}] * done,
+                                                       "history": list(history)}))
     (run_dir / "checkpoint.pt").write_bytes(b"")
 
 
@@ -46,9 +47,13 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     cell = Cell("ddpg", 0)
     fresh = cell_commands(cell, tmp_path)
     assert [c[3] for c in fresh] == ["train", "evaluate"] and "--resume" not in fresh[0]
+    assert fresh[0][-4:] == ["--history", "10", "20", "40"]  # explicit, so a resumed cell's own is checked
     _progress(tmp_path / cell.name, done=1)
     stopped = cell_commands(cell, tmp_path, pairs=3)
     assert stopped[0][-1] == "--resume" and stopped[1][-2:] == ["--pairs", "3"]
+    # a cell directory trained with another history is not one of this sweep's cells
+    with pytest.raises(ValueError, match="history=\\[10, 20, 40\\], not the sweep's \\[\\]: pass --history 10 20 40"):
+        cell_commands(cell, tmp_path, history=())
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     for world in ("eval-1", "eval-2"):
@@ -127,7 +132,10 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", {**config, "seed": 3, "backend": "bptt"}, DEFAULT_ENVS) == ""  # the cell, not the setup
     assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
         "actor_lr=3e-05, envs=4, noise restarted each stage")
-    assert variant("ddpg", agent_config("ddpg").to_dict(), DEFAULT_ENVS, history=[10, 20, 40]) == "history 10/20/40 steps"
+    ddpg = agent_config("ddpg").to_dict()
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""  # as progress.json stores it
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[]) == "the paper's memoryless state"
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[5, 10]) == "history 5/10 steps"
 
 
 def test_every_variant_of_a_figure_gets_its_own_dashes():

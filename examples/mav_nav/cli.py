@@ -148,13 +148,13 @@ def _energy(args: argparse.Namespace) -> None:
 
 def _sweep(args: argparse.Namespace) -> None:
     from mav_nav.sweep import grid, run_sweep
+    from mav_nav.training import DEFAULT_HISTORY
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
     extra = (["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
-             + (["--restart-noise"] if args.restart_noise else [])
-             + (["--history", *map(str, args.history)] if args.history else []))
+             + (["--restart-noise"] if args.restart_noise else []))
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
-                       pairs=args.pairs)
+                       pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history)
     failed = sorted(name for name, code in status.items() if code != 0)
     print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
     if failed:
@@ -232,8 +232,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-seconds", type=float, default=300.0, help="seconds between periodic checkpoints")
     p.add_argument("--restart-noise", action="store_true",
                    help="start the exploration noise's schedule over at every stage (a resumed run keeps its setting)")
-    p.add_argument("--history", type=int, nargs="+", default=None, metavar="K",
-                   help="append the observations of K steps before, e.g. 10 20 40 (not in the paper; a resumed run keeps its setting)")
+    p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
+                   help="append the observations of K steps before (default 10 20 40, not in the paper; "
+                        "--history alone: the paper's memoryless state; a resumed run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue the run in --out where it stopped")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -250,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--envs", type=int, default=DEFAULT_ENVS, help="vector envs per cell")
     p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields for every cell")
     p.add_argument("--restart-noise", action="store_true", help="every cell restarts its exploration noise at each stage")
-    p.add_argument("--history", type=int, nargs="+", default=None, metavar="K", help="every cell's observation history (see train)")
+    p.add_argument("--history", type=int, nargs="*", default=None, metavar="K", help="every cell's observation history (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

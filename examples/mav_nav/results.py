@@ -17,7 +17,7 @@ import numpy as np
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.training import DEFAULT_ENVS, agent_config
+from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
 # speeds (Fig. 11 is not reproduced in the source we have). "best" is the best T of that method.
@@ -62,7 +62,8 @@ def run_label(method: str, setup: str) -> str:
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
 
 
-def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False, history: Sequence[int] = ()) -> str:
+def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
+            history: Sequence[int] = DEFAULT_HISTORY) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together."""
     reference = agent_config(agent).to_dict()
@@ -74,8 +75,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append(f"envs={num_envs}")
     if restart_noise:
         changed.append("noise restarted each stage")
-    if history:
-        changed.append(f"history {'/'.join(map(str, history))} steps")
+    if tuple(history) != DEFAULT_HISTORY:
+        changed.append(f"history {'/'.join(map(str, history))} steps" if history else "the paper's memoryless state")
     return ", ".join(changed)
 
 

@@ -4,7 +4,8 @@ Each cell is one run directory ``<root>/<cell name>`` trained by ``python -m mav
 sweep and a hand-started run are the same thing) and then evaluated into ``<cell>/eval/``. A cell
 whose curriculum is complete is not trained again, a stopped one is resumed with ``--resume``, and
 a cell whose evaluation summaries exist is not evaluated again, so rerunning the same sweep
-command after an interruption only does what is left.
+command after an interruption only does what is left. A cell directory that holds a run with
+another observation history than the sweep's is refused rather than taken for one of its cells.
 """
 
 from __future__ import annotations
@@ -17,6 +18,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
+
+from mav_nav.training import DEFAULT_HISTORY
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
 
@@ -76,13 +79,21 @@ def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS
 
 
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
-                  pairs: Optional[int] = None) -> list[list[str]]:
-    """The commands still needed for ``cell``: train (fresh or ``--resume``), then evaluate."""
+                  pairs: Optional[int] = None, history: Sequence[int] = DEFAULT_HISTORY) -> list[list[str]]:
+    """The commands still needed for ``cell`` trained with ``history``: train (fresh or
+    ``--resume``), then evaluate. A ValueError if the cell's directory holds a run with another history."""
     run_dir = root / cell.name
+    progress = run_dir / "progress.json"
+    if progress.is_file():
+        stored = json.loads(progress.read_text()).get("history", [])  # runs from before the setting had none
+        if stored != list(history):
+            raise ValueError(f"{run_dir} holds a run with history={stored}, not the sweep's {list(history)}: "
+                             f"pass --history {' '.join(map(str, stored))} or another --root")
     python = [sys.executable, "-m", "mav_nav"]
     commands = []
     if not training_finished(run_dir):
-        train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra]
+        train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra,
+                          "--history", *map(str, history)]
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
@@ -100,6 +111,7 @@ def run_sweep(
     worlds: Sequence[str] = EVALUATION_WORLDS,
     threads: Optional[int] = None,
     pairs: Optional[int] = None,
+    history: Sequence[int] = DEFAULT_HISTORY,
     poll_seconds: float = 2.0,
 ) -> dict[str, int]:
     """Run the cells' remaining commands, at most ``workers`` cells at a time.
@@ -107,14 +119,15 @@ def run_sweep(
     Each cell's commands run in order in one child process chain with its output in
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
-    (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs only.
+    (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
+    only; ``history`` is every cell's observation history (see :func:`cell_commands`).
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     root = Path(root)
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs)) for cell in cells]
+    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history)) for cell in cells]
     status = {cell.name: 0 for cell, commands in pending if not commands}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)

@@ -31,6 +31,11 @@ AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 CONFIG_FILE = Path(__file__).resolve().parent / "configs" / "neuro_planner.json"
 # with configs/'s one update per vector step, an update-to-data ratio of 1/8: the tuned default
 DEFAULT_ENVS = 8
+# Not in the paper, whose state is memoryless: the observations of 1, 2 and 4 s before (at 10 Hz)
+# let a policy remember a pillar its 58° camera has lost sight of while still within collision
+# distance. Scripted reflexes fly 63 % of eval-1 with such memory and 16 % without, and every
+# memoryless RL run stayed near 20 % (examples/mav_nav/README.md, "Observation history").
+DEFAULT_HISTORY: tuple[int, ...] = (10, 20, 40)
 CURRICULUM: tuple[tuple[str, int], ...] = (("train-1", 100), ("train-2", 200), ("train-3", 300), ("train-4", 400))
 
 
@@ -81,9 +86,10 @@ def train(
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was.
 
     ``restart_noise`` starts the exploration noise's schedule over at every stage
-    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`); ``history`` gives the agent
-    the observations of that many steps before (:class:`MAVNavEnv`'s ``history``). Both default
-    off, and a resumed run keeps the settings it was started with. Returns the trained agent.
+    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`; default off); ``history``
+    gives the agent the observations of that many steps before (:class:`MAVNavEnv`'s
+    ``history``; default :data:`DEFAULT_HISTORY`, ``()`` the paper's memoryless state). A resumed
+    run keeps the settings it was started with. Returns the trained agent.
     The run directory's files are described in the module docstring.
     """
     if not stages:
@@ -104,7 +110,7 @@ def train(
         if history is not None and list(check_history(history)) != stored:
             raise ValueError(f"{run_dir} was started with history={stored}, not {list(history)}")
     else:
-        history = check_history(history or ())
+        history = check_history(DEFAULT_HISTORY if history is None else history)
         for stage in stages:
             load_world(stage.world)  # fail now on a bad world, not after hours
         learner = make_agent(agent, config or agent_config(agent), stages[0].world, history)
