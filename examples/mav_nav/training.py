@@ -34,7 +34,7 @@ DEFAULT_ENVS = 8
 # Not in the paper, whose state is memoryless: the observations of 1, 2 and 4 s before (at 10 Hz)
 # let a policy remember a pillar its 58° camera has lost sight of while still within collision
 # distance. Scripted reflexes fly 63 % of eval-1 with such memory and 16 % without, and every
-# memoryless RL run stayed near 20 % (examples/mav_nav/README.md, "Observation history").
+# memoryless RL run stayed near 20 % (the README's Neuro-Planner results, "Why the history").
 DEFAULT_HISTORY: tuple[int, ...] = (10, 20, 40)
 CURRICULUM: tuple[tuple[str, int], ...] = (("train-1", 100), ("train-2", 200), ("train-3", 300), ("train-4", 400))
 
