@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
-from mav_nav.training import DEFAULT_HISTORY
+from mav_nav.training import DEFAULT_HISTORY, run_history
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
 
@@ -83,11 +83,10 @@ def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), world
     """The commands still needed for ``cell`` trained with ``history``: train (fresh or
     ``--resume``), then evaluate. A ValueError if the cell's directory holds a run with another history."""
     run_dir = root / cell.name
-    progress = run_dir / "progress.json"
-    if progress.is_file():
-        stored = json.loads(progress.read_text()).get("history", [])  # runs from before the setting had none
-        if stored != list(history):
-            raise ValueError(f"{run_dir} holds a run with history={stored}, not the sweep's {list(history)}: "
+    if (run_dir / "progress.json").is_file():
+        stored = run_history(run_dir / "checkpoint.pt")
+        if stored != tuple(history):
+            raise ValueError(f"{run_dir} holds a run with history={list(stored)}, not the sweep's {list(history)}: "
                              f"pass --history {' '.join(map(str, stored))} or another --root")
     python = [sys.executable, "-m", "mav_nav"]
     commands = []
