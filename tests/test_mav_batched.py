@@ -48,6 +48,16 @@ def test_one_call_per_control_step_and_single_env_agreement():
         assert o.success == info["is_success"]
 
 
+def test_observe_sees_each_running_episode_once_per_step_and_no_ended_one():
+    seen = []
+    outcomes = evaluate_pairs(ScriptedPolicy(), "eval-1", [load_pairs("eval-1")[i] for i in (0, 14)], max_steps=120,
+                              observe=seen.append)
+    assert [o.outcome for o in outcomes] == ["success", "collision"]  # 111 and 42 steps
+    assert [len(batch) for batch in seen] == [2] * 42 + [1] * (111 - 42)
+    assert sum(map(len, seen)) == sum(o.steps for o in outcomes)
+    assert not np.shares_memory(seen[0], seen[1])  # copies, not views of the runner's buffer
+
+
 def test_batches_of_any_size_agree():
     whole = evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, max_steps=60)
     halves = evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, max_steps=60, batch_size=3)
@@ -76,10 +86,13 @@ def test_bad_sizes_are_named():
         evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, batch_size=0)
     with pytest.raises(TypeError, match="size must be an int >= 1, got bool True"):
         MAVNavBatch("eval-1", True)
+    with pytest.raises(ValueError, match="render_mode must be None, got 'human'"):
+        MAVNavBatch("eval-1", 1, render_mode="human")
 
 
 def test_bad_policy_output_is_named():
-    with pytest.raises(ValueError, match=r"policy must return actions of shape \[2, 3\]"):
+    with pytest.raises(ValueError, match=r"policy must return actions of shape \[2, 3\] for observations of shape "
+                                         r"\[2, 21\], got \[2, 4\]"):
         evaluate_pairs(lambda obs: np.zeros((len(obs), 4)), "eval-1", PAIRS[:2], max_steps=5)
 
 

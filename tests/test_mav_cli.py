@@ -82,6 +82,31 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
     assert run_history(files / "policies" / "h.pt") == (3, 6)
     main(["evaluate", "--checkpoint", str(files / "policies" / "h.pt"), "--worlds", "eval-1", "--pairs", "1",
           "--out", str(files / "shipped-eval")])
+    assert json.loads((files / "shipped-eval" / "summary-eval-1.json").read_text())["history"] == [3, 6]
+
+
+def test_resume_refuses_flags_that_disagree_with_the_stored_run(files):
+    out = files / "stored"
+    main(train_args(files, out))
+    main(train_args(files, out, "--resume"))  # the same flags again (as a sweep passes them): fine
+    for extra, named in ((["--seed", "3"], "--seed 3 \\(the run has 0\\)"), (["--agent", "ddpg"], "--agent ddpg"),
+                         (["--time-steps", "7"], "--time-steps 7 \\(the run has 5\\)")):
+        with pytest.raises(SystemExit, match=f"resumes with the settings it was started with; drop or correct {named}"):
+            main(["train", "--out", str(out), "--resume", *extra])
+    changed = files / "changed.json"
+    changed.write_text(json.dumps({**TINY, "batch_size": 8}))
+    with pytest.raises(SystemExit, match="--config's batch_size=8 \\(the run has 16\\)"):
+        main(["train", "--out", str(out), "--resume", "--config", str(changed)])
+    main(["train", "--out", str(out), "--resume", "--config", str(files / "tiny-config.json")])
+
+
+def test_counts_below_one_are_refused_by_flag_name(files, capsys):
+    for command in (["evaluate", "--checkpoint", "x.pt", "--out", "o", "--pairs", "0"],
+                    ["sweep", "--pairs", "-5"], ["train", "--out", "o", "--envs", "0"]):
+        with pytest.raises(SystemExit):
+            main(command)
+        flag = command[-2]
+        assert f"argument {flag}: must be an int >= 1, got {command[-1]}" in capsys.readouterr().err
 
 
 def test_resume_continues_a_killed_run(files):
@@ -96,7 +121,7 @@ def test_resume_continues_a_killed_run(files):
     process.wait()
     before = load_agent(out / "checkpoint.pt")
     assert before.num_episodes < 8, "the run finished before it could be killed"
-    main(train_args(files, out, "--resume"))
+    main(["train", "--out", str(out), "--resume"])  # the stored run's own settings
     progress = json.loads((out / "progress.json").read_text())
     assert [s["episodes"] for s in progress["completed"]] == [6, 2]
     after = load_agent(out / "checkpoint.pt")
@@ -137,6 +162,25 @@ def test_evaluate_keeps_checkpoints_of_the_same_name_apart(checkpoints):
     main(["evaluate", "--checkpoint", str(checkpoints / "a" / "checkpoint.pt"), str(checkpoints / "b" / "checkpoint.pt"),
           str(checkpoints / "ddpg.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(checkpoints / "eval")])
     assert sorted(p.name for p in (checkpoints / "eval").iterdir()) == ["a-checkpoint", "b-checkpoint", "ddpg"]
+    (checkpoints / "c" / "a").mkdir(parents=True)
+    (checkpoints / "c" / "a" / "checkpoint.pt").write_bytes((checkpoints / "hddpg.pt").read_bytes())
+    with pytest.raises(SystemExit, match="two would write to one folder of --out \\(\\['a-checkpoint', 'a-checkpoint'\\]\\)"):
+        main(["evaluate", "--checkpoint", str(checkpoints / "a" / "checkpoint.pt"),
+              str(checkpoints / "c" / "a" / "checkpoint.pt"), "--worlds", "eval-1", "--out", str(checkpoints / "e2")])
+
+
+def test_evaluate_on_a_world_file_names_its_files_after_the_world(checkpoints):
+    from mav_nav.worlds import WORLDS_DIR
+
+    copies = checkpoints / "worlds"
+    copies.mkdir()
+    for suffix in (".json", ".pairs.json"):  # a world file elsewhere, its name inside it still "eval-1"
+        (copies / f"my-world{suffix}").write_text((WORLDS_DIR / f"eval-1{suffix}").read_text())
+    out = checkpoints / "eval"
+    main(["evaluate", "--checkpoint", str(checkpoints / "ddpg.pt"), "--worlds", str(copies / "my-world.json"),
+          "--pairs", "1", "--out", str(out)])
+    assert sorted(p.name for p in out.iterdir()) == ["episodes-eval-1.jsonl", "summary-eval-1.json"]
+    assert json.loads((out / "summary-eval-1.json").read_text())["world"] == "eval-1"
 
 
 def test_export_round_trips_the_actor(checkpoints):

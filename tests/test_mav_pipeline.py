@@ -14,7 +14,7 @@ from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
 from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
-from mav_nav.results import PAPER_SUCCESS, digest, markdown_table, method_label, method_rows, variant
+from mav_nav.results import PAPER_SUCCESS, digest, evaluated_worlds, markdown_table, method_label, method_rows, variant
 from mav_nav.plots import variant_dashes
 from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
 from mav_tiny import tiny_schedule, write_tiny_files
@@ -34,6 +34,8 @@ def test_grid_spans_agent_backend_t_and_seed():
         grid(["ddpg"], ["stbp"], [5], [])
     with pytest.raises(ValueError, match="needs at least one backend"):
         grid(["hddpg"], [], [5], [0])
+    # a value given twice is one cell: two trainings must not share a run directory
+    assert [c.name for c in grid(["ddpg", "ddpg"], [], [], [1, 1, 0])] == ["ddpg-s1", "ddpg-s0"]
 
 
 def _progress(run_dir, done: int, stages: int = 2, history=DEFAULT_HISTORY):
@@ -56,9 +58,13 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
         cell_commands(cell, tmp_path, history=())
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
+    (tmp_path / cell.name / "eval").mkdir()
+    for world in ("eval-1", "eval-2"):  # evaluated on the first 2 pairs only
+        (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text('{"episodes": 2}')
+    assert cell_commands(cell, tmp_path, pairs=2) == []
+    assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]  # all 100 pairs asked for: not done
     for world in ("eval-1", "eval-2"):
-        (tmp_path / cell.name / "eval").mkdir(exist_ok=True)
-        (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text("{}")
+        (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text('{"episodes": 100}')
     assert cell_commands(cell, tmp_path) == []
     with pytest.raises(ValueError, match="workers must be >= 1, got 0"):
         run_sweep([cell], tmp_path, workers=0)
@@ -83,7 +89,7 @@ def test_sweep_trains_evaluates_and_then_skips_finished_cells(swept, capsys):
         assert len(progress["completed"]) == 2
         assert json.loads((runs / cell.name / "eval" / "summary-eval-1.json").read_text())["episodes"] == 2
     stamps = {c.name: (runs / c.name / "checkpoint.pt").stat().st_mtime_ns for c in cells}
-    assert run_sweep(cells, runs, workers=2, worlds=["eval-1"], poll_seconds=0.2) == {c.name: 0 for c in cells}
+    assert run_sweep(cells, runs, workers=2, worlds=["eval-1"], pairs=2, poll_seconds=0.2) == {c.name: 0 for c in cells}
     assert "ddpg-s0: finished, skipped" in capsys.readouterr().out
     assert stamps == {c.name: (runs / c.name / "checkpoint.pt").stat().st_mtime_ns for c in cells}
 
@@ -113,7 +119,7 @@ def test_digest_and_table_aggregate_runs_by_method(swept):
 
 def test_seeds_of_one_setup_are_averaged_with_their_sample_std_and_other_setups_kept_apart():
     def run(seed, success, variant=""):
-        evaluation = {"eval-1": {"success_rate": success, "mean_path_length": 8.0, "mean_speed": 0.4}}
+        evaluation = {"eval-1": {"success_rate": success, "mean_path_length": 8.0, "mean_speed": 0.4, "episodes": 100}}
         return {"method": "HDDPG-STBP", "time_steps": 5, "variant": variant, "seed": seed, "finished": True,
                 "training_seconds": 60.0 * (40 + seed), "evaluation": evaluation}
 
@@ -126,6 +132,50 @@ def test_seeds_of_one_setup_are_averaged_with_their_sample_std_and_other_setups_
     assert "| HDDPG-STBP | 5 | 0,1,2 | 19.3 ± 4.0 | 8.00 ± 0.00 | 0.40 ± 0.00 | 41 ± 1 |" in markdown_table(result)
 
 
+def _evaluated(seed, success, worlds=("eval-1",), episodes=100):
+    evaluation = {w: {"success_rate": success, "mean_path_length": 8.0, "mean_speed": 0.4, "episodes": episodes}
+                  for w in worlds}
+    return {"method": "DDPG", "time_steps": None, "variant": "", "seed": seed, "finished": True,
+            "training_seconds": 60.0, "evaluation": evaluation}
+
+
+def test_a_run_evaluated_on_one_more_world_keeps_the_others_in_the_table():
+    result = {"runs": [_evaluated(0, 0.2), _evaluated(1, 0.4, worlds=("eval-1", "train-4")),
+                       {**_evaluated(2, 0.9, worlds=("train-4",)), "finished": False}]}
+    assert evaluated_worlds(result) == ["eval-1"]  # what every finished, evaluated run has
+    (row,) = method_rows(result)
+    assert row["seeds"] == [0, 1] and row["eval-1"]["success_rate"][0] == pytest.approx(0.3)
+
+
+def test_runs_evaluated_on_fewer_pairs_are_not_averaged_with_full_evaluations():
+    result = {"runs": [_evaluated(0, 0.2), _evaluated(1, 0.4), _evaluated(2, 1.0, episodes=2)]}
+    rows = method_rows(result)
+    assert [(r["variant"], r["seeds"]) for r in rows] == [("", [0, 1]), ("eval-1 on 2 pairs", [2])]
+    assert "| DDPG (eval-1 on 2 pairs) | – | 2 | 100.0 |" in markdown_table(result)
+
+
+def test_success_figure_draws_a_world_the_paper_does_not_report(tmp_path):
+    from mav_nav.plots import success_rates
+
+    result = {"runs": [_evaluated(0, 0.2, worlds=("train-4",))], "paper_success": PAPER_SUCCESS}
+    assert success_rates(result, tmp_path / "f.png").read_bytes().startswith(PNG_SIGNATURE)
+
+
+def test_reward_figure_has_a_panel_per_stage_and_all_figures_wait_for_a_finished_stage(tmp_path):
+    from mav_nav.plots import all_figures, reward_curves, stage_curves
+
+    stage = {"world": "tiny", "reward_curve": [1.0, 2.0]}
+    run = {**_evaluated(0, 0.2), "stages": [stage, {**stage, "reward_curve": [5.0]}], "trajectories": {}}
+    panels, curves = stage_curves({"runs": [run, {**run, "seed": 1}]})
+    assert panels == [(0, "tiny"), (1, "tiny")]  # a world trained on twice is two stages, not one averaged panel
+    assert curves[("reward_curve", "DDPG", None, (1, "tiny"))] == [[5.0], [5.0]]
+    assert reward_curves({"runs": [run]}, tmp_path / "fig8.png").read_bytes().startswith(PNG_SIGNATURE)
+    starting = {**run, "stages": [], "finished": False, "evaluation": {}}
+    assert all_figures({"runs": [starting], "paper_success": PAPER_SUCCESS}, tmp_path / "none") == []
+    with pytest.raises(ValueError, match="no completed curriculum stage"):
+        reward_curves({"runs": [starting]}, tmp_path / "x.png")
+
+
 def test_variant_names_every_departure_from_the_task_setup():
     config = agent_config("hddpg").to_dict()
     assert variant("hddpg", config, DEFAULT_ENVS) == ""
@@ -136,6 +186,8 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("ddpg", ddpg, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""  # as progress.json stores it
     assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[]) == "the paper's memoryless state"
     assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[5, 10]) == "history 5/10 steps"
+    older = {k: v for k, v in config.items() if k != "observation_population"}  # a run from before the field
+    assert variant("hddpg", older, DEFAULT_ENVS) == "observation_population=None"
 
 
 def test_every_variant_of_a_figure_gets_its_own_dashes():

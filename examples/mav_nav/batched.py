@@ -62,7 +62,7 @@ class MAVNavBatch:
     def __init__(self, world: str | dict | World, size: int, **env_kwargs: Any):
         size = check_int("size", size, minimum=1)
         if env_kwargs.get("render_mode") is not None:
-            raise ValueError("the batched runner is headless; render_mode must be None")
+            raise ValueError(f"the batched runner is headless; render_mode must be None, got {env_kwargs['render_mode']!r}")
         self.world = load_world(world)
         self.envs = [MAVNavEnv(self.world, **env_kwargs) for _ in range(size)]
 
@@ -88,10 +88,12 @@ class MAVNavBatch:
             env.close()
 
 
-def _check_actions(actions: Any, rows: int) -> np.ndarray:
+def _check_actions(actions: Any, observations: np.ndarray) -> np.ndarray:
     actions = np.asarray(actions, dtype=np.float64)
+    rows = len(observations)
     if actions.shape != (rows, 3):
-        raise ValueError(f"policy must return actions of shape [{rows}, 3] for observations [{rows}, 21], got {actions.shape}")
+        raise ValueError(f"policy must return actions of shape [{rows}, 3] for observations of shape "
+                         f"{list(observations.shape)}, got {list(actions.shape)}")
     return actions
 
 
@@ -103,6 +105,7 @@ def evaluate_pairs(
     batch_size: int | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     env_kwargs: Mapping[str, Any] | None = None,
+    observe: Callable[[np.ndarray], None] | None = None,
 ) -> list[EpisodeOutcome]:
     """Fly ``policy`` from every pair's start to its goal; one policy call per control step.
 
@@ -112,8 +115,10 @@ def evaluate_pairs(
     have ended repeat their last observation and their actions are ignored. A policy with a
     ``reset(batch_size)`` method has it called before each batch. ``pairs`` defaults to the
     world's stored evaluation pairs. ``batch_size`` (default: all pairs) caps the number of
-    simultaneous simulators; more pairs are run in consecutive batches. Returns one
-    :class:`EpisodeOutcome` per pair, in the pairs' order.
+    simultaneous simulators; more pairs are run in consecutive batches. ``observe``, if given,
+    is called at every control step with a copy of the observations of the episodes still
+    running (the ones whose actions count). Returns one :class:`EpisodeOutcome` per pair, in
+    the pairs' order.
     """
     world = load_world(world)
     pairs = load_pairs(world) if pairs is None else [pair_from(p, f"pairs[{i}]") for i, p in enumerate(pairs)]
@@ -134,7 +139,9 @@ def evaluate_pairs(
             rewards = [0.0] * len(chunk)
             finished: dict[int, EpisodeOutcome] = {}
             while active:
-                actions = _check_actions(policy(obs), len(chunk))
+                if observe is not None:
+                    observe(obs[active])  # fancy indexing copies: later steps do not change it
+                actions = _check_actions(policy(obs), obs)
                 step_obs, step_rewards, _, truncated, step_infos = batch.step(actions[active], active)
                 still = []
                 for row, k in enumerate(active):

@@ -27,12 +27,38 @@ from spikerl.agents.checkpoint import atomic_write_json
 from mav_nav.training import DEFAULT_ENVS
 
 
+def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
+    """The ``train`` flags given with ``--resume`` that disagree with the stored run's
+    ``progress.json`` (``stored``): a resumed run keeps the settings it was started with."""
+    config = stored["config"]
+    given = {
+        "--agent": (args.agent, stored["agent"]), "--seed": (args.seed, config["seed"]),
+        "--backend": (args.backend, config["backend"]), "--time-steps": (args.time_steps, config["time_steps"]),
+        "--gradient-steps": (args.gradient_steps, config["gradient_steps"]), "--envs": (args.envs, stored["num_envs"]),
+        "--max-steps": (args.max_steps, stored["max_steps"]),
+        "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
+        "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
+    }
+    conflicts = [f"{flag} {value} (the run has {kept})" for flag, (value, kept) in given.items()
+                 if value is not None and value != kept]
+    if args.config:
+        for key, value in json.loads(args.config.read_text()).items():
+            if json.loads(json.dumps(config.get(key))) != value:  # compare as JSON: tuples are lists there
+                conflicts.append(f"--config's {key}={value!r} (the run has {config.get(key)!r})")
+    return conflicts
+
+
 def _train(args: argparse.Namespace) -> None:
+    from mav_nav.env import DEFAULT_MAX_STEPS
     from mav_nav.training import CURRICULUM, Stage, agent_config, train
 
     progress = args.out / "progress.json"
     if args.resume and progress.exists():
         stored = json.loads(progress.read_text())
+        conflicts = resume_conflicts(args, stored)
+        if conflicts:
+            raise SystemExit(f"{args.out} resumes with the settings it was started with; drop or correct "
+                             + "; ".join(conflicts))
         stages = [Stage(**s) for s in stored["stages"]]
         config = None
     else:
@@ -42,11 +68,11 @@ def _train(args: argparse.Namespace) -> None:
             raise SystemExit(f"--episodes needs one count per world: {len(worlds)} worlds, {len(episodes)} counts")
         stages = [Stage(w, e) for w, e in zip(worlds, episodes)]
         extra = json.loads(args.config.read_text()) if args.config else {}
-        config = agent_config(args.agent, **extra).replace(
+        config = agent_config(args.agent or "hddpg", **extra).replace(
             **{k: v for k, v in (("backend", args.backend), ("time_steps", args.time_steps), ("seed", args.seed),
                                  ("gradient_steps", args.gradient_steps)) if v is not None})
-    agent = train(args.out, args.agent if config is not None else stored["agent"], config, stages,
-                  num_envs=args.envs, max_steps=args.max_steps, resume=args.resume,
+    agent = train(args.out, (args.agent or "hddpg") if config is not None else stored["agent"], config, stages,
+                  num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS, resume=args.resume,
                   checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
                   restart_noise=args.restart_noise or None, history=args.history)
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -57,10 +83,13 @@ def _evaluate(args: argparse.Namespace) -> None:
     from mav_nav.training import evaluate
 
     stems = [Path(c).stem for c in args.checkpoint]
-    for checkpoint in args.checkpoint:
-        path = Path(checkpoint)
-        # one folder per checkpoint: by file name, or by run and file name when names repeat
-        name = path.stem if stems.count(path.stem) == 1 else f"{path.resolve().parent.name}-{path.stem}"
+    # one folder per checkpoint: by file name, or by run and file name when names repeat
+    names = [Path(c).stem if stems.count(Path(c).stem) == 1 else f"{Path(c).resolve().parent.name}-{Path(c).stem}"
+             for c in args.checkpoint]
+    if len(set(names)) < len(names):
+        raise SystemExit(f"--checkpoint {' '.join(map(str, args.checkpoint))}: two would write to one folder of "
+                         f"--out ({sorted(n for n in names if names.count(n) > 1)}); evaluate them with separate --out")
+    for checkpoint, name in zip(args.checkpoint, names):
         out = args.out / name if len(args.checkpoint) > 1 else args.out
         for world in args.worlds:
             s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed, history=args.history)
@@ -84,23 +113,16 @@ def _export(args: argparse.Namespace) -> None:
 
 
 def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: int = 0) -> np.ndarray:
-    """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs."""
+    """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs
+    (one per control step of each episode while it runs)."""
     from mav_nav.batched import evaluate_pairs
     from mav_nav.training import EvaluationPolicy, load_for_inference, run_history
     from mav_nav.worlds import load_pairs
 
-    class Recording(EvaluationPolicy):
-        def __init__(self, agent, seed: int):
-            super().__init__(agent, seed)
-            self.seen: list[np.ndarray] = []
-
-        def __call__(self, observations: np.ndarray) -> np.ndarray:
-            self.seen.append(np.array(observations))
-            return super().__call__(observations)
-
-    policy = Recording(load_for_inference(checkpoint), seed)
-    evaluate_pairs(policy, world, load_pairs(world)[:pairs], env_kwargs={"history": run_history(checkpoint)})
-    return np.concatenate(policy.seen)
+    seen: list[np.ndarray] = []  # only the running episodes': an ended one repeats its last observation
+    evaluate_pairs(EvaluationPolicy(load_for_inference(checkpoint), seed), world, load_pairs(world)[:pairs],
+                   env_kwargs={"history": run_history(checkpoint)}, observe=seen.append)
+    return np.concatenate(seen)
 
 
 def energy_rows(checkpoints: Sequence[str | Path], observations: np.ndarray, seed: int = 0) -> list[dict]:
@@ -187,10 +209,11 @@ def _demo(args: argparse.Namespace) -> None:
 
 def _ship(args: argparse.Namespace) -> None:
     from mav_nav.demo import POLICY_DIR
+    from mav_nav.training import curriculum_finished
     from spikerl.agents import load_agent
 
     progress = json.loads((args.run_dir / "progress.json").read_text())
-    if len(progress["completed"]) != len(progress["stages"]):
+    if not curriculum_finished(progress):
         raise SystemExit(f"{args.run_dir} has finished {len(progress['completed'])} of {len(progress['stages'])} stages; "
                          "ship a finished run")
     agent = load_agent(args.run_dir / "checkpoint.pt")
@@ -211,6 +234,17 @@ def _ship(args: argparse.Namespace) -> None:
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) and its record in {records_path}")
 
 
+def _positive_int(text: str) -> int:
+    """argparse type of a count: argparse names the flag in front of the message."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m mav_nav``."""
     parser = argparse.ArgumentParser(prog="python -m mav_nav", description=__doc__,
@@ -218,17 +252,19 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="train HDDPG or DDPG through the curriculum (resumable)")
-    p.add_argument("--agent", choices=["hddpg", "ddpg"], default="hddpg")
+    p.add_argument("--agent", choices=["hddpg", "ddpg"], default=None, help="default hddpg")
     p.add_argument("--backend", default=None, help="spiking backend (stbp, bptt, slayer, ...); default from the config")
-    p.add_argument("--time-steps", type=int, default=None, help="T of the spiking actor; default from the config (5)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--time-steps", type=_positive_int, default=None, help="T of the spiking actor; default from the config (5)")
+    p.add_argument("--seed", type=int, default=None, help="default: the config's (0)")
     p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields laid over configs/neuro_planner.json")
     p.add_argument("--worlds", nargs="+", help="worlds (names or JSON paths) to train on in order "
                                                 "(default: the curriculum train-1..4)")
-    p.add_argument("--episodes", type=int, nargs="+", help="episodes per world (default 100 200 300 400)")
-    p.add_argument("--envs", type=int, default=DEFAULT_ENVS, help="simulators stepped together (vector env)")
-    p.add_argument("--max-steps", type=int, default=1200, help="agent steps before an episode is truncated")
-    p.add_argument("--gradient-steps", type=int, default=None, help="gradient updates per vector step")
+    p.add_argument("--episodes", type=_positive_int, nargs="+", help="episodes per world (default 100 200 300 400)")
+    p.add_argument("--envs", type=_positive_int, default=None,
+                   help=f"simulators stepped together (vector env; default {DEFAULT_ENVS})")
+    p.add_argument("--max-steps", type=_positive_int, default=None,
+                   help="agent steps before an episode is truncated (default 1200)")
+    p.add_argument("--gradient-steps", type=_positive_int, default=None, help="gradient updates per vector step")
     p.add_argument("--checkpoint-seconds", type=float, default=300.0, help="seconds between periodic checkpoints")
     p.add_argument("--restart-noise", action="store_true",
                    help="start the exploration noise's schedule over at every stage (a resumed run keeps its setting)")
@@ -236,7 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="append the observations of K steps before (default 10 20 40, not in the paper; "
                         "--history alone: the paper's memoryless state; a resumed run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out where it stopped")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
 
@@ -244,16 +281,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"])
     p.add_argument("--backends", nargs="+", default=["stbp-compiled", "bptt", "slayer-compiled"],
                    help="spiking backends (a compiled one computes its eager twin's gradient, faster)")
-    p.add_argument("--time-steps", type=int, nargs="+", default=[5, 10, 15, 20, 25])
+    p.add_argument("--time-steps", type=_positive_int, nargs="+", default=[5, 10, 15, 20, 25])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--workers", type=int, default=2, help="cells trained at the same time")
-    p.add_argument("--threads", type=int, default=None, help="torch threads per cell (default: cores // workers)")
-    p.add_argument("--envs", type=int, default=DEFAULT_ENVS, help="vector envs per cell")
+    p.add_argument("--workers", type=_positive_int, default=2, help="cells trained at the same time")
+    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads per cell (default: cores // workers)")
+    p.add_argument("--envs", type=_positive_int, default=DEFAULT_ENVS, help="vector envs per cell")
     p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields for every cell")
     p.add_argument("--restart-noise", action="store_true", help="every cell restarts its exploration noise at each stage")
     p.add_argument("--history", type=int, nargs="*", default=None, metavar="K", help="every cell's observation history (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
-    p.add_argument("--pairs", type=int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
+    p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
     p.set_defaults(run=_sweep)
 
@@ -264,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_plot)
 
     p = sub.add_parser("demo", help="evaluate the shipped HDDPG-STBP T=5 and DDPG policies (the main job)")
-    p.add_argument("--pairs", type=int, default=None, help="use only the first N stored pairs (default: all 100)")
+    p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--out", type=Path, default=Path("demo-output"), help="directory for evaluations and figures")
     p.set_defaults(run=_demo)
 
@@ -277,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="evaluate checkpoints on the stored start/goal pairs")
     p.add_argument("--checkpoint", nargs="+", required=True)
     p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2"])
-    p.add_argument("--pairs", type=int, default=None, help="use only the first N stored pairs (default: all 100)")
+    p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the spiking encoder")
     p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
                    help="the observation history the checkpoints were trained with (default: their run's progress.json)")
@@ -293,7 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("energy", help="SOP/MAC energy estimate on real observations from an evaluation world")
     p.add_argument("--checkpoint", nargs="+", required=True, help="spiking and/or ANN checkpoints; the first flies")
     p.add_argument("--world", default="eval-1")
-    p.add_argument("--pairs", type=int, default=10, help="stored pairs to fly for observations")
+    p.add_argument("--pairs", type=_positive_int, default=10, help="stored pairs to fly for observations")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, help="also write the rows as JSON here")
     p.set_defaults(run=_energy)

@@ -31,7 +31,7 @@ def shipped_policy_records(policy_dir: Path = POLICY_DIR) -> dict[str, dict]:
 
 
 def _paper(method: str, world: str) -> str:
-    table = PAPER_SUCCESS[world]
+    table = PAPER_SUCCESS.get(world, {})  # the paper reports eval-1 and eval-2 only
     if method in table:
         return f"{table[method]:.1f}"
     best = f"{method} (best T)"

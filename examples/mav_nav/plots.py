@@ -65,37 +65,48 @@ def _label(method: str, t: int | None) -> str:
     return method if t is None else f"{method} T={t}"
 
 
-def reward_curves(result: dict, path: Path) -> Path:
-    """Fig. 8: windowed average episode return per training world, per method and T (mean over
-    seeds); a second row gives the windowed success rate where the runs logged it."""
-    plt = _pyplot()
-    curves: dict[tuple[str, str, int | None, str], list[list[float]]] = {}
-    worlds: list[str] = []  # in curriculum order
+Panel = tuple[int, str]  # a curriculum stage: its index from 0, and its training world
+
+
+def stage_curves(result: dict) -> tuple[list[Panel], dict[tuple[str, str, int | None, Panel], list[list[float]]]]:
+    """Fig. 8's data: the completed stages in order, and per (curve kind, run label, T, stage) the
+    curves of its seeds. A world trained on twice is two stages, never one averaged curve."""
+    curves: dict[tuple[str, str, int | None, Panel], list[list[float]]] = {}
     for run in result["runs"]:
-        for stage in run["stages"]:
+        for index, stage in enumerate(run["stages"]):
             for key in ("reward_curve", "success_curve"):
                 if key in stage:
                     name = run_label(run["method"], run.get("variant", ""))
-                    curves.setdefault((key, name, run["time_steps"], stage["world"]), []).append(stage[key])
-            if stage["world"] not in worlds:
-                worlds.append(stage["world"])
+                    curves.setdefault((key, name, run["time_steps"], (index, stage["world"])), []).append(stage[key])
+    panels = sorted({(index, stage["world"]) for run in result["runs"] for index, stage in enumerate(run["stages"])})
+    return panels, curves
+
+
+def reward_curves(result: dict, path: Path) -> Path:
+    """Fig. 8: windowed average episode return per curriculum stage (its training world), per
+    method and T (mean over seeds); a second row gives the windowed success rate where the runs
+    logged it."""
+    plt = _pyplot()
+    panels, curves = stage_curves(result)
+    if not panels:
+        raise ValueError("result has no completed curriculum stage to draw: every run is still in its first")
     rows = ["reward_curve"] + (["success_curve"] if any(k[0] == "success_curve" for k in curves) else [])
     # the task config's runs solid (T above 5 dotted); each variant (a departure from it) its own dash pattern
     variants = sorted({(m, t) for _, m, t, _ in curves if "(" in m})
     styles = {(m, t): "-" if t in (None, 5) else ":" for _, m, t, _ in curves}
     styles |= {key: variant_dashes(i) for i, key in enumerate(variants)}
-    fig, axes = plt.subplots(len(rows), len(worlds), figsize=(3.5 * len(worlds), 3.2 * len(rows)), squeeze=False)
+    fig, axes = plt.subplots(len(rows), len(panels), figsize=(3.5 * len(panels), 3.2 * len(rows)), squeeze=False)
     for row, key in enumerate(rows):
-        for ax, world in zip(axes[row], worlds):
+        for ax, panel in zip(axes[row], panels):
             for (k, method, t, w), runs in sorted(curves.items(), key=lambda kv: (kv[0][1], kv[0][2] or 0)):
-                if k != key or w != world:
+                if k != key or w != panel:
                     continue
                 length = min(len(c) for c in runs)
                 mean = np.mean([c[:length] for c in runs], axis=0)
                 episodes = np.arange(1, length + 1) * REWARD_WINDOW
                 ax.plot(episodes, mean, ls=styles[(method, t)], color=COLORS.get(method.split(" ")[0]),
                         label=f"{_label(method, t)} ({len(runs)} seeds)", lw=1)
-            ax.set_title(world, fontsize=9)
+            ax.set_title(f"stage {panel[0] + 1}: {panel[1]}", fontsize=9)
             ax.set_xlabel("episode of the stage", fontsize=8)
             ax.tick_params(labelsize=7)
         label = "average return" if key == "reward_curve" else "success rate"
@@ -162,7 +173,9 @@ def success_rates(result: dict, path: Path) -> Path:
         styles = _dashes(series)
         for key, points in series.items():
             _draw_series(ax, key, points, styles[key], scale=100)
-        ax.axhline(result["paper_success"][world]["DDPG"], color="0.6", ls=":", lw=1, label="paper's DDPG")
+        paper_ddpg = result["paper_success"].get(world, {}).get("DDPG")  # the paper has eval-1 and eval-2 only
+        if paper_ddpg is not None:
+            ax.axhline(paper_ddpg, color="0.6", ls=":", lw=1, label="paper's DDPG")
         ax.set_title(world, fontsize=9)
         _t_axis(ax)
         ax.set_ylabel("success rate (%)", fontsize=8)
@@ -244,7 +257,9 @@ def trajectories(result: dict, world: str, path: Path, runs: Sequence[str] | Non
 def all_figures(result: dict, out_dir: str | Path) -> list[Path]:
     """Every figure the digest supports, written as PNG into ``out_dir``; returns the files."""
     out_dir = Path(out_dir)
-    written = [reward_curves(result, out_dir / "fig8-rewards.png")]
+    written = []
+    if any(run["stages"] for run in result["runs"]):  # a run in its first stage has no curve yet
+        written.append(reward_curves(result, out_dir / "fig8-rewards.png"))
     if any(run["finished"] for run in result["runs"]):
         written.append(training_time(result, out_dir / "fig9-training-time.png"))
     if method_rows(result):

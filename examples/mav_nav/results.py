@@ -17,7 +17,7 @@ import numpy as np
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config
+from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
 # speeds (Fig. 11 is not reproduced in the source we have). "best" is the best T of that method.
@@ -70,7 +70,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
         reference |= {k: config[k] for k in ("surrogate", "decay_current", "decay_voltage", "threshold",
                                              "observation_population", "action_population") if k in config}
-    changed = [f"{k}={config[k]}" for k in sorted(reference) if k not in CELL_FIELDS and config.get(k) != reference[k]]
+    # a run older than a config field has no value for it (shown as None), which is a departure too
+    changed = [f"{k}={config.get(k)}" for k in sorted(reference) if k not in CELL_FIELDS and config.get(k) != reference[k]]
     if num_envs != DEFAULT_ENVS:
         changed.append(f"envs={num_envs}")
     if restart_noise:
@@ -120,7 +121,7 @@ def digest_run(run_dir: str | Path) -> dict:
                            progress.get("history", [])),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
-        "finished": len(progress["completed"]) == len(progress["stages"]), "stages": stages,
+        "finished": curriculum_finished(progress), "stages": stages,
         "training_seconds": float(sum(s["seconds"] for s in progress["completed"])),
         "evaluation": evaluation, "trajectories": trajectories,
     }
@@ -151,18 +152,29 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float, int]:
 
 
 def evaluated_worlds(result: dict) -> list[str]:
-    """The worlds any run of the digest was evaluated on, in name order."""
-    return sorted({world for run in result["runs"] for world in run["evaluation"]})
+    """The worlds that every finished and evaluated run of the digest was evaluated on, in name
+    order: one run evaluated on one more world does not drop the others from the tables."""
+    evaluated = [set(run["evaluation"]) for run in result["runs"] if run["finished"] and run["evaluation"]]
+    return sorted(set.intersection(*evaluated)) if evaluated else []
+
+
+def _pairs_note(run: dict, worlds: Sequence[str], full: dict[str, int]) -> str:
+    """How a run's evaluation falls short of the most pairs any run flew per world (``""`` if not)."""
+    return ", ".join(f"{w} on {run['evaluation'][w]['episodes']} pairs" for w in worlds
+                     if run["evaluation"][w]["episodes"] < full[w])
 
 
 def method_rows(result: dict, worlds: Optional[Sequence[str]] = None) -> list[dict]:
-    """Mean and std over seeds per (method, T) of the finished runs evaluated on all ``worlds``
-    (default: :func:`evaluated_worlds`)."""
+    """Mean and std over seeds per (method, T, variant) of the finished runs evaluated on all
+    ``worlds`` (default: :func:`evaluated_worlds`). Runs evaluated on fewer pairs than the most
+    any run of the digest flew on a world are grouped apart, the shortfall named in the variant."""
     worlds = evaluated_worlds(result) if worlds is None else worlds
+    chosen = [run for run in result["runs"] if run["finished"] and all(w in run["evaluation"] for w in worlds)]
+    full = {w: max(run["evaluation"][w]["episodes"] for run in chosen) for w in worlds} if chosen else {}
     groups: dict[tuple[str, Optional[int], str], list[dict]] = {}
-    for run in result["runs"]:
-        if run["finished"] and all(w in run["evaluation"] for w in worlds):
-            groups.setdefault((run["method"], run["time_steps"], run["variant"]), []).append(run)
+    for run in chosen:
+        setup = ", ".join(filter(None, (run["variant"], _pairs_note(run, worlds, full))))
+        groups.setdefault((run["method"], run["time_steps"], setup), []).append(run)
     rows = []
     for (method, t, setup), runs in sorted(groups.items(), key=lambda kv: (kv[0][0] != "DDPG", kv[0][0], kv[0][2], kv[0][1] or 0)):
         row = {"method": method, "time_steps": t, "variant": setup, "seeds": sorted(r["seed"] for r in runs),

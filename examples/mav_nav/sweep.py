@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
-from mav_nav.training import DEFAULT_HISTORY, run_history
+from mav_nav.training import DEFAULT_HISTORY, curriculum_finished, run_history
+from mav_nav.worlds import load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
 
@@ -49,7 +50,7 @@ class Cell:
 
 
 def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[int], seeds: Sequence[int]) -> list[Cell]:
-    """Every cell of agents × backends × T × seeds; DDPG contributes one cell per seed."""
+    """Every cell of agents × backends × T × seeds, each once; DDPG contributes one cell per seed."""
     for name, values in (("agents", agents), ("seeds", seeds)):
         if not values:
             raise ValueError(f"{name} must not be empty")
@@ -61,7 +62,7 @@ def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[in
         if not backends or not time_steps:
             raise ValueError(f"agent {agent!r} needs at least one backend and one T, got {list(backends)} and {list(time_steps)}")
         cells += [Cell(agent, seed, backend, t) for backend in backends for t in time_steps for seed in seeds]
-    return cells
+    return list(dict.fromkeys(cells))  # a value given twice must not start two runs in one directory
 
 
 def training_finished(run_dir: Path) -> bool:
@@ -69,13 +70,19 @@ def training_finished(run_dir: Path) -> bool:
     progress = run_dir / "progress.json"
     if not progress.is_file():
         return False
-    stored = json.loads(progress.read_text())
-    return len(stored["completed"]) == len(stored["stages"])
+    return curriculum_finished(json.loads(progress.read_text()))
 
 
-def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS) -> bool:
-    """Whether ``run_dir/eval`` holds a summary for every world in ``worlds``."""
-    return all((run_dir / "eval" / f"summary-{world}.json").is_file() for world in worlds)
+def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS, pairs: Optional[int] = None) -> bool:
+    """Whether ``run_dir/eval`` holds a summary for every world in ``worlds`` over as many pairs as
+    asked for (the first ``pairs`` stored ones, or all): an evaluation on fewer is not finished."""
+    for world in worlds:
+        path = run_dir / "eval" / f"summary-{load_world(world).name}.json"
+        stored = len(load_pairs(world))
+        wanted = stored if pairs is None else min(pairs, stored)
+        if not path.is_file() or json.loads(path.read_text())["episodes"] < wanted:
+            return False
+    return True
 
 
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
@@ -96,9 +103,9 @@ def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), world
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
-    if worlds and not evaluation_finished(run_dir, worlds):
+    if worlds and not evaluation_finished(run_dir, worlds, pairs):
         commands.append(python + ["evaluate", "--checkpoint", str(run_dir / "checkpoint.pt"), "--worlds", *worlds,
-                                  "--out", str(run_dir / "eval"), *(["--pairs", str(pairs)] if pairs else [])])
+                                  "--out", str(run_dir / "eval"), *(["--pairs", str(pairs)] if pairs is not None else [])])
     return commands
 
 

@@ -12,7 +12,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 import torch
@@ -20,8 +20,9 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from tqdm.auto import tqdm
 
 from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig, load_agent
-from spikerl.agents.checkpoint import atomic_write_json
+from spikerl.agents.checkpoint import atomic_write, atomic_write_json
 from spikerl.coding import NeuroPlannerVelocityMap
+from spikerl.validation import check_int
 
 from mav_nav.batched import EpisodeOutcome, evaluate_pairs, summarize
 from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv, check_history
@@ -47,7 +48,7 @@ class Stage:
     episodes: int
 
 
-def agent_config(agent: str, **overrides) -> AgentConfig:
+def agent_config(agent: str, **overrides: Any) -> AgentConfig:
     """The task's config for ``agent`` (``configs/neuro_planner.json``) with ``overrides``."""
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {sorted(AGENTS)}, got {agent!r}")
@@ -162,6 +163,11 @@ def train(
     return learner
 
 
+def curriculum_finished(progress: dict) -> bool:
+    """Whether a run's ``progress.json`` (as a dict) records every stage of its curriculum as done."""
+    return len(progress["completed"]) == len(progress["stages"])
+
+
 def load_for_inference(checkpoint: str | Path) -> ActorCriticAgent:
     """Load a checkpoint to fly it: a compiled backend runs as its eager twin, which emits the
     same spikes (tests/test_compiled.py) without the first call's compile (~20 s) and a
@@ -228,11 +234,15 @@ def evaluate(
     """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all).
 
     ``history`` (default: :func:`run_history`) must be the one the agent was trained with.
-    Writes ``episodes-<world>.jsonl`` (one row per episode, with its trajectory) and
-    ``summary-<world>.json`` into ``out_dir`` and returns the summary.
+    Writes ``episodes-<world name>.jsonl`` (one row per episode, with its trajectory) and
+    ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last, and
+    returns the summary.
     """
     from mav_nav.worlds import load_pairs
 
+    if pairs is not None:
+        check_int("pairs", pairs)
+    name = load_world(world).name  # a world given as a file path is stored under its name
     agent = load_for_inference(checkpoint)
     history = check_history(run_history(checkpoint) if history is None else history)
     expected = agent.observation_space.shape[0]
@@ -242,13 +252,11 @@ def evaluate(
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
     outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs={"history": history})
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with (out_dir / f"episodes-{world}.jsonl").open("w") as f:
-        for outcome in outcomes:
-            f.write(json.dumps(outcome_record(outcome)) + "\n")
-    summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": world,
+    rows = "".join(json.dumps(outcome_record(outcome)) + "\n" for outcome in outcomes).encode()
+    atomic_write(out_dir / f"episodes-{name}.jsonl", lambda f: f.write(rows))
+    summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": name,
                "backend": agent.config.backend if agent.spiking else None,
                "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(history),
                **summarize(outcomes)}
-    atomic_write_json(summary, out_dir / f"summary-{world}.json")
+    atomic_write_json(summary, out_dir / f"summary-{name}.json")
     return summary

@@ -12,7 +12,7 @@ if TYPE_CHECKING:
 
 from pathlib import Path
 
-from mav_nav.worlds import World, load_pairs, load_world, shipped_worlds
+from mav_nav.worlds import World, load_pairs, load_world, pairs_path, shipped_worlds
 
 FIGURE = Path(__file__).resolve().parent / "figures" / "worlds.png"
 ORDER = ["train-1", "train-2", "train-3", "train-4", "eval-1", "eval-2"]
@@ -31,7 +31,7 @@ def draw(ax: "matplotlib.axes.Axes", world: World, pairs: bool = True) -> None:
                                color="tab:green" if low else "tab:orange", alpha=0.8))
         if low:
             ax.text(*p.center, f"{p.height:g}", ha="center", va="center", fontsize=6)
-    if pairs and world.source is not None and world.source.with_name(world.name + ".pairs.json").is_file():
+    if pairs and world.source is not None and pairs_path(world).is_file():
         for pair in load_pairs(world):
             ax.plot([pair.start[0], pair.goal[0]], [pair.start[1], pair.goal[1]], color="tab:blue", lw=0.3, alpha=0.4)
             ax.plot(*pair.start[:2], ".", color="tab:blue", ms=2)
