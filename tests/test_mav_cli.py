@@ -31,6 +31,8 @@ def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
     assert [s["episodes"] for s in progress["completed"]] == [2, 2]
     assert progress["completed"][1]["last_episode"] >= 4
     assert (out / "stage-1-tiny.pt").exists() and (out / "stage-2-tiny.pt").exists()
+    # a stage snapshot is for evaluating, so it leaves out the replay buffer that resuming needs
+    assert len(load_agent(out / "stage-2-tiny.pt").replay) == 0 < len(load_agent(out / "checkpoint.pt").replay)
     episodes = [r for r in map(json.loads, open(out / "metrics.jsonl")) if r["kind"] == "episode"]
     assert len(episodes) >= 4
     agent = load_agent(out / "checkpoint.pt")
@@ -98,6 +100,28 @@ def test_resume_refuses_flags_that_disagree_with_the_stored_run(files):
     with pytest.raises(SystemExit, match="--config's batch_size=8 \\(the run has 16\\)"):
         main(["train", "--out", str(out), "--resume", "--config", str(changed)])
     main(["train", "--out", str(out), "--resume", "--config", str(files / "tiny-config.json")])
+
+
+def test_add_stage_extends_a_finished_run_and_the_digest_names_the_longer_curriculum(files):
+    from mav_nav.results import digest_run
+
+    out = files / "extended"
+    main(train_args(files, out))
+    before = load_agent(out / "checkpoint.pt")
+    world = str(files / "tiny.json")
+    main(["train", "--out", str(out), "--resume", "--add-stage", world, "3", "--no-progress"])
+    progress = json.loads((out / "progress.json").read_text())
+    assert [s["episodes"] for s in progress["completed"]] == [2, 2, 3] and len(progress["stages"]) == 3
+    after = load_agent(out / "checkpoint.pt")
+    assert after.num_episodes >= before.num_episodes + 3 and after.num_updates > before.num_updates
+    assert (out / "stage-3-tiny.pt").exists()
+    assert "curriculum tiny x2 + tiny x2 + tiny x3" in digest_run(out)["variant"]
+    with pytest.raises(ValueError, match="was started with stages"):  # appending only, never changing
+        train(out, "hddpg", None, [Stage(world, 2), Stage(world, 5)], num_envs=2, max_steps=25, resume=True)
+    with pytest.raises(SystemExit, match="--add-stage train-4 0: EPISODES must be an int >= 1, got 0"):
+        main(["train", "--out", str(out), "--resume", "--add-stage", "train-4", "0"])
+    with pytest.raises(SystemExit, match="use it with --resume"):
+        main(["train", "--out", str(files / "fresh"), "--add-stage", "train-4", "10"])
 
 
 def test_counts_below_one_are_refused_by_flag_name(files, capsys):

@@ -12,7 +12,7 @@ from spikerl.agents import load_agent
 
 from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
-from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
+from mav_nav.training import CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import PAPER_SUCCESS, digest, evaluated_worlds, markdown_table, method_label, method_rows, variant
 from mav_nav.plots import variant_dashes
@@ -107,7 +107,8 @@ def test_digest_and_table_aggregate_runs_by_method(swept):
     assert len(kept["success"]) + len(kept["failure"]) == 2 and np.asarray(kept["failure"][0]["xyz"]).shape[1] == 3
     rows = method_rows(result, worlds=["eval-1"])
     assert [(r["method"], r["time_steps"], r["seeds"]) for r in rows] == [("DDPG", None, [0]), ("HDDPG-STBP", 5, [0])]
-    tiny = "actor_hidden=[16], batch_size=16, buffer_size=2000, critic_hidden=[16], learning_starts=20, envs=2"
+    tiny = ("actor_hidden=[16], batch_size=16, buffer_size=2000, critic_hidden=[16], learning_starts=20, envs=2, "
+            "curriculum tiny x2 + tiny x2")
     assert hddpg["variant"] == tiny  # every departure from the task's config, so unlike runs are not averaged
     table = markdown_table(result, worlds=["eval-1"])
     assert table.splitlines()[0].startswith("| method | T | seeds | eval-1 success %")
@@ -188,6 +189,10 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[5, 10]) == "history 5/10 steps"
     older = {k: v for k, v in config.items() if k != "observation_population"}  # a run from before the field
     assert variant("hddpg", older, DEFAULT_ENVS) == "observation_population=None"
+    curriculum = [{"world": w, "episodes": e} for w, e in CURRICULUM]
+    assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum) == ""
+    assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum + [{"world": "train-4", "episodes": 400}]) == (
+        "curriculum train-1 x100 + train-2 x200 + train-3 x300 + train-4 x400 + train-4 x400")
 
 
 def test_every_variant_of_a_figure_gets_its_own_dashes():

@@ -59,9 +59,17 @@ def _train(args: argparse.Namespace) -> None:
         if conflicts:
             raise SystemExit(f"{args.out} resumes with the settings it was started with; drop or correct "
                              + "; ".join(conflicts))
-        stages = [Stage(**s) for s in stored["stages"]]
+        added = []
+        for world, episodes in args.add_stage:
+            try:
+                added.append(Stage(world, _positive_int(episodes)))
+            except argparse.ArgumentTypeError as error:
+                raise SystemExit(f"--add-stage {world} {episodes}: EPISODES {error}") from None
+        stages = [Stage(**s) for s in stored["stages"]] + added
         config = None
     else:
+        if args.add_stage:
+            raise SystemExit("--add-stage extends a stored run: use it with --resume and the run's --out")
         worlds = args.worlds or [w for w, _ in CURRICULUM]
         episodes = args.episodes or ([e for _, e in CURRICULUM] if not args.worlds else [100] * len(worlds))
         if len(episodes) != len(worlds):
@@ -274,6 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
+    p.add_argument("--add-stage", nargs=2, action="append", default=[], metavar=("WORLD", "EPISODES"),
+                   help="with --resume: append a stage of EPISODES episodes on WORLD to the run's curriculum "
+                        "(repeatable); a finished run trains on")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
 

@@ -2,7 +2,7 @@
 
 A run directory holds everything a run needs to continue: ``checkpoint.pt`` (the latest agent,
 rewritten atomically every few minutes and at every stage end), ``stage-<k>-<world name>.pt`` (the
-agent at the end of stage k), ``progress.json`` (stages done, episode counts and wall time per
+agent at the end of stage k, without its replay buffer), ``progress.json`` (stages done, episode counts and wall time per
 stage, the run's settings) and ``metrics.jsonl`` (the agent's per-episode and training rows).
 """
 
@@ -84,7 +84,8 @@ def train(
     restart_noise: Optional[bool] = None,
     history: Optional[Sequence[int]] = None,
 ) -> ActorCriticAgent:
-    """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was.
+    """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was
+    (``stages`` may extend a run's own with more, which a finished run then goes on to train).
 
     ``restart_noise`` starts the exploration noise's schedule over at every stage
     (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`; default off); ``history``
@@ -102,8 +103,12 @@ def train(
     if resume and checkpoint.exists():
         learner = load_agent(checkpoint)
         progress = json.loads(progress_path.read_text())
-        if [Stage(**s) for s in progress["stages"]] != list(stages):
+        started = [Stage(**s) for s in progress["stages"]]
+        if list(stages[:len(started)]) != started:  # stages may be appended to a run, never changed
             raise ValueError(f"{run_dir} was started with stages {progress['stages']}, not {[vars(s) for s in stages]}")
+        for stage in stages[len(started):]:
+            load_world(stage.world)  # an added stage's world fails now, not when its stage begins
+        progress["stages"] = [vars(s) for s in stages]
         stored = progress.setdefault("restart_noise", False)  # runs from before the setting existed had it off
         if restart_noise is not None and restart_noise != stored:
             raise ValueError(f"{run_dir} was started with restart_noise={stored}, not {restart_noise}")
@@ -158,7 +163,8 @@ def train(
             "updates_at_end": learner.num_updates, "seconds": earlier_seconds + time.monotonic() - started,
         })
         progress["stage_start_episode"], progress["stage_seconds"] = learner.num_episodes, 0.0
-        learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt")
+        # a snapshot to evaluate, not to resume from: without the replay buffer it is ~30x smaller
+        learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt", include_replay_buffer=False)
         save()
     return learner
 
