@@ -66,7 +66,7 @@ def _train(args: argparse.Namespace) -> None:
             except argparse.ArgumentTypeError as error:
                 raise SystemExit(f"--add-stage {world} {episodes}: EPISODES {error}") from None
         stages = [Stage(**s) for s in stored["stages"]] + added
-        config = None
+        agent_name, config = stored["agent"], None
     else:
         if args.add_stage:
             raise SystemExit("--add-stage extends a stored run: use it with --resume and the run's --out")
@@ -76,10 +76,11 @@ def _train(args: argparse.Namespace) -> None:
             raise SystemExit(f"--episodes needs one count per world: {len(worlds)} worlds, {len(episodes)} counts")
         stages = [Stage(w, e) for w, e in zip(worlds, episodes)]
         extra = json.loads(args.config.read_text()) if args.config else {}
-        config = agent_config(args.agent or "hddpg", **extra).replace(
+        agent_name = args.agent or "hddpg"
+        config = agent_config(agent_name, **extra).replace(
             **{k: v for k, v in (("backend", args.backend), ("time_steps", args.time_steps), ("seed", args.seed),
                                  ("gradient_steps", args.gradient_steps)) if v is not None})
-    agent = train(args.out, (args.agent or "hddpg") if config is not None else stored["agent"], config, stages,
+    agent = train(args.out, agent_name, config, stages,
                   num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS, resume=args.resume,
                   checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
                   restart_noise=args.restart_noise or None, history=args.history)
