@@ -50,7 +50,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
 
 def _train(args: argparse.Namespace) -> None:
     from mav_nav.env import DEFAULT_MAX_STEPS
-    from mav_nav.training import CURRICULUM, Stage, agent_config, train
+    from mav_nav.training import CURRICULUM, RunInUseError, Stage, agent_config, train
 
     progress = args.out / "progress.json"
     if args.resume and progress.exists():
@@ -80,10 +80,13 @@ def _train(args: argparse.Namespace) -> None:
         config = agent_config(agent_name, **extra).replace(
             **{k: v for k, v in (("backend", args.backend), ("time_steps", args.time_steps), ("seed", args.seed),
                                  ("gradient_steps", args.gradient_steps)) if v is not None})
-    agent = train(args.out, agent_name, config, stages,
-                  num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS, resume=args.resume,
-                  checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
-                  restart_noise=args.restart_noise or None, history=args.history)
+    try:
+        agent = train(args.out, agent_name, config, stages,
+                      num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS,
+                      resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
+                      restart_noise=args.restart_noise or None, history=args.history)
+    except RunInUseError as error:
+        raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
           f"{agent.num_updates} updates; checkpoint {args.out / 'checkpoint.pt'}")
 

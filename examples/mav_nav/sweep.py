@@ -126,7 +126,9 @@ def run_sweep(
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
     (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only; ``history`` is every cell's observation history (see :func:`cell_commands`).
+    only; ``history`` is every cell's observation history (see :func:`cell_commands`). A cell
+    that another process is training (a second sweep over the same root) fails at once with
+    that process named in its log, and leaves the other's run untouched.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")

@@ -3,16 +3,20 @@
 A run directory holds everything a run needs to continue: ``checkpoint.pt`` (the latest agent,
 rewritten atomically every few minutes and at every stage end), ``stage-<k>-<world name>.pt`` (the
 agent at the end of stage k, without its replay buffer), ``progress.json`` (stages done, episode counts and wall time per
-stage, the run's settings) and ``metrics.jsonl`` (the agent's per-episode and training rows).
+stage, the run's settings), ``metrics.jsonl`` (the agent's per-episode and training rows) and
+``train.lock`` (held by the process training the run; see :func:`hold_run_dir`).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Iterator, Optional, Sequence
 
 import numpy as np
 import torch
@@ -71,6 +75,48 @@ def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int]) 
                          autoreset_mode=AutoresetMode.DISABLED)
 
 
+class RunInUseError(RuntimeError):
+    """A run directory is held by another live training process."""
+
+
+@contextmanager
+def hold_run_dir(run_dir: str | Path) -> Iterator[None]:
+    """Hold ``run_dir`` for this process while it trains there, or raise :class:`RunInUseError`.
+
+    Two processes training one directory (two sweeps over one root, say) would overwrite each
+    other's checkpoints. The hold is an OS file lock on ``train.lock``, so a killed process
+    releases it and its run can be resumed at once; the file names the holder's pid.
+    """
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / "train.lock", "a+") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.seek(0)
+            raise RunInUseError(f"{run_dir} is being trained by another process (pid {lock.read().strip() or '?'}); "
+                                "wait for it or stop it before training there") from None
+        lock.seek(0)
+        lock.truncate()
+        lock.write(str(os.getpid()))
+        lock.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def run_in_use(run_dir: str | Path) -> bool:
+    """Whether a live process holds ``run_dir`` (see :func:`hold_run_dir`)."""
+    if not (Path(run_dir) / "train.lock").exists():
+        return False
+    try:
+        with hold_run_dir(run_dir):
+            return False
+    except RunInUseError:
+        return True
+
+
 def train(
     run_dir: str | Path,
     agent: str = "hddpg",
@@ -91,82 +137,84 @@ def train(
     (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`; default off); ``history``
     gives the agent the observations of that many steps before (:class:`MAVNavEnv`'s
     ``history``; default :data:`DEFAULT_HISTORY`, ``()`` the paper's memoryless state). A resumed
-    run keeps the settings it was started with. Returns the trained agent.
+    run keeps the settings it was started with. Returns the trained agent; a
+    :class:`RunInUseError` if another process is training in ``run_dir``.
     The run directory's files are described in the module docstring.
     """
     if not stages:
         raise ValueError("stages must hold at least one Stage(world, episodes)")
     run_dir = Path(run_dir)
-    checkpoint, progress_path = run_dir / "checkpoint.pt", run_dir / "progress.json"
-    if checkpoint.exists() and not resume:
-        raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue it")
-    if resume and checkpoint.exists():
-        learner = load_agent(checkpoint)
-        progress = json.loads(progress_path.read_text())
-        started = [Stage(**s) for s in progress["stages"]]
-        if list(stages[:len(started)]) != started:  # stages may be appended to a run, never changed
-            raise ValueError(f"{run_dir} was started with stages {progress['stages']}, not {[vars(s) for s in stages]}")
-        for stage in stages[len(started):]:
-            load_world(stage.world)  # an added stage's world fails now, not when its stage begins
-        progress["stages"] = [vars(s) for s in stages]
-        stored = progress.setdefault("restart_noise", False)  # runs from before the setting existed had it off
-        if restart_noise is not None and restart_noise != stored:
-            raise ValueError(f"{run_dir} was started with restart_noise={stored}, not {restart_noise}")
-        stored = progress.setdefault("history", [])  # as for restart_noise
-        if history is not None and list(check_history(history)) != stored:
-            raise ValueError(f"{run_dir} was started with history={stored}, not {list(history)}")
-    else:
-        history = check_history(DEFAULT_HISTORY if history is None else history)
-        for stage in stages:
-            load_world(stage.world)  # fail now on a bad world, not after hours
-        learner = make_agent(agent, config or agent_config(agent), stages[0].world, history)
-        progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
-                    "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
-                    "max_steps": max_steps, "restart_noise": bool(restart_noise),
-                    "history": list(history)}
+    with hold_run_dir(run_dir):
+        checkpoint, progress_path = run_dir / "checkpoint.pt", run_dir / "progress.json"
+        if checkpoint.exists() and not resume:
+            raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue it")
+        if resume and checkpoint.exists():
+            learner = load_agent(checkpoint)
+            progress = json.loads(progress_path.read_text())
+            started = [Stage(**s) for s in progress["stages"]]
+            if list(stages[:len(started)]) != started:  # stages may be appended to a run, never changed
+                raise ValueError(f"{run_dir} was started with stages {progress['stages']}, not {[vars(s) for s in stages]}")
+            for stage in stages[len(started):]:
+                load_world(stage.world)  # an added stage's world fails now, not when its stage begins
+            progress["stages"] = [vars(s) for s in stages]
+            stored = progress.setdefault("restart_noise", False)  # runs from before the setting existed had it off
+            if restart_noise is not None and restart_noise != stored:
+                raise ValueError(f"{run_dir} was started with restart_noise={stored}, not {restart_noise}")
+            stored = progress.setdefault("history", [])  # as for restart_noise
+            if history is not None and list(check_history(history)) != stored:
+                raise ValueError(f"{run_dir} was started with history={stored}, not {list(history)}")
+        else:
+            history = check_history(DEFAULT_HISTORY if history is None else history)
+            for stage in stages:
+                load_world(stage.world)  # fail now on a bad world, not after hours
+            learner = make_agent(agent, config or agent_config(agent), stages[0].world, history)
+            progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
+                        "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
+                        "max_steps": max_steps, "restart_noise": bool(restart_noise),
+                        "history": list(history)}
 
-    def save() -> None:
-        learner.save(checkpoint)
-        atomic_write_json(progress, progress_path)
+        def save() -> None:
+            learner.save(checkpoint)
+            atomic_write_json(progress, progress_path)
 
-    for index in range(len(progress["completed"]), len(stages)):
-        stage = stages[index]
-        target = progress["stage_start_episode"] + stage.episodes
-        if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
-            learner.restart_exploration()  # idempotent when a run resumes at a stage's start
-        envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"])
-        bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
-                   desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
-                   disable=not progress_bar)
-        earlier_seconds = progress["stage_seconds"]  # spent on this stage before a resume
-        started = last_save = time.monotonic()
+        for index in range(len(progress["completed"]), len(stages)):
+            stage = stages[index]
+            target = progress["stage_start_episode"] + stage.episodes
+            if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
+                learner.restart_exploration()  # idempotent when a run resumes at a stage's start
+            envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"])
+            bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
+                       desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
+                       disable=not progress_bar)
+            earlier_seconds = progress["stage_seconds"]  # spent on this stage before a resume
+            started = last_save = time.monotonic()
 
-        def stop_at_target(agent: ActorCriticAgent, info: dict) -> bool:
-            nonlocal last_save
-            bar.n = min(agent.num_episodes - progress["stage_start_episode"], stage.episodes)
-            bar.refresh()
-            if time.monotonic() - last_save > checkpoint_seconds:
-                progress["stage_seconds"] = earlier_seconds + time.monotonic() - started
-                save()
-                last_save = time.monotonic()
-            return agent.num_episodes < target
+            def stop_at_target(agent: ActorCriticAgent, info: dict) -> bool:
+                nonlocal last_save
+                bar.n = min(agent.num_episodes - progress["stage_start_episode"], stage.episodes)
+                bar.refresh()
+                if time.monotonic() - last_save > checkpoint_seconds:
+                    progress["stage_seconds"] = earlier_seconds + time.monotonic() - started
+                    save()
+                    last_save = time.monotonic()
+                return agent.num_episodes < target
 
-        try:
-            if learner.num_episodes < target:
-                learner.learn(envs, 10**12, callback=stop_at_target, log_path=run_dir / "metrics.jsonl", progress_bar=False)
-        finally:
-            bar.close()
-            envs.close()
-        progress["completed"].append({
-            "world": stage.world, "episodes": stage.episodes, "first_episode": progress["stage_start_episode"] + 1,
-            "last_episode": learner.num_episodes, "steps_at_end": learner.num_timesteps,
-            "updates_at_end": learner.num_updates, "seconds": earlier_seconds + time.monotonic() - started,
-        })
-        progress["stage_start_episode"], progress["stage_seconds"] = learner.num_episodes, 0.0
-        # a snapshot to evaluate, not to resume from: without the replay buffer it is ~30x smaller
-        learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt", include_replay_buffer=False)
-        save()
-    return learner
+            try:
+                if learner.num_episodes < target:
+                    learner.learn(envs, 10**12, callback=stop_at_target, log_path=run_dir / "metrics.jsonl", progress_bar=False)
+            finally:
+                bar.close()
+                envs.close()
+            progress["completed"].append({
+                "world": stage.world, "episodes": stage.episodes, "first_episode": progress["stage_start_episode"] + 1,
+                "last_episode": learner.num_episodes, "steps_at_end": learner.num_timesteps,
+                "updates_at_end": learner.num_updates, "seconds": earlier_seconds + time.monotonic() - started,
+            })
+            progress["stage_start_episode"], progress["stage_seconds"] = learner.num_episodes, 0.0
+            # a snapshot to evaluate, not to resume from: without the replay buffer it is ~30x smaller
+            learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt", include_replay_buffer=False)
+            save()
+        return learner
 
 
 def curriculum_finished(progress: dict) -> bool:
