@@ -12,6 +12,8 @@ import math
 
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from spikerl import SpikingMLP
 from spikerl.backends import bptt_layer, get
@@ -334,6 +336,28 @@ def test_surrogate_in_network_changes_gradient_not_spikes():
         grads.append(net.layers[0].weight.grad)
     assert torch.equal(outs[0], outs[1])
     assert not torch.equal(grads[0], grads[1])
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.integers(1, 12), st.sampled_from([-1.0, 1.0]), st.sampled_from(["stbp", "bptt"]))
+def test_a_layer_pinned_outside_the_rectangular_window_gets_no_gradient(seed, time_steps, side, backend):
+    # A trained actor whose output neurons fire at every step (or never) for a state has their
+    # voltages outside eq. 28's window: under the rectangular surrogate nothing moves them again
+    # for that state, under the exponential one something still does (benchmarks/surrogate_reach.py).
+    generator = torch.Generator().manual_seed(seed)
+    x = (torch.rand(time_steps, 4, 6, generator=generator, dtype=F64) < 0.5).to(F64)
+    grads = {}
+    for surrogate in ("rectangular", "exponential"):
+        net = SpikingMLP([6, 3], TSLIF(surrogate=surrogate), backend=backend).to(F64)
+        with torch.no_grad():
+            net.layers[0].weight.copy_(0.1 * torch.rand(3, 6, generator=generator.manual_seed(seed), dtype=F64))
+            net.layers[0].bias.fill_(side * 10.0)  # |U − u_th| ≥ 8 at every step
+        out = net(x)
+        assert bool((out == (side > 0)).all())
+        out.sum().backward()
+        grads[surrogate] = torch.cat([p.grad.flatten() for p in net.parameters()])
+    assert bool((grads["rectangular"] == 0).all())
+    assert bool((grads["exponential"] != 0).any())
 
 
 # --------------------------------------------------------------------------------------------
