@@ -181,6 +181,10 @@ def test_variant_names_every_departure_from_the_task_setup():
     config = agent_config("hddpg").to_dict()
     assert variant("hddpg", config, DEFAULT_ENVS) == ""
     assert variant("hddpg", {**config, "seed": 3, "backend": "bptt"}, DEFAULT_ENVS) == ""  # the cell, not the setup
+    exponential = {**config, "surrogate": "exponential"}
+    assert variant("hddpg", exponential, DEFAULT_ENVS) == "surrogate=exponential"
+    # slayer's gradient uses its own surrogate whatever the neuron's: the field shapes nothing there
+    assert variant("hddpg", {**exponential, "backend": "slayer-compiled"}, DEFAULT_ENVS) == ""
     assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
         "actor_lr=3e-05, envs=4, noise restarted each stage")
     ddpg = agent_config("ddpg").to_dict()
