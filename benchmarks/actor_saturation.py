@@ -14,14 +14,16 @@ thread; the same states per checkpoint.
 
 from __future__ import annotations
 
-import argparse
 import json
+import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from mav_nav.training import load_for_inference
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import checkpoint_parser, replay_states  # noqa: E402
+
+from mav_nav.training import load_for_inference  # noqa: E402
 
 PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
 
@@ -29,10 +31,7 @@ PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
 def saturation(checkpoint: Path, count: int, seed: int) -> dict:
     """The row of one checkpoint: pinned shares per rate channel and the v_z command's statistics."""
     agent = load_for_inference(checkpoint)
-    if len(agent.replay) < count:
-        raise SystemExit(f"{checkpoint} holds {len(agent.replay)} stored transitions, fewer than --states {count}")
-    index = np.random.default_rng(seed).choice(len(agent.replay), count, replace=False)
-    states = torch.as_tensor(agent.replay.states[index])
+    states = replay_states(agent, count, seed, checkpoint)
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
         v_z = agent.action_map(rates)[:, 2].numpy()
@@ -44,12 +43,7 @@ def saturation(checkpoint: Path, count: int, seed: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoints", type=Path, nargs="+", required=True, help="checkpoints saved with their buffer")
-    parser.add_argument("--states", type=int, default=3000, help="buffer states per checkpoint")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
-    args = parser.parse_args()
+    args = checkpoint_parser(__doc__, 3000, "checkpoints saved with their buffer").parse_args()
     torch.set_num_threads(1)
 
     print(f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import time
+from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import torch
 
 
@@ -64,3 +67,23 @@ def rss_bytes(field: str) -> int:
             if line.startswith(field + ":"):
                 return int(line.split()[1]) * 1024
     raise RuntimeError(f"{field} not in /proc/self/status")
+
+
+def checkpoint_parser(description: str, states: int, what: str) -> argparse.ArgumentParser:
+    """The command line of a script that measures trained checkpoints on states from their replay
+    buffers: ``--checkpoints`` (``what``), ``--states`` (default ``states``), ``--seed``, ``--json``."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoints", type=Path, nargs="+", required=True, help=what)
+    parser.add_argument("--states", type=int, default=states, help="buffer states per checkpoint")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    return parser
+
+
+def replay_states(agent, count: int, seed: int, checkpoint: Path) -> torch.Tensor:
+    """``count`` states drawn without replacement from ``agent``'s replay buffer (the one saved in
+    ``checkpoint``), the same ones for every checkpoint of one buffer size under one ``seed``."""
+    if len(agent.replay) < count:
+        raise SystemExit(f"{checkpoint} holds {len(agent.replay)} stored transitions, fewer than --states {count}")
+    index = np.random.default_rng(seed).choice(len(agent.replay), count, replace=False)
+    return torch.as_tensor(agent.replay.states[index])

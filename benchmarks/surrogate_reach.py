@@ -22,21 +22,23 @@ One thread; the same states and encoding per checkpoint.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from spikerl import backends
-from spikerl.agents.losses import actor_loss
-from spikerl.backends.common import affine_current, tslif_forward
-from spikerl.coding import rate_decode, uniform_encode
-from spikerl.neurons import ExponentialPDF, Rectangular
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import checkpoint_parser, replay_states  # noqa: E402
 
-from mav_nav.training import load_for_inference
+from spikerl import backends  # noqa: E402
+from spikerl.agents.losses import actor_loss  # noqa: E402
+from spikerl.backends.common import affine_current, tslif_forward  # noqa: E402
+from spikerl.coding import rate_decode, uniform_encode  # noqa: E402
+from spikerl.neurons import ExponentialPDF, Rectangular  # noqa: E402
+
+from mav_nav.training import load_for_inference  # noqa: E402
 
 SURROGATES = {"rectangular": Rectangular(), "exponential": ExponentialPDF()}
 
@@ -76,10 +78,7 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
     agent = load_for_inference(checkpoint)
     if not agent.spiking:
         raise SystemExit(f"{checkpoint} holds a {type(agent).__name__}: this measures spiking actors only")
-    if len(agent.replay) < count:
-        raise SystemExit(f"{checkpoint} holds {len(agent.replay)} stored transitions, fewer than --states {count}")
-    index = np.random.default_rng(seed).choice(len(agent.replay), count, replace=False)
-    states = torch.as_tensor(agent.replay.states[index])
+    states = replay_states(agent, count, seed, checkpoint)
     encoded = uniform_encode(states, agent.actor.time_steps, torch.Generator().manual_seed(seed))
     net = agent.actor.net
     outside, spikes = [], encoded
@@ -100,12 +99,7 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--checkpoints", type=Path, nargs="+", required=True, help="HDDPG checkpoints saved with their buffer")
-    parser.add_argument("--states", type=int, default=2000, help="buffer states per checkpoint")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
-    args = parser.parse_args()
+    args = checkpoint_parser(__doc__, 2000, "HDDPG checkpoints saved with their buffer").parse_args()
     torch.set_num_threads(1)
 
     print(f"{'checkpoint':>52} {'trained with':>27} {'outside window % (layers 1..4)':>31} {'pinned out':>10} "
