@@ -14,14 +14,13 @@ thread; the same states per checkpoint.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import checkpoint_parser, replay_states  # noqa: E402
+from common import checkpoint_parser, measure_checkpoints, replay_states  # noqa: E402
 
 from mav_nav.training import load_for_inference  # noqa: E402
 
@@ -46,18 +45,15 @@ def main() -> None:
     args = checkpoint_parser(__doc__, 3000, "checkpoints saved with their buffer").parse_args()
     torch.set_num_threads(1)
 
-    print(f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
-          f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8}")
-    rows = []
-    for checkpoint in args.checkpoints:
-        row = saturation(checkpoint, args.states, args.seed)
-        rows.append(row)
+    def line(row: dict) -> str:
         high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))
-        print(f"{str(checkpoint):>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "
-              f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f}", flush=True)
-    if args.json:
-        args.json.write_text(json.dumps({"states": args.states, "seed": args.seed, "pinned_within": PINNED,
-                                         "rows": rows}, indent=1))
+        return (f"{row['checkpoint']:>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "
+                f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f}")
+
+    measure_checkpoints(args.checkpoints, lambda c: saturation(c, args.states, args.seed),
+                        f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
+                        f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8}", line, args.json,
+                        states=args.states, seed=args.seed, pinned_within=PINNED)
 
 
 if __name__ == "__main__":

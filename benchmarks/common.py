@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -87,3 +88,17 @@ def replay_states(agent, count: int, seed: int, checkpoint: Path) -> torch.Tenso
         raise SystemExit(f"{checkpoint} holds {len(agent.replay)} stored transitions, fewer than --states {count}")
     index = np.random.default_rng(seed).choice(len(agent.replay), count, replace=False)
     return torch.as_tensor(agent.replay.states[index])
+
+
+def measure_checkpoints(checkpoints: Sequence[Path], measure: Callable[[Path], dict], header: str,
+                        line: Callable[[dict], str], json_path: Path | None, **settings: object) -> list[dict]:
+    """Print ``header``, then ``line(row)`` for each checkpoint's ``row = measure(checkpoint)`` as
+    it is measured; write ``settings`` and the rows to ``json_path`` when given."""
+    print(header)
+    rows = []
+    for checkpoint in checkpoints:
+        rows.append(measure(checkpoint))
+        print(line(rows[-1]), flush=True)
+    if json_path:
+        json_path.write_text(json.dumps({**settings, "rows": rows}, indent=1))
+    return rows

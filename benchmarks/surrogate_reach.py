@@ -30,7 +30,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import checkpoint_parser, replay_states  # noqa: E402
+from common import checkpoint_parser, measure_checkpoints, replay_states  # noqa: E402
 
 from spikerl import backends  # noqa: E402
 from spikerl.agents.losses import actor_loss  # noqa: E402
@@ -102,18 +102,16 @@ def main() -> None:
     args = checkpoint_parser(__doc__, 2000, "HDDPG checkpoints saved with their buffer").parse_args()
     torch.set_num_threads(1)
 
-    print(f"{'checkpoint':>52} {'trained with':>27} {'outside window % (layers 1..4)':>31} {'pinned out':>10} "
-          f"{'|grad| rect':>11} {'|grad| exp':>10} {'constant-action steps':>21}")
-    rows = []
-    for checkpoint in args.checkpoints:
-        row = reach(checkpoint, args.states, args.seed)
-        rows.append(row)
+    def line(row: dict) -> str:
         layers = " ".join(f"{100 * x:4.0f}" for x in row["outside_window"])
-        print(f"{str(checkpoint):>52} {row['backend'] + '/' + row['surrogate']:>27} {layers:>31} "
-              f"{100 * row['pinned_outputs']:>9.0f}% {row['gradient_norm']['rectangular']:>11.3g} "
-              f"{row['gradient_norm']['exponential']:>10.3g} {row['constant_action_steps'] or 0:>21}", flush=True)
-    if args.json:
-        args.json.write_text(json.dumps({"states": args.states, "seed": args.seed, "rows": rows}, indent=1))
+        return (f"{row['checkpoint']:>52} {row['backend'] + '/' + row['surrogate']:>27} {layers:>31} "
+                f"{100 * row['pinned_outputs']:>9.0f}% {row['gradient_norm']['rectangular']:>11.3g} "
+                f"{row['gradient_norm']['exponential']:>10.3g} {row['constant_action_steps'] or 0:>21}")
+
+    measure_checkpoints(args.checkpoints, lambda c: reach(c, args.states, args.seed),
+                        f"{'checkpoint':>52} {'trained with':>27} {'outside window % (layers 1..4)':>31} "
+                        f"{'pinned out':>10} {'|grad| rect':>11} {'|grad| exp':>10} {'constant-action steps':>21}",
+                        line, args.json, states=args.states, seed=args.seed)
 
 
 if __name__ == "__main__":
