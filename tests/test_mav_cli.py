@@ -16,7 +16,7 @@ from spikerl.agents import load_agent
 
 from mav_nav.cli import main
 from mav_nav.training import (DEFAULT_HISTORY, EvaluationPolicy, Stage, agent_config, hold_run_dir, make_agent,
-                              run_history, run_in_use, train)
+                              run_history, train)
 from mav_tiny import TINY, train_args, write_tiny_files
 
 
@@ -46,15 +46,14 @@ def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
 
 def test_a_run_directory_in_training_elsewhere_is_refused_and_released_when_that_ends(files):
     out = files / "held"
-    assert not run_in_use(out) and not out.exists()  # asking does not create the directory
     with hold_run_dir(out):
-        assert run_in_use(out)
         with pytest.raises(SystemExit, match=f"being trained by another process \\(pid {os.getpid()}\\)"):
             main(train_args(files, out))
         assert not (out / "checkpoint.pt").exists()
-    assert not run_in_use(out)
     main(train_args(files, out))
-    assert (out / "checkpoint.pt").exists() and not run_in_use(out)
+    assert (out / "checkpoint.pt").exists()
+    with hold_run_dir(out):  # the finished train let go of it
+        pass
 
 
 def test_history_alone_trains_on_the_papers_memoryless_state(files):

@@ -106,17 +106,6 @@ def hold_run_dir(run_dir: str | Path) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-def run_in_use(run_dir: str | Path) -> bool:
-    """Whether a live process holds ``run_dir`` (see :func:`hold_run_dir`)."""
-    if not (Path(run_dir) / "train.lock").exists():
-        return False
-    try:
-        with hold_run_dir(run_dir):
-            return False
-    except RunInUseError:
-        return True
-
-
 def train(
     run_dir: str | Path,
     agent: str = "hddpg",
