@@ -89,8 +89,7 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
             outside.append(float(((voltages - neuron.threshold).abs() >= 0.5).all(0).float().mean()))
         rates = spikes.mean(0)
     grads = {name: actor_gradient_norm(agent, encoded, states, s) for name, s in SURROGATES.items()}
-    # SLAYER's backend brings its own surrogate and ignores the neuron's
-    trained_with = getattr(backends.get(agent.config.backend), "surrogate", None) or net.neurons[0].surrogate_fn
+    trained_with = backends.own_surrogate(agent.config.backend) or net.neurons[0].surrogate_fn
     return {"checkpoint": str(checkpoint), "backend": agent.config.backend, "surrogate": trained_with.name,
             "outside_window": outside, "pinned_outputs": float(((rates == 0) | (rates == 1)).float().mean()),
             "gradient_norm": grads,

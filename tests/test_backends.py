@@ -481,6 +481,12 @@ def test_available_lists_the_three():
     assert spikerl.backends is backends
 
 
+def test_own_surrogate_names_the_backends_that_ignore_the_neurons():
+    # slayer's gradient uses its own ρ, so a neuron's surrogate does not shape it there
+    assert backends.own_surrogate("slayer") == backends.own_surrogate("slayer-compiled") == ExponentialPDF()
+    assert [backends.own_surrogate(n) for n in ("stbp", "stbp-compiled", "bptt", "not-registered")] == [None] * 4
+
+
 @pytest.mark.parametrize("name", ["nope", "STBP", "", "bptt "])
 def test_unknown_name_lists_available(name):
     with pytest.raises(ValueError) as info:

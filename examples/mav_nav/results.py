@@ -72,7 +72,7 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
         reference |= {k: config[k] for k in ("surrogate", "decay_current", "decay_voltage", "threshold",
                                              "observation_population", "action_population") if k in config}
-    elif config["backend"] in backends.available() and getattr(backends.get(config["backend"]), "surrogate", None):
+    elif backends.own_surrogate(config["backend"]) is not None:
         reference["surrogate"] = config.get("surrogate")  # SLAYER's gradient brings its own; the neuron's is unused
     # a run older than a config field has no value for it (shown as None), which is a departure too
     changed = [f"{k}={config.get(k)}" for k in sorted(reference) if k not in CELL_FIELDS and config.get(k) != reference[k]]

@@ -26,6 +26,7 @@ register = REGISTRY.register
 get = REGISTRY.get
 unregister = REGISTRY.unregister
 available = REGISTRY.available
+own_surrogate = REGISTRY.own_surrogate
 
 __all__ = [
     "REGISTRY",
@@ -37,6 +38,7 @@ __all__ = [
     "bptt_layer",
     "causal_kernel_matrix",
     "get",
+    "own_surrogate",
     "register",
     "stbp_current_grad",
     "stbp_layer",

@@ -12,7 +12,7 @@ from typing import Optional, Protocol
 
 import torch
 
-from spikerl.neurons import TSLIF
+from spikerl.neurons import TSLIF, Surrogate
 
 
 class LayerBackend(Protocol):
@@ -53,4 +53,10 @@ class BackendRegistry:
     def available(self) -> list[str]:
         """The registered names, sorted."""
         return sorted(self._backends)
+
+    def own_surrogate(self, name: str) -> Optional[Surrogate]:
+        """The surrogate the gradient of the backend ``name`` uses in place of the neuron's (SLAYER's
+        ρ), or ``None`` where it uses the neuron's own (and for a name not registered here)."""
+        surrogate = getattr(self._backends.get(name), "surrogate", None)
+        return surrogate if isinstance(surrogate, Surrogate) else None
 
