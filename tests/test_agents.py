@@ -318,6 +318,17 @@ def test_load_refuses_policy_shaping_overrides(tmp_path):
     assert HDDPG.load(tmp_path / "h.pt", backend="slayer").config.backend == "slayer"
 
 
+def test_detach_reset_reaches_every_actor_layer_and_a_checkpoint_keeps_it(tmp_path):
+    agent = make(HDDPG, pendulum(), detach_reset=True)
+    assert all(neuron.detach_reset for neuron in agent.actor.net.neurons)
+    agent.save(tmp_path / "h.pt")
+    assert HDDPG.load(tmp_path / "h.pt").actor.net.neurons[0].detach_reset
+    with pytest.raises(ValueError, match=r"cannot override \['detach_reset'\]"):
+        HDDPG.load(tmp_path / "h.pt", detach_reset=False)
+    with pytest.raises(TypeError, match="detach_reset"):
+        AgentConfig(detach_reset="no")
+
+
 def test_load_agent_picks_the_class(tmp_path):
     from spikerl.agents import load_agent
 

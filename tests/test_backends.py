@@ -79,6 +79,7 @@ def cases(draw, surrogates=SURROGATE_NAMES) -> Case:
         decay_voltage=draw(st.floats(0.0, 0.95)),
         threshold=draw(st.floats(0.1, 1.5)),
         surrogate=draw(st.sampled_from(surrogates)),
+        detach_reset=draw(st.booleans()),
     )
     return Case(sizes, draw(st.integers(1, 12)), draw(st.integers(1, 8)), neuron, draw(st.integers(0, 2**32 - 1)))
 
@@ -86,7 +87,8 @@ def cases(draw, surrogates=SURROGATE_NAMES) -> Case:
 def random_case(rng: random.Random) -> Case:
     """The same distribution as ``cases()``, from a plain RNG (for deterministic sweeps)."""
     sizes = [rng.randint(1, 64) for _ in range(rng.randint(1, 3) + 2)]
-    neuron = TSLIF(rng.uniform(0, 0.95), rng.uniform(0, 0.95), rng.uniform(0.1, 1.5), rng.choice(SURROGATE_NAMES))
+    neuron = TSLIF(rng.uniform(0, 0.95), rng.uniform(0, 0.95), rng.uniform(0.1, 1.5), rng.choice(SURROGATE_NAMES),
+                   rng.random() < 0.5)
     return Case(sizes, rng.randint(1, 12), rng.randint(1, 8), neuron, rng.randrange(2**32))
 
 
@@ -154,6 +156,23 @@ def test_stbp_gradients_equal_bptt(case):
     for a, b in zip(spikes_s, spikes_b):
         assert torch.equal(a, b)
     assert_grads_close(grads_s, grads_b, grad_names(net))
+
+
+@pytest.mark.parametrize("backend", ["bptt", "stbp"])
+def test_detach_reset_drops_the_reset_path_and_changes_no_spike(backend):
+    """Only the reset's credit goes: a one-step network has no reset, so nothing changes there."""
+    def grads(time_steps, detach_reset):
+        case = Case([7, 30, 20, 3], time_steps, 6, TSLIF(0.5, 0.75, 0.5, detach_reset=detach_reset), seed=23)
+        net, x, upstream = case.build()
+        return run(net, x, upstream, backend)
+
+    spikes_kept, grads_kept = grads(10, False)
+    spikes_detached, grads_detached = grads(10, True)
+    assert all(torch.equal(a, b) for a, b in zip(spikes_kept, spikes_detached))
+    assert not all_zero(grads_kept) and not all_zero(grads_detached)
+    assert all(not torch.allclose(a, b) for a, b in zip(grads_kept, grads_detached))
+    one_step = [grads(1, detach_reset)[1] for detach_reset in (False, True)]
+    assert all(torch.equal(a, b) for a, b in zip(*one_step))
 
 
 def test_stbp_gradients_equal_bptt_per_layer_neurons_and_no_bias():

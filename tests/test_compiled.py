@@ -8,11 +8,12 @@ import torch
 from spikerl import SpikingMLP, TSLIF
 
 
-@pytest.mark.parametrize("eager,fused", [("stbp", "stbp-compiled"), ("slayer", "slayer-compiled")])
-def test_compiled_backend_matches_eager(eager, fused):
+@pytest.mark.parametrize("eager,fused,detach_reset", [("stbp", "stbp-compiled", False), ("stbp", "stbp-compiled", True),
+                                                      ("slayer", "slayer-compiled", False)])
+def test_compiled_backend_matches_eager(eager, fused, detach_reset):
     generator = torch.Generator().manual_seed(0)
     torch.manual_seed(0)
-    net = SpikingMLP([6, 24, 3], TSLIF(0.5, 0.75, 0.5), backend=eager)
+    net = SpikingMLP([6, 24, 3], TSLIF(0.5, 0.75, 0.5, detach_reset=detach_reset), backend=eager)
     with torch.no_grad():
         for layer in net.layers:
             layer.weight.mul_(3.0)  # make the neurons fire

@@ -193,6 +193,11 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[5, 10]) == "history 5/10 steps"
     older = {k: v for k, v in config.items() if k != "observation_population"}  # a run from before the field
     assert variant("hddpg", older, DEFAULT_ENVS) == "observation_population=None"
+    # ... except a field whose value every run before it had by construction
+    before_detach_reset = {k: v for k, v in config.items() if k != "detach_reset"}
+    assert variant("hddpg", before_detach_reset, DEFAULT_ENVS) == ""
+    assert variant("hddpg", {**config, "detach_reset": True}, DEFAULT_ENVS) == "detach_reset=True"
+    assert variant("ddpg", {**ddpg, "detach_reset": True}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""
     curriculum = [{"world": w, "episodes": e} for w, e in CURRICULUM]
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum) == ""
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum + [{"world": "train-4", "episodes": 400}]) == (

@@ -424,6 +424,12 @@ def test_surrogate_parameters_validated(factory, argument, value):
         factory(value)
 
 
+@pytest.mark.parametrize("value", [1, 0, "yes", None])
+def test_detach_reset_must_be_a_bool(value):
+    with pytest.raises(TypeError, match="detach_reset"):
+        TSLIF(detach_reset=value)
+
+
 def test_tslif_is_immutable_and_hashable():
     neuron = TSLIF(decay_current=0.25)
     with pytest.raises(dataclasses.FrozenInstanceError):

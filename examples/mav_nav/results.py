@@ -61,6 +61,9 @@ def run_label(method: str, setup: str) -> str:
 
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
+# Fields added after runs were made that those runs had anyway, by construction (before the
+# option existed every gradient went through the reset).
+IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False}
 
 
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
@@ -69,9 +72,10 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
     ``"surrogate=rectangular"``: runs of different variants are never averaged together.
     ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum."""
     reference = agent_config(agent).to_dict()
+    config = IMPLIED_BEFORE_THE_FIELD | config
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
-        reference |= {k: config[k] for k in ("surrogate", "decay_current", "decay_voltage", "threshold",
-                                             "observation_population", "action_population") if k in config}
+        reference |= {k: config[k] for k in ("surrogate", "detach_reset", "decay_current", "decay_voltage",
+                                             "threshold", "observation_population", "action_population") if k in config}
     elif backends.own_surrogate(config["backend"]) is not None:
         reference["surrogate"] = config.get("surrogate")  # SLAYER's gradient brings its own; the neuron's is unused
     # a run older than a config field has no value for it (shown as None), which is a departure too

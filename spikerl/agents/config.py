@@ -37,6 +37,7 @@ class AgentConfig:
     decay_voltage: float = 0.75
     threshold: float = 0.5
     surrogate: str = "rectangular"
+    detach_reset: bool = False  # gradient without the reset path (TSLIF.detach_reset); the paper keeps it
     observation_population: int = 0  # 0: eq. 2's channels; K ≥ 2: K Gaussian receptive fields per dim
     action_population: int = 1  # rate channels per action polarity (BoxActionMap's population)
     noise_std: float = 0.5
@@ -71,15 +72,15 @@ class AgentConfig:
                 raise ValueError(f"{name} must be a number >= 0, got {value!r}")
         if self.observation_population == 1:
             raise ValueError("observation_population must be 0 (eq. 2 channels) or >= 2 (a population), got 1")
-        self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate
+        self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate, detach_reset
 
     # Fields that shape the policy a checkpoint holds: a loaded agent must keep them.
     POLICY_FIELDS = ("actor_hidden", "critic_hidden", "time_steps", "decay_current", "decay_voltage", "threshold",
-                     "surrogate", "observation_population", "action_population", "buffer_size")
+                     "surrogate", "detach_reset", "observation_population", "action_population", "buffer_size")
 
     def neuron(self) -> TSLIF:
         """The TS-LIF parameters of every actor layer."""
-        return TSLIF(self.decay_current, self.decay_voltage, self.threshold, self.surrogate)
+        return TSLIF(self.decay_current, self.decay_voltage, self.threshold, self.surrogate, self.detach_reset)
 
     def noise_at(self, step: int) -> float:
         """σ of the exploration noise after ``step`` environment steps (linear decay)."""

@@ -1,7 +1,8 @@
 """``stbp``: the paper's spatio-temporal backpropagation, eqs. 14–28, written by hand.
 
-Gives the same gradient as ``bptt`` (to float rounding) — reset path included — at the cost of
-one batched matmul per layer and direction plus an elementwise recurrence over t.
+Gives the same gradient as ``bptt`` (to float rounding) — reset path included, or detached where
+the neuron says so — at the cost of one batched matmul per layer and direction plus an
+elementwise recurrence over t.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ def stbp_current_grad(grad_spikes: torch.Tensor, voltages: torch.Tensor, neuron:
         ∂L/∂Uᵗ = p·ḣ + ∂L/∂Uᵗ⁺¹ · δv·(g(Oᵗ) + ġ·Uᵗ·ḣ)      with p = spatial ∂L/∂Oᵗ, ġ = −1
         ∂L/∂Cᵗ = ∂L/∂Uᵗ + δc · ∂L/∂Cᵗ⁺¹
 
+    (under ``neuron.detach_reset`` the reset-path term ġ·Uᵗ·ḣ is 0).
+
     Both run in one pass over t on ``[B, N]`` slices, so the only full-size temporaries are the
     per-step results and their stack. Written without in-place slice updates so that
     ``torch.compile`` can fuse the loop.
@@ -40,8 +43,11 @@ def stbp_current_grad(grad_spikes: torch.Tensor, voltages: torch.Tensor, neuron:
             grad_voltage = spatial
         else:
             # eqs. 21/24 temporal term ∂Uᵗ⁺¹/∂Oᵗ = δv·Uᵗ·ġ(Oᵗ) folded with eqs. 22/25's δv·g(Oᵗ);
-            # g(Oᵗ) = 1 − Oᵗ = 1[Uᵗ ≤ u_th], exactly how the forward fired
-            carry = (voltage <= neuron.threshold).to(spatial.dtype) - voltage * surrogate_grad
+            # g(Oᵗ) = 1 − Oᵗ = 1[Uᵗ ≤ u_th], exactly how the forward fired. A detached reset
+            # drops the first: the gate then passes the voltage's credit without reaching Oᵗ.
+            carry = (voltage <= neuron.threshold).to(spatial.dtype)
+            if not neuron.detach_reset:
+                carry = carry - voltage * surrogate_grad
             grad_voltage = torch.addcmul(spatial, carry, grad_voltage, value=neuron.decay_voltage)  # eqs. 22, 25
         if grad_current is None:
             grad_current = grad_voltage  # eqs. 17, 20

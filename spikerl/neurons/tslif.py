@@ -27,12 +27,17 @@ class TSLIF:
         surrogate: the pseudo-derivative of the fire gate, a name from
             ``spikerl.neurons.SURROGATES`` or a :class:`Surrogate`; the paper's rectangular
             function with m = 1 (eq. 28) by default.
+        detach_reset: a training-time choice that changes no spike: when True, the gradient
+            treats the reset gate (1 − Oᵗ⁻¹) as a constant, dropping the reset-path terms of
+            eqs. 21 and 24 (what SLAYER does by construction, and SpikingJelly's
+            ``detach_reset``). False (the paper) by default.
     """
 
     decay_current: float = 0.5
     decay_voltage: float = 0.75
     threshold: float = 0.5
     surrogate: SurrogateLike = Rectangular()
+    detach_reset: bool = False
 
     def __post_init__(self) -> None:
         # frozen: normalise through object.__setattr__ so the record stays hashable and exact
@@ -40,6 +45,8 @@ class TSLIF:
         object.__setattr__(self, "decay_voltage", check_unit_interval("decay_voltage", self.decay_voltage))
         object.__setattr__(self, "threshold", check_positive("threshold", self.threshold))
         object.__setattr__(self, "surrogate", as_surrogate(self.surrogate))
+        if not isinstance(self.detach_reset, bool):
+            raise TypeError(f"detach_reset must be a bool, got {self.detach_reset!r}")
 
     @property
     def surrogate_fn(self) -> Surrogate:
@@ -67,8 +74,9 @@ def tslif_step(
         Uᵗ = δv · Uᵗ⁻¹ · (1 − Oᵗ⁻¹) + Cᵗ
         Oᵗ = H(Uᵗ − u_th)
 
-    The reset gate (1 − Oᵗ⁻¹) is not detached: autograd through this function carries the
-    reset-path gradient of eqs. 21 and 24. Returns ``(spikes, new_state)``.
+    The reset gate (1 − Oᵗ⁻¹) is detached only under ``neuron.detach_reset``; otherwise autograd
+    through this function carries the reset-path gradient of eqs. 21 and 24. Returns
+    ``(spikes, new_state)``.
     """
     if state is None:
         current = input_current
@@ -76,6 +84,7 @@ def tslif_step(
     else:
         # eq. 5
         current = torch.add(input_current, state.current, alpha=neuron.decay_current)
-        voltage = torch.addcmul(current, state.voltage, 1 - state.spikes, value=neuron.decay_voltage)
+        previous_spikes = state.spikes.detach() if neuron.detach_reset else state.spikes
+        voltage = torch.addcmul(current, state.voltage, 1 - previous_spikes, value=neuron.decay_voltage)
     spikes = fire(voltage, neuron.threshold, neuron.surrogate_fn)
     return spikes, TSLIFState(current, voltage, spikes)
