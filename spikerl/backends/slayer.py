@@ -5,7 +5,8 @@ The membrane's linear response to the weighted input Iᵗ = W Oₙ₋₁ᵗ + b 
 forward only: the spikes are exactly those of eq. 5 (the forward loop is shared with every other
 backend, so the spikes agree bit for bit). The backward treats the reset as a constant offset:
 ∂L/∂Ūᵗ = ∂L/∂Oᵗ · ρ(Uᵗ − u_th) with SLAYER's exponential spike-escape density ρ, and temporal
-credit is the time-reversed correlation ∂L/∂Iᵗ = Σₖ εₖ ∂L/∂Ūᵗ⁺ᵏ — no recurrence through the reset.
+credit is the time-reversed correlation ∂L/∂Iᵗ = Σₖ εₖ ∂L/∂Ūᵗ⁺ᵏ — no recurrence through the reset,
+so the neuron's ``detach_reset`` changes nothing here.
 """
 
 from __future__ import annotations
