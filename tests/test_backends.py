@@ -175,6 +175,15 @@ def test_detach_reset_drops_the_reset_path_and_changes_no_spike(backend):
     assert all(torch.equal(a, b) for a, b in zip(*one_step))
 
 
+def test_slayer_has_no_reset_path_to_detach():
+    grads = []
+    for detach_reset in (False, True):
+        case = Case([7, 30, 20, 3], 10, 6, TSLIF(0.5, 0.75, 0.5, detach_reset=detach_reset), seed=23)
+        net, x, upstream = case.build()
+        grads.append(run(net, x, upstream, "slayer")[1])
+    assert not all_zero(grads[0]) and all(torch.equal(a, b) for a, b in zip(*grads))
+
+
 def test_stbp_gradients_equal_bptt_per_layer_neurons_and_no_bias():
     g = torch.Generator().manual_seed(11)
     neurons = [TSLIF(0.9, 0.2, 0.3), TSLIF(0.0, 0.95, 1.2, "exponential"), TSLIF(0.5, 0.0, 0.7, "fast_sigmoid")]
