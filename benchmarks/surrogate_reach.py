@@ -12,7 +12,8 @@ but never zero. For each HDDPG checkpoint saved with its replay buffer this prin
 - the share of (state, output neuron) pairs whose rate is pinned at 0 or 1 (fires never or always);
 - the norm of the actor loss's gradient (eq. 11, through the run's own critic) on every actor
   weight, with ``stbp``'s gradient under the rectangular and under the exponential surrogate:
-  the same forward spikes, only the surrogate differs;
+  the same forward spikes and the run's own reset path (kept, or detached), only the surrogate
+  differs;
 - from the run's ``metrics.jsonl`` beside the checkpoint, the longest stretch of training steps
   over which every logged row had a constant-action actor: all its output neurons pinned on the
   current states of the run's environments (their mean rate a multiple of 1 / outputs).
@@ -91,7 +92,7 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
     grads = {name: actor_gradient_norm(agent, encoded, states, s) for name, s in SURROGATES.items()}
     trained_with = backends.own_surrogate(agent.config.backend) or net.neurons[0].surrogate_fn
     return {"checkpoint": str(checkpoint), "backend": agent.config.backend, "surrogate": trained_with.name,
-            "outside_window": outside, "pinned_outputs": float(((rates == 0) | (rates == 1)).float().mean()),
+            "detach_reset": net.neurons[0].detach_reset, "outside_window": outside, "pinned_outputs": float(((rates == 0) | (rates == 1)).float().mean()),
             "gradient_norm": grads,
             "constant_action_steps": longest_constant_stretch(checkpoint.parent / "metrics.jsonl", net.sizes[-1])
             if (checkpoint.parent / "metrics.jsonl").is_file() else None}
@@ -103,12 +104,13 @@ def main() -> None:
 
     def line(row: dict) -> str:
         layers = " ".join(f"{100 * x:4.0f}" for x in row["outside_window"])
-        return (f"{row['checkpoint']:>52} {row['backend'] + '/' + row['surrogate']:>27} {layers:>31} "
+        trained_with = f"{row['backend']}/{row['surrogate']}" + ("/reset detached" if row["detach_reset"] else "")
+        return (f"{row['checkpoint']:>52} {trained_with:>42} {layers:>31} "
                 f"{100 * row['pinned_outputs']:>9.0f}% {row['gradient_norm']['rectangular']:>11.3g} "
                 f"{row['gradient_norm']['exponential']:>10.3g} {row['constant_action_steps'] or 0:>21}")
 
     measure_checkpoints(args.checkpoints, lambda c: reach(c, args.states, args.seed),
-                        f"{'checkpoint':>52} {'trained with':>27} {'outside window % (layers 1..4)':>31} "
+                        f"{'checkpoint':>52} {'trained with':>42} {'outside window % (layers 1..4)':>31} "
                         f"{'pinned out':>10} {'|grad| rect':>11} {'|grad| exp':>10} {'constant-action steps':>21}",
                         line, args.json, states=args.states, seed=args.seed)
 
