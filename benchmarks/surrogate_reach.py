@@ -92,7 +92,8 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
     grads = {name: actor_gradient_norm(agent, encoded, states, s) for name, s in SURROGATES.items()}
     trained_with = backends.own_surrogate(agent.config.backend) or net.neurons[0].surrogate_fn
     return {"checkpoint": str(checkpoint), "backend": agent.config.backend, "surrogate": trained_with.name,
-            "detach_reset": net.neurons[0].detach_reset, "outside_window": outside, "pinned_outputs": float(((rates == 0) | (rates == 1)).float().mean()),
+            "detach_reset": net.neurons[0].detach_reset, "outside_window": outside,
+            "pinned_outputs": float(((rates == 0) | (rates == 1)).float().mean()),
             "gradient_norm": grads,
             "constant_action_steps": longest_constant_stretch(checkpoint.parent / "metrics.jsonl", net.sizes[-1])
             if (checkpoint.parent / "metrics.jsonl").is_file() else None}
