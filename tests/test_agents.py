@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 
 import gymnasium as gym
@@ -10,7 +11,11 @@ import pytest
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from spikerl.agents import DDPG, HDDPG, AgentConfig, actor_loss, critic_loss, soft_update_, td_target
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from spikerl.agents import (DDPG, HDDPG, AgentConfig, actor_loss, clipped_double_q, critic_loss, smoothed_rates,
+                           soft_update_, td_target)
 
 TINY = dict(actor_hidden=(16,), critic_hidden=(16,), batch_size=16, learning_starts=32, log_interval=25,
             time_steps=3, actor_lr=1e-3, critic_lr=1e-3, buffer_size=1000)
@@ -67,10 +72,14 @@ def test_same_seed_gives_identical_losses(cls, tmp_path):
     assert rows(tmp_path / "c.jsonl", "train")[-1]["critic_loss"] != a[-1]["critic_loss"]
 
 
+TD3 = dict(twin_critics=True, target_noise_std=0.1, policy_delay=2)
+
+
+@pytest.mark.parametrize("options", [{}, TD3], ids=["ddpg-update", "td3-update"])
 @pytest.mark.parametrize("cls", [DDPG, HDDPG])
-def test_resume_equals_uninterrupted_run(cls, tmp_path):
-    whole = make(cls, pendulum(), seed=1).learn(pendulum(), 100, progress_bar=False)
-    first = make(cls, pendulum(), seed=1).learn(pendulum(), 50, progress_bar=False)
+def test_resume_equals_uninterrupted_run(cls, options, tmp_path):
+    whole = make(cls, pendulum(), seed=1, **options).learn(pendulum(), 100, progress_bar=False)
+    first = make(cls, pendulum(), seed=1, **options).learn(pendulum(), 50, progress_bar=False)
     first.save(tmp_path / "ckpt.pt")
     resumed = cls.load(tmp_path / "ckpt.pt").learn(pendulum(), 50, progress_bar=False)
     assert resumed.num_timesteps == whole.num_timesteps == 100
@@ -104,6 +113,83 @@ def test_soft_update_on_hand_numbers():
         target.weight.fill_(1.0), target.bias.fill_(0.0), source.weight.fill_(3.0), source.bias.fill_(10.0)
     soft_update_(target, source, 0.25)
     assert target.weight.item() == pytest.approx(1.5) and target.bias.item() == pytest.approx(2.5)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)), min_size=1, max_size=8))
+def test_clipped_double_q_is_the_smaller_value_per_sample(pairs):
+    a, b = (torch.tensor(column, dtype=torch.float64) for column in zip(*pairs))
+    smaller = clipped_double_q(a, b)
+    assert torch.equal(smaller, clipped_double_q(b, a))
+    assert bool(((smaller == a) | (smaller == b)).all()) and bool((smaller <= a).all() and (smaller <= b).all())
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=16), st.floats(0.0, 2.0), st.floats(0.0, 0.5),
+       st.integers(0, 2**31 - 1))
+def test_smoothed_rates_stay_rates_and_move_at_most_the_clip(rates, std, clip, seed):
+    rates = torch.tensor(rates)
+    smoothed = smoothed_rates(rates, std, clip, torch.Generator().manual_seed(seed))
+    assert bool(((smoothed >= 0) & (smoothed <= 1)).all())
+    assert bool(((smoothed - rates).abs() <= clip + 1e-6).all())
+
+
+def _constant_output(critic: torch.nn.Module, value: float) -> None:
+    with torch.no_grad():
+        critic.net[-1].weight.zero_()
+        critic.net[-1].bias.fill_(value)
+
+
+@pytest.mark.parametrize("twin_value, expected_next_q", [(2.0, 2.0), (8.0, 5.0)])
+def test_twin_critics_bootstrap_from_the_smaller_target_and_both_fit_it(twin_value, expected_next_q):
+    env = pendulum()
+    agent = make(DDPG, env, twin_critics=True, learning_starts=10**6)
+    agent.learn(env, 40, progress_bar=False)  # fills the buffer, no update yet
+    _constant_output(agent.critic_target, 5.0)
+    _constant_output(agent.twin_critic_target, twin_value)
+    batch = agent.replay.sample(agent.config.batch_size, copy.deepcopy(agent.rng))  # the batch train_step draws
+    target = batch.rewards + agent.config.gamma * expected_next_q * (1 - batch.terminated)
+    with torch.no_grad():
+        expected = (critic_loss(agent.critic(batch.states, batch.rates), target)
+                    + critic_loss(agent.twin_critic(batch.states, batch.rates), target)).item()
+    twin_before = [p.clone() for p in agent.twin_critic.parameters()]
+    row = agent.train_step()
+    assert row["critic_loss"] == pytest.approx(expected, rel=1e-6)
+    assert any(not torch.equal(a, b) for a, b in zip(twin_before, agent.twin_critic.parameters()))
+
+
+def test_policy_delay_updates_the_actor_and_targets_on_every_dth_critic_update(tmp_path):
+    env = pendulum()
+    agent = make(DDPG, env, policy_delay=3, learning_starts=10**6)
+    agent.learn(env, 40, progress_bar=False)
+    moved = []
+    for _ in range(6):
+        actor, target, critic = (copy.deepcopy(m.state_dict()) for m in (agent.actor, agent.actor_target, agent.critic))
+        row = agent.train_step()
+        changed = [any(not torch.equal(v, m.state_dict()[k]) for k, v in before.items())
+                   for before, m in ((actor, agent.actor), (target, agent.actor_target), (critic, agent.critic))]
+        assert changed[2], "the critic learns on every update"
+        assert changed[0] == changed[1] == ("actor_loss" in row)
+        moved.append(changed[0])
+    assert moved == [False, False, True, False, False, True] and agent.num_updates == 6
+    log = tmp_path / "m.jsonl"
+    make(DDPG, env, policy_delay=3).learn(env, 120, log_path=log, progress_bar=False)
+    assert all("critic_loss" in r for r in rows(log, "train")[1:]) and "actor_loss" in rows(log, "train")[-1]
+
+
+def test_twin_critics_shape_the_checkpoint_and_td3_fields_are_validated(tmp_path):
+    agent = make(HDDPG, pendulum(), twin_critics=True)
+    agent.save(tmp_path / "h.pt")
+    assert HDDPG.load(tmp_path / "h.pt").twin_critic is not None
+    assert make(HDDPG, pendulum()).twin_critic is None
+    with pytest.raises(ValueError, match=r"cannot override \['twin_critics'\]"):
+        HDDPG.load(tmp_path / "h.pt", twin_critics=False)
+    with pytest.raises(TypeError, match="twin_critics"):
+        AgentConfig(twin_critics=1)
+    with pytest.raises(ValueError, match="target_noise_std"):
+        AgentConfig(target_noise_std=-0.1)
+    with pytest.raises(ValueError, match="policy_delay"):
+        AgentConfig(policy_delay=0)
 
 
 @pytest.mark.parametrize("cls", [DDPG, HDDPG])

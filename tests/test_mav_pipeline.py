@@ -12,7 +12,7 @@ from spikerl.agents import load_agent
 
 from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
-from mav_nav.training import CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
+from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import PAPER_SUCCESS, digest, evaluated_worlds, markdown_table, method_label, method_rows, variant
 from mav_nav.plots import variant_dashes
@@ -194,8 +194,11 @@ def test_variant_names_every_departure_from_the_task_setup():
     older = {k: v for k, v in config.items() if k != "observation_population"}  # a run from before the field
     assert variant("hddpg", older, DEFAULT_ENVS) == "observation_population=None"
     # ... except a field whose value every run before it had by construction
-    before_detach_reset = {k: v for k, v in config.items() if k != "detach_reset"}
-    assert variant("hddpg", before_detach_reset, DEFAULT_ENVS) == ""
+    for field in ("detach_reset", "twin_critics", "target_noise_std", "target_noise_clip", "policy_delay"):
+        assert variant("hddpg", {k: v for k, v in config.items() if k != field}, DEFAULT_ENVS) == ""
+    td3 = json.loads((CONFIG_FILE.parent / "td3.json").read_text())
+    assert variant("ddpg", {**ddpg, **td3}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == (
+        "policy_delay=2, target_noise_std=0.1, twin_critics=True")
     assert variant("hddpg", {**config, "detach_reset": True}, DEFAULT_ENVS) == "detach_reset=True"
     assert variant("ddpg", {**ddpg, "detach_reset": True}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""
     curriculum = [{"world": w, "episodes": e} for w, e in CURRICULUM]

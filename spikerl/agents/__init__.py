@@ -3,7 +3,7 @@
 from spikerl.agents.agent import AGENT_CLASSES, DDPG, HDDPG, ActorCriticAgent, load_agent
 from spikerl.agents.config import AgentConfig
 from spikerl.agents.evaluation import evaluate_episodes, mean_return
-from spikerl.agents.losses import actor_loss, critic_loss, soft_update_, td_target
+from spikerl.agents.losses import actor_loss, clipped_double_q, critic_loss, smoothed_rates, soft_update_, td_target
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import Batch, ReplayBuffer
 
@@ -19,10 +19,12 @@ __all__ = [
     "ReplayBuffer",
     "SpikingActor",
     "actor_loss",
+    "clipped_double_q",
     "critic_loss",
     "evaluate_episodes",
     "load_agent",
     "mean_return",
+    "smoothed_rates",
     "soft_update_",
     "td_target",
 ]

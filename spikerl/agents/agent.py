@@ -2,7 +2,8 @@
 
 The update reads top to bottom like the paper's Algorithm 2: select an action with exploration
 noise (eq. 8), store the transition, sample a minibatch, update the critic on the TD loss
-(eq. 10), update the actor on −Q (eq. 11), soft-update both targets (eq. 12).
+(eq. 10), update the actor on −Q (eq. 11), soft-update both targets (eq. 12). TD3's twin critics,
+target smoothing and delayed policy updates are options of the same update (``AgentConfig``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from tqdm.auto import tqdm
 
 from spikerl.agents.checkpoint import atomic_save, check_architecture, load_checkpoint
 from spikerl.agents.config import AgentConfig
-from spikerl.agents.losses import actor_loss, critic_loss, soft_update_, td_target
+from spikerl.agents.losses import actor_loss, clipped_double_q, critic_loss, smoothed_rates, soft_update_, td_target
 from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import ReplayBuffer
@@ -93,12 +94,15 @@ class ActorCriticAgent:
             torch.manual_seed(cfg.seed)
             self.actor = self._make_actor(self.actor_sizes)
             self.critic = Critic(state_dim, rate_dim, cfg.critic_hidden)
+            # drawn after the others, so that turning it on leaves their initialisation as it was
+            self.twin_critic = Critic(state_dim, rate_dim, cfg.critic_hidden) if cfg.twin_critics else None
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
-        for p in (*self.actor_target.parameters(), *self.critic_target.parameters()):
-            p.requires_grad_(False)
+        self.twin_critic_target = copy.deepcopy(self.twin_critic)
+        for target, _ in self._target_pairs():
+            target.requires_grad_(False)
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
-        self.critic_optimizer = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr)
+        self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr)
         self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim)
         self.generator = torch.Generator().manual_seed(cfg.seed)  # encoding, noise, exploration
         self.predict_generator = torch.Generator().manual_seed(cfg.seed + 1)  # predict() only
@@ -110,6 +114,16 @@ class ActorCriticAgent:
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         raise NotImplementedError
+
+    def _critics(self) -> list[Critic]:
+        return [self.critic] + ([self.twin_critic] if self.twin_critic is not None else [])
+
+    def _target_pairs(self) -> list[tuple[torch.nn.Module, torch.nn.Module]]:
+        """(target, online) network pairs that eq. 12 soft-updates."""
+        pairs = [(self.actor_target, self.actor), (self.critic_target, self.critic)]
+        if self.twin_critic is not None:
+            pairs.append((self.twin_critic_target, self.twin_critic))
+        return pairs
 
     @property
     def actor_sizes(self) -> list[int]:
@@ -183,19 +197,31 @@ class ActorCriticAgent:
 
     # ----------------------------------------------------------------- learning
     def train_step(self) -> dict:
-        """One gradient update of critic and actor on a sampled minibatch, then the soft update."""
+        """One gradient update of the critic(s) on a sampled minibatch; of the actor, then the soft
+        update of the targets, on every ``policy_delay``-th call (every call by default)."""
         cfg = self.config
         batch = self.replay.sample(cfg.batch_size, self.rng)
         with torch.no_grad():
             # eq. 10: the target spiking actor sees its own encoding of s′
             next_rates = self.actor_target(batch.next_states, self.generator)
-            target = td_target(batch.rewards, batch.terminated, self.critic_target(batch.next_states, next_rates), cfg.gamma)
+            if cfg.target_noise_std > 0:
+                next_rates = smoothed_rates(next_rates, cfg.target_noise_std, cfg.target_noise_clip, self.generator)
+            next_q = self.critic_target(batch.next_states, next_rates)
+            if self.twin_critic_target is not None:
+                next_q = clipped_double_q(next_q, self.twin_critic_target(batch.next_states, next_rates))
+            target = td_target(batch.rewards, batch.terminated, next_q, cfg.gamma)
         q = self.critic(batch.states, batch.rates)
         loss_critic = critic_loss(q, target)
+        if self.twin_critic is not None:  # both critics fit the one shared target; the logged loss is their sum
+            loss_critic = loss_critic + critic_loss(self.twin_critic(batch.states, batch.rates), target)
         self._check_loss("critic", loss_critic)
         self.critic_optimizer.zero_grad(set_to_none=True)
         loss_critic.backward()
         self.critic_optimizer.step()
+        row = {"critic_loss": loss_critic.item(), "mean_q": q.mean().item()}
+        if (self.num_updates + 1) % cfg.policy_delay:
+            self.num_updates += 1
+            return row
 
         loss_actor = actor_loss(self.critic(batch.states, self.actor(batch.states, self.generator)))
         self._check_loss("actor", loss_actor)
@@ -203,10 +229,10 @@ class ActorCriticAgent:
         loss_actor.backward()
         self.actor_optimizer.step()
 
-        soft_update_(self.actor_target, self.actor, cfg.tau)
-        soft_update_(self.critic_target, self.critic, cfg.tau)
+        for target, source in self._target_pairs():
+            soft_update_(target, source, cfg.tau)
         self.num_updates += 1
-        return {"critic_loss": loss_critic.item(), "actor_loss": loss_actor.item(), "mean_q": q.mean().item()}
+        return row | {"actor_loss": loss_actor.item()}
 
     def _check_loss(self, name: str, loss: torch.Tensor) -> None:
         if not torch.isfinite(loss):
@@ -356,15 +382,19 @@ class ActorCriticAgent:
                      "episodes": self.num_episodes, "noise_std": self.noise_std,
                      "wall_time": time.perf_counter() - start_time}
         for key in ("critic_loss", "actor_loss", "mean_q"):
-            if losses:
-                row[key] = float(np.mean([loss[key] for loss in losses]))
+            values = [loss[key] for loss in losses if key in loss]  # a delayed policy skips actor_loss
+            if values:
+                row[key] = float(np.mean(values))
         # a separate generator: logging must not change the training random stream
         row["spike_rates"] = self.actor.layer_rates(states, torch.Generator().manual_seed(self.num_timesteps))
         return row
 
     # ----------------------------------------------------------------- persistence
     def _modules(self) -> dict[str, torch.nn.Module]:
-        return {"actor": self.actor, "actor_target": self.actor_target, "critic": self.critic, "critic_target": self.critic_target}
+        modules = {"actor": self.actor, "actor_target": self.actor_target, "critic": self.critic, "critic_target": self.critic_target}
+        if self.twin_critic is not None:
+            modules |= {"twin_critic": self.twin_critic, "twin_critic_target": self.twin_critic_target}
+        return modules
 
     def save(self, path: str | Path, include_replay_buffer: bool = True) -> Path:
         """Write the whole training state atomically (temp file + rename) to ``path``."""

@@ -21,6 +21,13 @@ class AgentConfig:
     Exploration (eq. 8): Gaussian noise κ ~ N(0, σ²) is added to the actor's rates and the sum
     clipped to [0, 1]. σ decays linearly from ``noise_std`` to ``noise_std_final`` over the first
     ``noise_decay_steps`` environment steps and stays there.
+
+    TD3's three changes to DDPG (Fujimoto et al., 2018; none is in the paper, all off by
+    default): ``twin_critics`` trains a second critic and takes the smaller of the two target
+    values in eq. 10 (clipped double-Q); ``target_noise_std`` > 0 adds clipped Gaussian noise
+    (at most ``target_noise_clip``) to the target actor's rates before the target critic reads
+    them (target policy smoothing); ``policy_delay`` = d updates the actor and soft-updates the
+    targets on every d-th critic update only.
     """
 
     actor_hidden: tuple[int, ...] = (512, 512, 512)
@@ -43,6 +50,10 @@ class AgentConfig:
     noise_std: float = 0.5
     noise_std_final: float = 0.05
     noise_decay_steps: int = 100_000
+    twin_critics: bool = False  # TD3's clipped double-Q
+    target_noise_std: float = 0.0  # TD3's target policy smoothing, in rate units (rates lie in [0, 1])
+    target_noise_clip: float = 0.25
+    policy_delay: int = 1  # critic updates per actor (and target) update
     random_steps: int = 0  # uniformly random rates for the first steps (0: the policy from the start)
     learning_starts: int = 256  # environment steps before the first gradient update
     gradient_steps: int = 1  # gradient updates per (vector) environment step
@@ -54,7 +65,7 @@ class AgentConfig:
         object.__setattr__(self, "actor_hidden", tuple(self.actor_hidden))
         object.__setattr__(self, "critic_hidden", tuple(self.critic_hidden))
         for name in ("buffer_size", "batch_size", "time_steps", "noise_decay_steps", "gradient_steps", "log_interval",
-                     "action_population"):
+                     "action_population", "policy_delay"):
             check_int(name, getattr(self, name))
         for name in ("random_steps", "learning_starts", "seed", "observation_population"):
             check_int(name, getattr(self, name), minimum=0)
@@ -66,7 +77,9 @@ class AgentConfig:
             check_positive(name, getattr(self, name))
         check_unit_interval("tau", self.tau, closed_right=True)
         check_unit_interval("gamma", self.gamma, closed_right=True)
-        for name in ("noise_std", "noise_std_final"):
+        if not isinstance(self.twin_critics, bool):
+            raise TypeError(f"twin_critics must be a bool, got {self.twin_critics!r}")
+        for name in ("noise_std", "noise_std_final", "target_noise_std", "target_noise_clip"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and value >= 0):
                 raise ValueError(f"{name} must be a number >= 0, got {value!r}")
@@ -76,7 +89,8 @@ class AgentConfig:
 
     # Fields that shape the policy a checkpoint holds: a loaded agent must keep them.
     POLICY_FIELDS = ("actor_hidden", "critic_hidden", "time_steps", "decay_current", "decay_voltage", "threshold",
-                     "surrogate", "detach_reset", "observation_population", "action_population", "buffer_size")
+                     "surrogate", "detach_reset", "observation_population", "action_population", "buffer_size",
+                     "twin_critics")
 
     def neuron(self) -> TSLIF:
         """The TS-LIF parameters of every actor layer."""

@@ -12,6 +12,17 @@ def td_target(rewards: torch.Tensor, terminated: torch.Tensor, next_q: torch.Ten
     return rewards + gamma * next_q * (1 - terminated)
 
 
+def clipped_double_q(next_q: torch.Tensor, twin_next_q: torch.Tensor) -> torch.Tensor:
+    """TD3's clipped double-Q: the smaller of two target critics' values, taken per sample."""
+    return torch.minimum(next_q, twin_next_q)
+
+
+def smoothed_rates(rates: torch.Tensor, std: float, clip: float, generator: torch.Generator) -> torch.Tensor:
+    """TD3's target policy smoothing in rate space: rates + clip(N(0, std²), ±clip), kept in [0, 1]."""
+    noise = (torch.randn(rates.shape, generator=generator) * std).clamp(-clip, clip)
+    return (rates + noise).clamp(0.0, 1.0)
+
+
 def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean squared TD error, eq. 10."""
     return ((target - q) ** 2).mean()
