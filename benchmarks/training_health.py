@@ -18,21 +18,16 @@ import json
 import statistics
 from pathlib import Path
 
+from mav_nav.results import stage_episodes
+
 
 def health(run_dir: Path, window: int) -> dict:
     """The row of one run directory."""
     progress = json.loads((run_dir / "progress.json").read_text())
-    episodes, train = {}, []
+    stage_success = [100.0 * sum(r["success"] for r in rows) / len(rows) if rows else None
+                     for rows in stage_episodes(run_dir, progress)]
     with open(run_dir / "metrics.jsonl") as f:
-        for row in map(json.loads, f):
-            if row["kind"] == "episode":
-                episodes[row["episode"]] = row
-            elif row["kind"] == "train" and "critic_loss" in row:
-                train.append(row)
-    stage_success = []
-    for stage in progress["completed"]:
-        rows = [episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
-        stage_success.append(100.0 * sum(r["success"] for r in rows) / len(rows) if rows else None)
+        train = [row for row in map(json.loads, f) if row["kind"] == "train" and "critic_loss" in row]
     last_step = train[-1]["step"] if train else 0
     recent = [r for r in train if r["step"] > last_step - window]
     critics = 2 if progress["config"].get("twin_critics", False) else 1

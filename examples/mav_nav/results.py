@@ -107,6 +107,14 @@ def digest_evaluation(eval_dir: str | Path) -> tuple[dict, dict]:
     return evaluation, trajectories
 
 
+def stage_episodes(run_dir: str | Path, progress: dict) -> list[list[dict]]:
+    """The episode rows of ``metrics.jsonl`` in each of ``progress``'s completed stages. An episode
+    logged twice (a run resumed from a checkpoint taken before it) counts once: its later row."""
+    episodes = {row["episode"]: row for row in _read_jsonl(Path(run_dir) / "metrics.jsonl") if row["kind"] == "episode"}
+    return [[episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
+            for stage in progress["completed"]]
+
+
 def digest_run(run_dir: str | Path) -> dict:
     """The digest entry of one run directory (see the module docstring)."""
     run_dir = Path(run_dir)
@@ -116,10 +124,8 @@ def digest_run(run_dir: str | Path) -> dict:
     progress = json.loads(progress_path.read_text())
     config = progress["config"]
     spiking = progress["agent"] != "ddpg"
-    episodes = {row["episode"]: row for row in _read_jsonl(run_dir / "metrics.jsonl") if row["kind"] == "episode"}
     stages = []
-    for stage in progress["completed"]:
-        rows = [episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
+    for stage, rows in zip(progress["completed"], stage_episodes(run_dir, progress)):
         entry = {key: stage[key] for key in ("world", "episodes", "seconds", "steps_at_end", "updates_at_end")}
         entry["reward_curve"] = _windowed([r["return"] for r in rows], REWARD_WINDOW)
         if rows and all("success" in r for r in rows):  # runs logged before episode rows carried it have none
