@@ -14,7 +14,8 @@ from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
 from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
-from mav_nav.results import PAPER_SUCCESS, digest, evaluated_worlds, markdown_table, method_label, method_rows, variant
+from mav_nav.results import (PAPER_SUCCESS, digest, evaluated_worlds, markdown_table, method_label, method_rows,
+                             select_variants, variant)
 from mav_nav.plots import variant_dashes
 from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
 from mav_tiny import tiny_schedule, write_tiny_files
@@ -207,6 +208,18 @@ def test_variant_names_every_departure_from_the_task_setup():
         "curriculum train-1 x100 + train-2 x200 + train-3 x300 + train-4 x400 + train-4 x400")
 
 
+def test_select_variants_keeps_the_task_config_and_the_named_variants_only():
+    result = {"runs": [_evaluated(0, 0.2), {**_evaluated(1, 0.3), "variant": "noise_std=0.2"},
+                       {**_evaluated(2, 0.4), "variant": "the paper's memoryless state"}], "paper_success": PAPER_SUCCESS}
+    assert [r["seed"] for r in select_variants(result, [])["runs"]] == [0]
+    chosen = select_variants(result, ["the paper's memoryless state"])
+    assert [r["seed"] for r in chosen["runs"]] == [0, 2] and chosen["paper_success"] == PAPER_SUCCESS
+    assert len(result["runs"]) == 3  # the digest itself is left whole
+    with pytest.raises(ValueError, match=r"among the digest's \['noise_std=0.2', \"the paper's memoryless state\"\]; "
+                                         r"got \['memoryless'\]"):
+        select_variants(result, ["memoryless"])  # a name, not a pattern: no silent partial match
+
+
 def test_every_variant_of_a_figure_gets_its_own_dashes():
     styles = [variant_dashes(i) for i in range(12)]  # more variants than the four named patterns
     assert len({repr(s) for s in styles}) == len(styles)
@@ -231,6 +244,14 @@ def test_plot_draws_every_figure_from_runs_and_again_from_the_digest(swept, tmp_
     assert sorted(p.name for p in again.glob("*.png")) == drawn
     with pytest.raises(SystemExit, match="no progress.json"):
         main(["plot", "--runs", str(tmp_path), "--out", str(again)])
+    variants = sorted({r["variant"] for r in json.loads((figures / "results.json").read_text())["runs"]})
+    chosen = tmp_path / "chosen"
+    main(["plot", "--results", str(figures / "results.json"), "--out", str(chosen), "--variants", *variants])
+    assert sorted(p.name for p in chosen.glob("*.png")) == drawn
+    with pytest.raises(SystemExit, match="--variants: variants must be among"):
+        main(["plot", "--results", str(figures / "results.json"), "--out", str(chosen), "--variants", "bogus"])
+    with pytest.raises(SystemExit, match="nothing to draw"):  # every fixture run departs from the task config
+        main(["plot", "--results", str(figures / "results.json"), "--out", str(chosen), "--variants"])
 
 
 def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it(swept, tmp_path, capsys):

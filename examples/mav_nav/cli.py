@@ -197,7 +197,7 @@ def _sweep(args: argparse.Namespace) -> None:
 
 def _plot(args: argparse.Namespace) -> None:
     from mav_nav.plots import all_figures
-    from mav_nav.results import markdown_table, write_digest
+    from mav_nav.results import markdown_table, select_variants, write_digest
 
     if args.results and not args.runs:
         result = json.loads(args.results.read_text())
@@ -208,7 +208,13 @@ def _plot(args: argparse.Namespace) -> None:
         if not runs:
             raise SystemExit(f"none of {[str(d) for d in args.runs]} is a training run directory (no progress.json)")
         result = write_digest(runs, args.results or args.out / "results.json")
-    for path in all_figures(result, args.out):
+    try:
+        drawn = result if args.variants is None else select_variants(result, args.variants)
+    except ValueError as error:
+        raise SystemExit(f"--variants: {error}") from None
+    if not drawn["runs"]:
+        raise SystemExit(f"--variants: the digest has no task-config run and none of {args.variants}; nothing to draw")
+    for path in all_figures(drawn, args.out):
         print(f"wrote {path}")
     print(markdown_table(result))
 
@@ -313,6 +319,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=Path, nargs="*", default=[], help="run directories (their eval/ folders included)")
     p.add_argument("--results", type=Path, help="digest JSON: written from --runs, or read when no --runs are given")
     p.add_argument("--out", type=Path, required=True, help="directory for the PNG figures")
+    p.add_argument("--variants", nargs="*", default=None, metavar="VARIANT",
+                   help="draw the task config's runs and only these variants, named as the table prints them "
+                        "inside the parentheses (no name: the task config's alone; default: every variant); "
+                        "the table and the digest keep every run")
     p.set_defaults(run=_plot)
 
     p = sub.add_parser("demo", help="evaluate the shipped HDDPG-STBP T=5 and DDPG policies (the main job)")

@@ -160,6 +160,21 @@ def write_digest(run_dirs: Iterable[str | Path], path: str | Path) -> dict:
     return result
 
 
+def select_variants(result: dict, variants: Sequence[str]) -> dict:
+    """The digest with the task config's runs and those of the named ``variants`` only.
+
+    A variant is named as the tables print it inside the parentheses, e.g. ``"the paper's
+    memoryless state"``; no name keeps the task config's runs alone. Figures drawn from the
+    selection stay legible when a digest holds many variants.
+    """
+    known = sorted({run["variant"] for run in result["runs"] if run["variant"]})
+    unknown = [v for v in variants if v not in known]
+    if unknown:
+        raise ValueError(f"variants must be among the digest's {known}; got {unknown}")
+    wanted = {"", *variants}
+    return {**result, "runs": [run for run in result["runs"] if run["variant"] in wanted]}
+
+
 def _mean_std(values: Sequence[float]) -> tuple[float, float, int]:
     values = [v for v in values if v is not None and np.isfinite(v)]
     if not values:
