@@ -200,6 +200,7 @@ class ActorCriticAgent:
         """One gradient update of the critic(s) on a sampled minibatch; of the actor, then the soft
         update of the targets, on every ``policy_delay``-th call (every call by default)."""
         cfg = self.config
+        update = self.num_updates + 1
         batch = self.replay.sample(cfg.batch_size, self.rng)
         with torch.no_grad():
             # eq. 10: the target spiking actor sees its own encoding of s′
@@ -214,30 +215,28 @@ class ActorCriticAgent:
         loss_critic = critic_loss(q, target)
         if self.twin_critic is not None:  # both critics fit the one shared target; the logged loss is their sum
             loss_critic = loss_critic + critic_loss(self.twin_critic(batch.states, batch.rates), target)
-        self._check_loss("critic", loss_critic)
+        self._check_loss("critic", loss_critic, update)
         self.critic_optimizer.zero_grad(set_to_none=True)
         loss_critic.backward()
         self.critic_optimizer.step()
         row = {"critic_loss": loss_critic.item(), "mean_q": q.mean().item()}
-        if (self.num_updates + 1) % cfg.policy_delay:
-            self.num_updates += 1
-            return row
 
-        loss_actor = actor_loss(self.critic(batch.states, self.actor(batch.states, self.generator)))
-        self._check_loss("actor", loss_actor)
-        self.actor_optimizer.zero_grad(set_to_none=True)
-        loss_actor.backward()
-        self.actor_optimizer.step()
+        if update % cfg.policy_delay == 0:
+            loss_actor = actor_loss(self.critic(batch.states, self.actor(batch.states, self.generator)))
+            self._check_loss("actor", loss_actor, update)
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            loss_actor.backward()
+            self.actor_optimizer.step()
+            for target_module, source in self._target_pairs():
+                soft_update_(target_module, source, cfg.tau)
+            row["actor_loss"] = loss_actor.item()
+        self.num_updates = update
+        return row
 
-        for target, source in self._target_pairs():
-            soft_update_(target, source, cfg.tau)
-        self.num_updates += 1
-        return row | {"actor_loss": loss_actor.item()}
-
-    def _check_loss(self, name: str, loss: torch.Tensor) -> None:
+    def _check_loss(self, name: str, loss: torch.Tensor, update: int) -> None:
         if not torch.isfinite(loss):
             raise FloatingPointError(
-                f"{name} loss became {loss.item()} at update {self.num_updates + 1} "
+                f"{name} loss became {loss.item()} at update {update} "
                 f"(step {self.num_timesteps}); training stopped before the update, checkpoints on disk are untouched"
             )
 
