@@ -273,8 +273,10 @@ def test_nan_loss_stops_and_leaves_checkpoint_intact(tmp_path):
     saved = path.read_bytes()
     with torch.no_grad():
         agent.critic.net[0].weight.fill_(float("nan"))
-    with pytest.raises(FloatingPointError, match="critic loss"):
+    before = agent.num_updates
+    with pytest.raises(FloatingPointError, match=f"critic loss became nan at update {before + 1} "):
         agent.learn(pendulum(), 50, checkpoint_path=path, checkpoint_every=25, progress_bar=False)
+    assert agent.num_updates == before  # the failed update is not counted
     assert path.read_bytes() == saved
     assert DDPG.load(path).num_timesteps == 50
 
