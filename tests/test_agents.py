@@ -14,8 +14,9 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spikerl.agents import (DDPG, HDDPG, AgentConfig, actor_loss, clipped_double_q, critic_loss, smoothed_rates,
-                           soft_update_, td_target)
+import spikerl.agents.agent as agent_module
+from spikerl.agents import (DDPG, HDDPG, AgentConfig, actor_loss, clipped_double_q, critic_loss, inverted_gradients,
+                           smoothed_rates, soft_update_, td_target)
 
 TINY = dict(actor_hidden=(16,), critic_hidden=(16,), batch_size=16, learning_starts=32, log_interval=25,
             time_steps=3, actor_lr=1e-3, critic_lr=1e-3, buffer_size=1000)
@@ -132,6 +133,42 @@ def test_smoothed_rates_stay_rates_and_move_at_most_the_clip(rates, std, clip, s
     smoothed = smoothed_rates(rates, std, clip, torch.Generator().manual_seed(seed))
     assert bool(((smoothed >= 0) & (smoothed <= 1)).all())
     assert bool(((smoothed - rates).abs() <= clip + 1e-6).all())
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(-1e3, 1e3)), min_size=1, max_size=16))
+def test_inverted_gradients_scale_each_push_by_the_room_left_to_its_bound(pairs):
+    rates = torch.tensor([r for r, _ in pairs], requires_grad=True)
+    grad = torch.tensor([g for _, g in pairs])
+    out = inverted_gradients(rates)
+    assert torch.equal(out, rates)  # the identity forward
+    out.backward(grad)
+    expected = torch.where(grad < 0, grad * (1 - rates.detach()), grad * rates.detach())
+    assert torch.allclose(rates.grad, expected)
+    assert bool((rates.grad.abs() <= grad.abs()).all()) and bool((rates.grad * grad >= 0).all())
+    # at a bound, the push past it is gone and the push back is whole
+    pinned = torch.tensor([1.0, 1.0, 0.0, 0.0], requires_grad=True)
+    inverted_gradients(pinned).backward(torch.tensor([-2.0, 2.0, 2.0, -2.0]))  # descent: up, down, down, up
+    assert pinned.grad.tolist() == [0.0, 2.0, 0.0, -2.0]
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+@pytest.mark.parametrize("invert", [False, True])
+def test_invert_gradients_stands_between_the_actor_and_the_critic_in_the_actor_update(cls, invert, monkeypatch):
+    seen = []
+
+    def spy(rates):
+        seen.append(rates.requires_grad)
+        return inverted_gradients(rates)
+
+    monkeypatch.setattr(agent_module, "inverted_gradients", spy)
+    env = pendulum()
+    agent = make(cls, env, invert_gradients=invert, learning_starts=10**6)
+    agent.learn(env, 40, progress_bar=False)
+    assert "actor_loss" in agent.train_step()
+    assert seen == ([True] if invert else [])  # on the actor's differentiable rates, once per actor update
+    with pytest.raises(TypeError, match="invert_gradients must be a bool"):
+        AgentConfig(invert_gradients=1)
 
 
 def _constant_output(critic: torch.nn.Module, value: float) -> None:

@@ -195,12 +195,15 @@ def test_variant_names_every_departure_from_the_task_setup():
     older = {k: v for k, v in config.items() if k != "observation_population"}  # a run from before the field
     assert variant("hddpg", older, DEFAULT_ENVS) == "observation_population=None"
     # ... except a field whose value every run before it had by construction
-    for field in ("detach_reset", "twin_critics", "target_noise_std", "target_noise_clip", "policy_delay"):
+    for field in ("detach_reset", "twin_critics", "target_noise_std", "target_noise_clip", "policy_delay",
+                  "invert_gradients"):
         assert variant("hddpg", {k: v for k, v in config.items() if k != field}, DEFAULT_ENVS) == ""
     td3 = json.loads((CONFIG_FILE.parent / "td3.json").read_text())
     assert variant("ddpg", {**ddpg, **td3}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == (
         "policy_delay=2, target_noise_std=0.1, twin_critics=True")
     assert variant("hddpg", {**config, "detach_reset": True}, DEFAULT_ENVS) == "detach_reset=True"
+    inverted = json.loads((CONFIG_FILE.parent / "invert-gradients.json").read_text())
+    assert variant("hddpg", {**config, **inverted}, DEFAULT_ENVS) == "invert_gradients=True"
     assert variant("ddpg", {**ddpg, "detach_reset": True}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""
     curriculum = [{"world": w, "episodes": e} for w, e in CURRICULUM]
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum) == ""

@@ -62,9 +62,9 @@ def run_label(method: str, setup: str) -> str:
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
 # Fields added after runs were made that those runs had anyway, by construction (before the
-# option existed every gradient went through the reset, and every update was DDPG's).
+# option existed every gradient went through the reset, and every update was DDPG's, unscaled).
 IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "target_noise_std": 0.0,
-                            "target_noise_clip": 0.25, "policy_delay": 1}
+                            "target_noise_clip": 0.25, "policy_delay": 1, "invert_gradients": False}
 
 
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,

@@ -3,7 +3,8 @@
 from spikerl.agents.agent import AGENT_CLASSES, DDPG, HDDPG, ActorCriticAgent, load_agent
 from spikerl.agents.config import AgentConfig
 from spikerl.agents.evaluation import evaluate_episodes, mean_return
-from spikerl.agents.losses import actor_loss, clipped_double_q, critic_loss, smoothed_rates, soft_update_, td_target
+from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, inverted_gradients, smoothed_rates,
+                                  soft_update_, td_target)
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import Batch, ReplayBuffer
 
@@ -20,6 +21,7 @@ __all__ = [
     "SpikingActor",
     "actor_loss",
     "clipped_double_q",
+    "inverted_gradients",
     "critic_loss",
     "evaluate_episodes",
     "load_agent",

@@ -21,7 +21,8 @@ from tqdm.auto import tqdm
 
 from spikerl.agents.checkpoint import atomic_save, check_architecture, load_checkpoint
 from spikerl.agents.config import AgentConfig
-from spikerl.agents.losses import actor_loss, clipped_double_q, critic_loss, smoothed_rates, soft_update_, td_target
+from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, inverted_gradients, smoothed_rates,
+                                  soft_update_, td_target)
 from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import ReplayBuffer
@@ -222,7 +223,10 @@ class ActorCriticAgent:
         row = {"critic_loss": loss_critic.item(), "mean_q": q.mean().item()}
 
         if update % cfg.policy_delay == 0:
-            loss_actor = actor_loss(self.critic(batch.states, self.actor(batch.states, self.generator)))
+            rates = self.actor(batch.states, self.generator)
+            if cfg.invert_gradients:
+                rates = inverted_gradients(rates)
+            loss_actor = actor_loss(self.critic(batch.states, rates))
             self._check_loss("actor", loss_actor, update)
             self.actor_optimizer.zero_grad(set_to_none=True)
             loss_actor.backward()

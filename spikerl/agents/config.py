@@ -28,6 +28,10 @@ class AgentConfig:
     (at most ``target_noise_clip``) to the target actor's rates before the target critic reads
     them (target policy smoothing); ``policy_delay`` = d updates the actor and soft-updates the
     targets on every d-th critic update only.
+
+    ``invert_gradients`` (Hausknecht & Stone, 2016; not in the paper, off by default) scales the
+    critic's gradient on each actor rate by the room left towards the bound it pushes to
+    (:func:`~spikerl.agents.inverted_gradients`), so the actor is not driven into saturation.
     """
 
     actor_hidden: tuple[int, ...] = (512, 512, 512)
@@ -54,6 +58,7 @@ class AgentConfig:
     target_noise_std: float = 0.0  # TD3's target policy smoothing, in rate units (rates lie in [0, 1])
     target_noise_clip: float = 0.25
     policy_delay: int = 1  # critic updates per actor (and target) update
+    invert_gradients: bool = False  # bounded-action gradients of eq. 11 (inverted_gradients)
     random_steps: int = 0  # uniformly random rates for the first steps (0: the policy from the start)
     learning_starts: int = 256  # environment steps before the first gradient update
     gradient_steps: int = 1  # gradient updates per (vector) environment step
@@ -77,8 +82,9 @@ class AgentConfig:
             check_positive(name, getattr(self, name))
         check_unit_interval("tau", self.tau, closed_right=True)
         check_unit_interval("gamma", self.gamma, closed_right=True)
-        if not isinstance(self.twin_critics, bool):
-            raise TypeError(f"twin_critics must be a bool, got {self.twin_critics!r}")
+        for name in ("twin_critics", "invert_gradients"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("noise_std", "noise_std_final", "target_noise_std", "target_noise_clip"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and value >= 0):

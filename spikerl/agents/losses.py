@@ -23,6 +23,29 @@ def smoothed_rates(rates: torch.Tensor, std: float, clip: float, generator: torc
     return (rates + noise).clamp(0.0, 1.0)
 
 
+class _InvertedGradient(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, rates: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(rates)
+        return rates.clone()
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (rates,) = ctx.saved_tensors
+        # a descent step moves a rate up where the loss's gradient is negative: scale by the room left
+        return torch.where(grad < 0, grad * (1 - rates), grad * rates)
+
+
+def inverted_gradients(rates: torch.Tensor) -> torch.Tensor:
+    """The identity on rates in [0, 1] whose backward pass scales each gradient by the room the
+    descent step has left: by 1 − rate where it pushes the rate up, by rate where down.
+
+    Hausknecht & Stone's (2016) inverting gradients for a bounded action: the actor is not driven
+    past its bounds, where a sigmoid's gradient vanishes and the rectangular surrogate's is 0.
+    """
+    return _InvertedGradient.apply(rates)
+
+
 def critic_loss(q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean squared TD error, eq. 10."""
     return ((target - q) ** 2).mean()
