@@ -146,29 +146,29 @@ def test_inverted_gradients_scale_each_push_by_the_room_left_to_its_bound(pairs)
     expected = torch.where(grad < 0, grad * (1 - rates.detach()), grad * rates.detach())
     assert torch.allclose(rates.grad, expected)
     assert bool((rates.grad.abs() <= grad.abs()).all()) and bool((rates.grad * grad >= 0).all())
-    # at a bound, the push past it is gone and the push back is whole
+
+
+def test_inverted_gradients_drop_the_push_past_a_bound_and_keep_the_push_back():
     pinned = torch.tensor([1.0, 1.0, 0.0, 0.0], requires_grad=True)
-    inverted_gradients(pinned).backward(torch.tensor([-2.0, 2.0, 2.0, -2.0]))  # descent: up, down, down, up
+    # dL/d(rate) < 0: a descent step moves the rate up; > 0: down
+    inverted_gradients(pinned).backward(torch.tensor([-2.0, 2.0, 2.0, -2.0]))  # up, down, down, up
     assert pinned.grad.tolist() == [0.0, 2.0, 0.0, -2.0]
+    with pytest.raises(TypeError, match="invert_gradients must be a bool, got 1"):
+        AgentConfig(invert_gradients=1)
 
 
 @pytest.mark.parametrize("cls", [DDPG, HDDPG])
 @pytest.mark.parametrize("invert", [False, True])
 def test_invert_gradients_stands_between_the_actor_and_the_critic_in_the_actor_update(cls, invert, monkeypatch):
-    seen = []
-
-    def spy(rates):
-        seen.append(rates.requires_grad)
-        return inverted_gradients(rates)
-
-    monkeypatch.setattr(agent_module, "inverted_gradients", spy)
+    # a stand-in that cuts the gradient: if its output is what the critic reads, the actor cannot move
+    monkeypatch.setattr(agent_module, "inverted_gradients", lambda rates: rates.detach())
     env = pendulum()
     agent = make(cls, env, invert_gradients=invert, learning_starts=10**6)
     agent.learn(env, 40, progress_bar=False)
+    before = copy.deepcopy(agent.actor.state_dict())
     assert "actor_loss" in agent.train_step()
-    assert seen == ([True] if invert else [])  # on the actor's differentiable rates, once per actor update
-    with pytest.raises(TypeError, match="invert_gradients must be a bool"):
-        AgentConfig(invert_gradients=1)
+    moved = any(not torch.equal(v, agent.actor.state_dict()[k]) for k, v in before.items())
+    assert moved is not invert
 
 
 def _constant_output(critic: torch.nn.Module, value: float) -> None:

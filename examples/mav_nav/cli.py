@@ -212,7 +212,7 @@ def _plot(args: argparse.Namespace) -> None:
         drawn = result if args.variants is None else select_variants(result, args.variants)
     except ValueError as error:
         raise SystemExit(f"--variants: {error}") from None
-    if not drawn["runs"]:
+    if args.variants is not None and not drawn["runs"]:
         raise SystemExit(f"--variants: the digest has no task-config run and none of {args.variants}; nothing to draw")
     for path in all_figures(drawn, args.out):
         print(f"wrote {path}")

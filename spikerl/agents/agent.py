@@ -241,7 +241,7 @@ class ActorCriticAgent:
         if not torch.isfinite(loss):
             raise FloatingPointError(
                 f"{name} loss became {loss.item()} at update {update} "
-                f"(step {self.num_timesteps}); training stopped before the update, checkpoints on disk are untouched"
+                f"(step {self.num_timesteps}); training stopped before the {name}'s step, checkpoints on disk are untouched"
             )
 
     def learn(
