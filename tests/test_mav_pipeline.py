@@ -14,8 +14,8 @@ from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
 from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
-from mav_nav.results import (PAPER_SUCCESS, digest, evaluated_worlds, markdown_table, method_label, method_rows,
-                             select_variants, variant)
+from mav_nav.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
+                             method_label, method_rows, select_variants, variant)
 from mav_nav.plots import variant_dashes
 from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
 from mav_tiny import tiny_schedule, write_tiny_files
@@ -223,6 +223,18 @@ def test_select_variants_keeps_the_task_config_and_the_named_variants_only():
         select_variants(result, ["memoryless"])  # a name, not a pattern: no silent partial match
 
 
+def test_merging_digests_replaces_a_run_of_the_same_method_variant_t_and_seed_and_keeps_the_rest():
+    old = {"runs": [_evaluated(1, 0.2), _evaluated(0, 0.1), {**_evaluated(0, 0.5), "variant": "noise_std=0.2"}],
+           "paper_success": {}}
+    merged, replaced = merge_digests(old, {"runs": [_evaluated(0, 0.3), _evaluated(2, 0.4)]})
+    assert [(r["variant"], r["seed"], r["evaluation"]["eval-1"]["success_rate"]) for r in merged["runs"]] == [
+        ("", 0, 0.3), ("", 1, 0.2), ("", 2, 0.4), ("noise_std=0.2", 0, 0.5)]
+    assert replaced == [_evaluated(0, 0.1)] and merged["paper_success"] == PAPER_SUCCESS
+    assert len(old["runs"]) == 3  # the old digest is left as it was
+    with pytest.raises(ValueError, match="each method, variant, T and seed once"):
+        merge_digests(old, {"runs": [_evaluated(0, 0.3), _evaluated(0, 0.4)]})
+
+
 def test_every_variant_of_a_figure_gets_its_own_dashes():
     styles = [variant_dashes(i) for i in range(12)]  # more variants than the four named patterns
     assert len({repr(s) for s in styles}) == len(styles)
@@ -255,6 +267,27 @@ def test_plot_draws_every_figure_from_runs_and_again_from_the_digest(swept, tmp_
         main(["plot", "--results", str(figures / "results.json"), "--out", str(chosen), "--variants", "bogus"])
     with pytest.raises(SystemExit, match="nothing to draw"):  # every fixture run departs from the task config
         main(["plot", "--results", str(figures / "results.json"), "--out", str(chosen), "--variants"])
+
+
+def test_plot_add_grows_a_digest_run_by_run_without_the_earlier_run_directories(swept, tmp_path, capsys):
+    runs, cells = swept
+    whole = digest([runs / c.name for c in cells])
+    grown = tmp_path / "results.json"
+    main(["plot", "--runs", str(runs / cells[0].name), "--results", str(grown), "--out", str(tmp_path / "first")])
+    capsys.readouterr()
+    main(["plot", "--add", "--runs", str(runs / cells[1].name), "--results", str(grown), "--out", str(tmp_path / "f")])
+    assert json.loads(grown.read_text()) == json.loads(json.dumps(whole))
+    assert "replaced" not in capsys.readouterr().out
+    main(["plot", "--add", "--runs", str(runs / cells[1].name), "--results", str(grown), "--out", str(tmp_path / "f")])
+    assert "replaced ('HDDPG-STBP'" in capsys.readouterr().out  # trained again: one entry, the newer
+    assert len(json.loads(grown.read_text())["runs"]) == len(cells)
+    with pytest.raises(SystemExit, match="--add needs"):
+        main(["plot", "--add", "--runs", str(runs / cells[1].name), "--out", str(tmp_path / "f")])
+    with pytest.raises(SystemExit, match="--add: path must be an existing results digest"):
+        main(["plot", "--add", "--runs", str(runs / cells[1].name), "--results", str(tmp_path / "none.json"),
+              "--out", str(tmp_path / "f")])
+    with pytest.raises(FileNotFoundError, match="existing results digest"):
+        add_to_digest([runs / cells[1].name], tmp_path / "none.json")
 
 
 def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it(swept, tmp_path, capsys):

@@ -197,8 +197,10 @@ def _sweep(args: argparse.Namespace) -> None:
 
 def _plot(args: argparse.Namespace) -> None:
     from mav_nav.plots import all_figures
-    from mav_nav.results import markdown_table, select_variants, write_digest
+    from mav_nav.results import add_to_digest, markdown_table, run_identity, select_variants, write_digest
 
+    if args.add and not (args.runs and args.results):
+        raise SystemExit("--add needs the run directories to add (--runs) and the digest to add them to (--results)")
     if args.results and not args.runs:
         result = json.loads(args.results.read_text())
     else:
@@ -207,7 +209,15 @@ def _plot(args: argparse.Namespace) -> None:
         runs = [d for d in args.runs if (d / "progress.json").is_file()]
         if not runs:
             raise SystemExit(f"none of {[str(d) for d in args.runs]} is a training run directory (no progress.json)")
-        result = write_digest(runs, args.results or args.out / "results.json")
+        if args.add:
+            try:
+                result, replaced = add_to_digest(runs, args.results)
+            except (FileNotFoundError, ValueError) as error:
+                raise SystemExit(f"--add: {error}") from None
+            for run in replaced:
+                print(f"replaced {run_identity(run)} in {args.results}")
+        else:
+            result = write_digest(runs, args.results or args.out / "results.json")
     try:
         drawn = result if args.variants is None else select_variants(result, args.variants)
     except ValueError as error:
@@ -318,6 +328,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plot", help="Figs. 8-13 and the results table from run directories or a results digest")
     p.add_argument("--runs", type=Path, nargs="*", default=[], help="run directories (their eval/ folders included)")
     p.add_argument("--results", type=Path, help="digest JSON: written from --runs, or read when no --runs are given")
+    p.add_argument("--add", action="store_true",
+                   help="add the --runs to the existing --results digest (replacing its runs of the same method, "
+                        "variant, T and seed) instead of writing a digest of the --runs alone")
     p.add_argument("--out", type=Path, required=True, help="directory for the PNG figures")
     p.add_argument("--variants", nargs="*", default=None, metavar="VARIANT",
                    help="draw the task config's runs and only these variants, named as the table prints them "

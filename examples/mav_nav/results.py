@@ -144,13 +144,22 @@ def digest_run(run_dir: str | Path) -> dict:
     }
 
 
+def run_identity(run: dict) -> tuple:
+    """What one digest entry stands for: its method, variant, T and seed (run directories of
+    different roots share names, e.g. ``hddpg-stbp-compiled-T5-s0``, so the name is not it)."""
+    return run["method"], run["variant"], run["time_steps"] or 0, run["seed"]
+
+
+def _digest_of(runs: list[dict]) -> dict:
+    return {"runs": sorted(runs, key=run_identity), "paper_success": PAPER_SUCCESS}
+
+
 def digest(run_dirs: Iterable[str | Path]) -> dict:
     """The digest of several run directories, with the paper's numbers alongside."""
     runs = [digest_run(d) for d in run_dirs]
     if not runs:
         raise ValueError("run_dirs must name at least one training run directory")
-    return {"runs": sorted(runs, key=lambda r: (r["method"], r["variant"], r["time_steps"] or 0, r["seed"])),
-            "paper_success": PAPER_SUCCESS}
+    return _digest_of(runs)
 
 
 def write_digest(run_dirs: Iterable[str | Path], path: str | Path) -> dict:
@@ -158,6 +167,32 @@ def write_digest(run_dirs: Iterable[str | Path], path: str | Path) -> dict:
     result = digest(run_dirs)
     atomic_write_json(result, path)
     return result
+
+
+def merge_digests(result: dict, added: dict) -> tuple[dict, list[dict]]:
+    """``result`` with ``added``'s runs in it, and the runs of ``result`` they replaced.
+
+    A run of ``added`` replaces the one of ``result`` with the same :func:`run_identity` (a run
+    trained further, or trained again); every other run of ``result`` is kept. This is how a
+    digest grows across sessions whose run directories did not survive.
+    """
+    new = {run_identity(run) for run in added["runs"]}
+    if len(new) != len(added["runs"]):
+        raise ValueError("added must hold each method, variant, T and seed once")
+    replaced = [run for run in result["runs"] if run_identity(run) in new]
+    kept = [run for run in result["runs"] if run_identity(run) not in new]
+    return _digest_of(kept + added["runs"]), replaced
+
+
+def add_to_digest(run_dirs: Iterable[str | Path], path: str | Path) -> tuple[dict, list[dict]]:
+    """Digest ``run_dirs`` into the digest at ``path`` (:func:`merge_digests`), written back
+    atomically; returns the merged digest and the runs it replaced."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"path must be an existing results digest to add runs to, got {str(path)!r}")
+    merged, replaced = merge_digests(json.loads(path.read_text()), digest(run_dirs))
+    atomic_write_json(merged, path)
+    return merged, replaced
 
 
 def select_variants(result: dict, variants: Sequence[str]) -> dict:
