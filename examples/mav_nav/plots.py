@@ -76,7 +76,7 @@ def stage_curves(result: dict) -> tuple[list[Panel], dict[tuple[str, str, int | 
         for index, stage in enumerate(run["stages"]):
             for key in ("reward_curve", "success_curve"):
                 if key in stage:
-                    name = run_label(run["method"], run.get("variant", ""))
+                    name = run_label(run["method"], run["variant"])
                     curves.setdefault((key, name, run["time_steps"], (index, stage["world"])), []).append(stage[key])
     panels = sorted({(index, stage["world"]) for run in result["runs"] for index, stage in enumerate(run["stages"])})
     return panels, curves
@@ -133,7 +133,7 @@ def training_time(result: dict, path: Path) -> Path:
 def _by_method(rows: Sequence[dict], value) -> dict[tuple[str, str], list[tuple[int | None, tuple[float, float, int]]]]:
     series: dict[tuple[str, str], list] = {}
     for row in rows:
-        series.setdefault((row["method"], row.get("variant", "")), []).append((row["time_steps"], value(row)))
+        series.setdefault((row["method"], row["variant"]), []).append((row["time_steps"], value(row)))
     return series
 
 
