@@ -100,6 +100,39 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
     assert json.loads((files / "shipped-eval" / "summary-eval-1.json").read_text())["history"] == [3, 6]
 
 
+def test_a_training_collision_distance_ends_training_episodes_there_and_evaluation_keeps_table_1s(files, monkeypatch):
+    from mav_nav import batched, training
+    from mav_nav.results import digest_run
+
+    made = []
+
+    class Recording(training.MAVNavEnv):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self.collision_distance)
+
+    monkeypatch.setattr(training, "MAVNavEnv", Recording)
+    monkeypatch.setattr(batched, "MAVNavEnv", Recording)
+    out = files / "margin"
+    main(train_args(files, out, "--collision-distance", "0.75"))
+    assert json.loads((out / "progress.json").read_text())["collision_distance"] == 0.75
+    assert made.count(0.75) == 2 * 2  # both stages' two training envs
+    assert ", trained to a 0.75 m collision distance," in digest_run(out)["variant"]  # beside the tiny setup
+    made.clear()
+    training.evaluate(out / "checkpoint.pt", "eval-1", out / "eval", pairs=1)
+    assert made and set(made) == {0.5}
+    with pytest.raises(ValueError, match="started with collision_distance=0.75, not 0.5"):
+        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
+              collision_distance=0.5)
+    with pytest.raises(SystemExit, match="--collision-distance 0.6 \\(the run has 0.75\\)"):
+        main(["train", "--out", str(out), "--resume", "--collision-distance", "0.6"])
+    with pytest.raises(ValueError, match="collision_distance must be a number of metres >= 0.5 .* got 0.4"):
+        train(files / "closer", "hddpg", None, [Stage(str(files / "tiny.json"), 2)], collision_distance=0.4)
+    with pytest.raises(SystemExit):
+        main(train_args(files, files / "closer", "--collision-distance", "0.4"))
+    assert not (files / "closer" / "checkpoint.pt").exists()
+
+
 def test_resume_refuses_flags_that_disagree_with_the_stored_run(files):
     out = files / "stored"
     main(train_args(files, out))

@@ -207,6 +207,8 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("ddpg", {**ddpg, "detach_reset": True}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""
     curriculum = [{"world": w, "episodes": e} for w, e in CURRICULUM]
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum) == ""
+    assert variant("hddpg", config, DEFAULT_ENVS, collision_distance=0.5) == ""
+    assert variant("hddpg", config, DEFAULT_ENVS, collision_distance=0.75) == "trained to a 0.75 m collision distance"
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum + [{"world": "train-4", "episodes": 400}]) == (
         "curriculum train-1 x100 + train-2 x200 + train-3 x300 + train-4 x400 + train-4 x400")
 

@@ -130,7 +130,7 @@ def test_pair_validity_detects_violations():
     assert pair_is_valid(world, Pair((-4.0, 0.0, 0.0), (4.0, 0.0, 1.0)))
 
 
-@pytest.mark.parametrize("name", ["eval-1", "eval-2"])
+@pytest.mark.parametrize("name", sorted(EVAL_PAIR_SEEDS))
 def test_stored_pairs_are_valid_and_reproducible(name):
     world = load_world(name)
     pairs = load_pairs(name)
@@ -139,7 +139,7 @@ def test_stored_pairs_are_valid_and_reproducible(name):
     assert make_pairs(world, EVAL_PAIR_COUNT, EVAL_PAIR_SEEDS[name]) == pairs
 
 
-@pytest.mark.parametrize("name", ["eval-1", "eval-2"])
+@pytest.mark.parametrize("name", sorted(EVAL_PAIR_SEEDS))
 def test_regenerating_the_pairs_file_gives_the_same_bytes(name, tmp_path):
     world = load_world(name)
     path = tmp_path / f"{name}.pairs.json"
@@ -177,7 +177,7 @@ def _reachable(world, pair, clearance, cell=0.1):
     return bool(reached[i1, j1])
 
 
-@pytest.mark.parametrize("name", ["eval-1", "eval-2"])
+@pytest.mark.parametrize("name", sorted(EVAL_PAIR_SEEDS))
 def test_every_stored_pair_is_solvable_in_the_plane(name):
     """A path exists keeping 0.6 m (the 0.5 m collision distance plus a margin) from every
     pillar and wall, without even using the lowered pillars."""

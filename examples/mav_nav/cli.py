@@ -25,6 +25,7 @@ import torch
 from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.training import DEFAULT_ENVS
+from mav_nav.worlds import COLLISION_DISTANCE
 
 
 def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
@@ -36,6 +37,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
         "--backend": (args.backend, config["backend"]), "--time-steps": (args.time_steps, config["time_steps"]),
         "--gradient-steps": (args.gradient_steps, config["gradient_steps"]), "--envs": (args.envs, stored["num_envs"]),
         "--max-steps": (args.max_steps, stored["max_steps"]),
+        "--collision-distance": (args.collision_distance, stored.get("collision_distance", COLLISION_DISTANCE)),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }
@@ -84,7 +86,8 @@ def _train(args: argparse.Namespace) -> None:
         agent = train(args.out, agent_name, config, stages,
                       num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS,
                       resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
-                      restart_noise=args.restart_noise or None, history=args.history)
+                      restart_noise=args.restart_noise or None, history=args.history,
+                      collision_distance=args.collision_distance)
     except RunInUseError as error:
         raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -186,7 +189,8 @@ def _sweep(args: argparse.Namespace) -> None:
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
     extra = (["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
-             + (["--restart-noise"] if args.restart_noise else []))
+             + (["--restart-noise"] if args.restart_noise else [])
+             + (["--collision-distance", str(args.collision_distance)] if args.collision_distance is not None else []))
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
                        pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history)
     failed = sorted(name for name, code in status.items() if code != 0)
@@ -262,6 +266,16 @@ def _ship(args: argparse.Namespace) -> None:
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) and its record in {records_path}")
 
 
+def _training_collision_distance(text: str) -> float:
+    """argparse type of ``--collision-distance``: :func:`check_collision_distance`'s rule."""
+    from mav_nav.training import check_collision_distance
+
+    try:
+        return check_collision_distance(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of metres >= {COLLISION_DISTANCE}, got {text!r}") from None
+
+
 def _positive_int(text: str) -> int:
     """argparse type of a count: argparse names the flag in front of the message."""
     try:
@@ -299,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
                    help="append the observations of K steps before (default 10 20 40, not in the paper; "
                         "--history alone: the paper's memoryless state; a resumed run keeps its setting)")
+    p.add_argument("--collision-distance", type=_training_collision_distance, default=None, metavar="M",
+                   help=f"end training episodes at M metres from an obstacle (default Table I's {COLLISION_DISTANCE}; "
+                        "larger trains a safety margin; evaluation always uses Table I's)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
@@ -320,6 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields for every cell")
     p.add_argument("--restart-noise", action="store_true", help="every cell restarts its exploration noise at each stage")
     p.add_argument("--history", type=int, nargs="*", default=None, metavar="K", help="every cell's observation history (see train)")
+    p.add_argument("--collision-distance", type=_training_collision_distance, default=None, metavar="M",
+                   help="every cell's training collision distance (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

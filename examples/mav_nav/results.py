@@ -19,6 +19,7 @@ from spikerl import backends
 from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.training import CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished
+from mav_nav.worlds import COLLISION_DISTANCE
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
 # speeds (Fig. 11 is not reproduced in the source we have). "best" is the best T of that method.
@@ -68,10 +69,12 @@ IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "targe
 
 
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
-            history: Sequence[int] = DEFAULT_HISTORY, stages: Optional[Sequence[dict]] = None) -> str:
+            history: Sequence[int] = DEFAULT_HISTORY, stages: Optional[Sequence[dict]] = None,
+            collision_distance: float = COLLISION_DISTANCE) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together.
-    ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum."""
+    ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum;
+    ``collision_distance`` is the one its training episodes ended at."""
     reference = agent_config(agent).to_dict()
     config = IMPLIED_BEFORE_THE_FIELD | config
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
@@ -87,6 +90,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append("noise restarted each stage")
     if tuple(history) != DEFAULT_HISTORY:
         changed.append(f"history {'/'.join(map(str, history))} steps" if history else "the paper's memoryless state")
+    if collision_distance != COLLISION_DISTANCE:
+        changed.append(f"trained to a {collision_distance:g} m collision distance")
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
         changed.append("curriculum " + " + ".join(f"{Path(s['world']).stem} x{s['episodes']}" for s in stages))
     return ", ".join(changed)
@@ -135,7 +140,8 @@ def digest_run(run_dir: str | Path) -> dict:
     return {
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
-                           progress.get("history", []), progress["stages"]),
+                           progress.get("history", []), progress["stages"],
+                           progress.get("collision_distance", COLLISION_DISTANCE)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,

@@ -30,7 +30,7 @@ from spikerl.validation import check_int
 
 from mav_nav.batched import EpisodeOutcome, evaluate_pairs, summarize
 from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv, check_history
-from mav_nav.worlds import load_world
+from mav_nav.worlds import COLLISION_DISTANCE, load_world
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 CONFIG_FILE = Path(__file__).resolve().parent / "configs" / "neuro_planner.json"
@@ -69,10 +69,27 @@ def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history:
         env.close()
 
 
-def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int]) -> SyncVectorEnv:
+def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int], collision_distance: float) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
-    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history) for _ in range(count)],
-                         autoreset_mode=AutoresetMode.DISABLED)
+    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history, collision_distance=collision_distance)
+                          for _ in range(count)], autoreset_mode=AutoresetMode.DISABLED)
+
+
+def check_collision_distance(collision_distance: float) -> float:
+    """``collision_distance`` as a float, or a ValueError naming it: the training episodes'
+    threshold must be at least Table I's, or evaluation would end episodes training never did."""
+    if isinstance(collision_distance, bool) or not (isinstance(collision_distance, (int, float)) and collision_distance >= COLLISION_DISTANCE):
+        raise ValueError(f"collision_distance must be a number of metres >= {COLLISION_DISTANCE} (Table I's "
+                         f"threshold, which evaluation keeps), got {collision_distance!r}")
+    return float(collision_distance)
+
+
+def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
+    """A resumed run keeps its settings: refuse a ``given`` one that differs from the stored.
+    ``before_the_setting`` is the value runs made before the setting existed had anyway."""
+    stored = progress.setdefault(name, before_the_setting)
+    if given is not None and given != stored:
+        raise ValueError(f"{run_dir} was started with {name}={stored}, not {given}")
 
 
 class RunInUseError(RuntimeError):
@@ -118,6 +135,7 @@ def train(
     progress_bar: bool = True,
     restart_noise: Optional[bool] = None,
     history: Optional[Sequence[int]] = None,
+    collision_distance: Optional[float] = None,
 ) -> ActorCriticAgent:
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was
     (``stages`` may extend a run's own with more, which a finished run then goes on to train).
@@ -125,8 +143,10 @@ def train(
     ``restart_noise`` starts the exploration noise's schedule over at every stage
     (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`; default off); ``history``
     gives the agent the observations of that many steps before (:class:`MAVNavEnv`'s
-    ``history``; default :data:`DEFAULT_HISTORY`, ``()`` the paper's memoryless state). A resumed
-    run keeps the settings it was started with. Returns the trained agent; a
+    ``history``; default :data:`DEFAULT_HISTORY`, ``()`` the paper's memoryless state);
+    ``collision_distance`` ends the training episodes at that xy distance from an obstacle
+    (default Table I's ε_obs,th, 0.5 m; a larger one trains a safety margin, and evaluation keeps
+    0.5 m). A resumed run keeps the settings it was started with. Returns the trained agent; a
     :class:`RunInUseError` if another process is training in ``run_dir``.
     The run directory's files are described in the module docstring.
     """
@@ -146,21 +166,20 @@ def train(
             for stage in stages[len(started):]:
                 load_world(stage.world)  # an added stage's world fails now, not when its stage begins
             progress["stages"] = [vars(s) for s in stages]
-            stored = progress.setdefault("restart_noise", False)  # runs from before the setting existed had it off
-            if restart_noise is not None and restart_noise != stored:
-                raise ValueError(f"{run_dir} was started with restart_noise={stored}, not {restart_noise}")
-            stored = progress.setdefault("history", [])  # as for restart_noise
-            if history is not None and list(check_history(history)) != stored:
-                raise ValueError(f"{run_dir} was started with history={stored}, not {list(history)}")
+            _keep_setting(run_dir, progress, "restart_noise", restart_noise, False)
+            _keep_setting(run_dir, progress, "history", None if history is None else list(check_history(history)), [])
+            _keep_setting(run_dir, progress, "collision_distance",
+                          None if collision_distance is None else check_collision_distance(collision_distance), COLLISION_DISTANCE)
         else:
             history = check_history(DEFAULT_HISTORY if history is None else history)
+            collision_distance = check_collision_distance(COLLISION_DISTANCE if collision_distance is None else collision_distance)
             for stage in stages:
                 load_world(stage.world)  # fail now on a bad world, not after hours
             learner = make_agent(agent, config or agent_config(agent), stages[0].world, history)
             progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                         "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
                         "max_steps": max_steps, "restart_noise": bool(restart_noise),
-                        "history": list(history)}
+                        "history": list(history), "collision_distance": collision_distance}
 
         def save() -> None:
             learner.save(checkpoint)
@@ -171,7 +190,8 @@ def train(
             target = progress["stage_start_episode"] + stage.episodes
             if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
                 learner.restart_exploration()  # idempotent when a run resumes at a stage's start
-            envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"])
+            envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"],
+                               progress["collision_distance"])
             bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                        desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
                        disable=not progress_bar)

@@ -5,8 +5,8 @@ y ∈ [−size_y/2, size_y/2], z up from the floor at 0. Pillars are axis-aligne
 the floor. The schema is documented in ``examples/mav_nav/README.md``; :func:`parse_world` is its
 executable form and rejects unknown keys, so a typo fails loudly instead of being ignored.
 
-Shipped worlds live in ``worlds/<name>.json`` next to this file; evaluation worlds also carry
-``worlds/<name>.pairs.json``, 100 start/goal pairs drawn once with a fixed seed.
+Shipped worlds live in ``worlds/<name>.json`` next to this file; the evaluation worlds and train-4 also
+carry ``worlds/<name>.pairs.json``, 100 start/goal pairs drawn once with a fixed seed.
 """
 
 from __future__ import annotations
@@ -367,10 +367,12 @@ def pair_from(value: Pair | Mapping[str, Any], name: str = "pair") -> Pair:
 
 
 # ---------------------------------------------------------------------------------------------
-# the stored evaluation pairs of the shipped evaluation worlds
+# the stored evaluation pairs: the two evaluation worlds', and train-4's, on which the
+# deterministic policy is measured in the world it finished training in (its training
+# episodes fly with exploration noise, so their success rate is not the policy's)
 
 EVAL_PAIR_COUNT = 100
-EVAL_PAIR_SEEDS = {"eval-1": 20241, "eval-2": 20242}
+EVAL_PAIR_SEEDS = {"eval-1": 20241, "eval-2": 20242, "train-4": 20244}
 
 
 def write_eval_pairs(names: Sequence[str] = tuple(EVAL_PAIR_SEEDS)) -> list[Path]:
@@ -379,6 +381,6 @@ def write_eval_pairs(names: Sequence[str] = tuple(EVAL_PAIR_SEEDS)) -> list[Path
             for n in names]
 
 
-if __name__ == "__main__":  # python -m mav_nav.worlds  rewrites worlds/eval-*.pairs.json
+if __name__ == "__main__":  # python -m mav_nav.worlds  rewrites the stored worlds/*.pairs.json
     for written in write_eval_pairs():
         print(f"wrote {written}")
