@@ -50,13 +50,17 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     cell = Cell("ddpg", 0)
     fresh = cell_commands(cell, tmp_path)
     assert [c[3] for c in fresh] == ["train", "evaluate"] and "--resume" not in fresh[0]
-    assert fresh[0][-4:] == ["--history", "10", "20", "40"]  # explicit, so a resumed cell's own is checked
+    # explicit, so a resumed cell's own are checked
+    assert fresh[0][-6:] == ["--history", "10", "20", "40", "--collision-distance", "0.5"]
     _progress(tmp_path / cell.name, done=1)
     stopped = cell_commands(cell, tmp_path, pairs=3)
     assert stopped[0][-1] == "--resume" and stopped[1][-2:] == ["--pairs", "3"]
     # a cell directory trained with another history is not one of this sweep's cells
     with pytest.raises(ValueError, match="history=\\[10, 20, 40\\], not the sweep's \\[\\]: pass --history 10 20 40"):
         cell_commands(cell, tmp_path, history=())
+    # ... nor is one trained to another collision distance (a run from before the setting had 0.5 m)
+    with pytest.raises(ValueError, match="collision_distance=0.5, not the sweep's 0.75: pass --collision-distance 0.5"):
+        cell_commands(cell, tmp_path, collision_distance=0.75)
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     (tmp_path / cell.name / "eval").mkdir()

@@ -189,10 +189,10 @@ def _sweep(args: argparse.Namespace) -> None:
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
     extra = (["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
-             + (["--restart-noise"] if args.restart_noise else [])
-             + (["--collision-distance", str(args.collision_distance)] if args.collision_distance is not None else []))
+             + (["--restart-noise"] if args.restart_noise else []))
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
-                       pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history)
+                       pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history,
+                       collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance)
     failed = sorted(name for name, code in status.items() if code != 0)
     print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
     if failed:

@@ -5,7 +5,8 @@ sweep and a hand-started run are the same thing) and then evaluated into ``<cell
 whose curriculum is complete is not trained again, a stopped one is resumed with ``--resume``, and
 a cell whose evaluation summaries exist is not evaluated again, so rerunning the same sweep
 command after an interruption only does what is left. A cell directory that holds a run with
-another observation history than the sweep's is refused rather than taken for one of its cells.
+another observation history or training collision distance than the sweep's is refused rather
+than taken for one of its cells.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from mav_nav.training import DEFAULT_HISTORY, curriculum_finished, run_history
-from mav_nav.worlds import load_pairs, load_world
+from mav_nav.worlds import COLLISION_DISTANCE, load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
 
@@ -86,20 +87,26 @@ def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS
 
 
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
-                  pairs: Optional[int] = None, history: Sequence[int] = DEFAULT_HISTORY) -> list[list[str]]:
-    """The commands still needed for ``cell`` trained with ``history``: train (fresh or
-    ``--resume``), then evaluate. A ValueError if the cell's directory holds a run with another history."""
+                  pairs: Optional[int] = None, history: Sequence[int] = DEFAULT_HISTORY,
+                  collision_distance: float = COLLISION_DISTANCE) -> list[list[str]]:
+    """The commands still needed for ``cell`` trained with ``history`` and ``collision_distance``:
+    train (fresh or ``--resume``), then evaluate. A ValueError if the cell's directory holds a run
+    with another history or collision distance."""
     run_dir = root / cell.name
     if (run_dir / "progress.json").is_file():
         stored = run_history(run_dir / "checkpoint.pt")
         if stored != tuple(history):
             raise ValueError(f"{run_dir} holds a run with history={list(stored)}, not the sweep's {list(history)}: "
                              f"pass --history {' '.join(map(str, stored))} or another --root")
+        kept = json.loads((run_dir / "progress.json").read_text()).get("collision_distance", COLLISION_DISTANCE)
+        if kept != collision_distance:
+            raise ValueError(f"{run_dir} holds a run with collision_distance={kept}, not the sweep's "
+                             f"{collision_distance}: pass --collision-distance {kept} or another --root")
     python = [sys.executable, "-m", "mav_nav"]
     commands = []
     if not training_finished(run_dir):
         train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra,
-                          "--history", *map(str, history)]
+                          "--history", *map(str, history), "--collision-distance", str(collision_distance)]
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
@@ -118,6 +125,7 @@ def run_sweep(
     threads: Optional[int] = None,
     pairs: Optional[int] = None,
     history: Sequence[int] = DEFAULT_HISTORY,
+    collision_distance: float = COLLISION_DISTANCE,
     poll_seconds: float = 2.0,
 ) -> dict[str, int]:
     """Run the cells' remaining commands, at most ``workers`` cells at a time.
@@ -126,7 +134,7 @@ def run_sweep(
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
     (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only; ``history`` is every cell's observation history (see :func:`cell_commands`). A cell
+    only; ``history`` and ``collision_distance`` are every cell's (see :func:`cell_commands`). A cell
     that another process is training (a second sweep over the same root) fails at once with
     that process named in its log, and leaves the other's run untouched.
     """
@@ -135,7 +143,7 @@ def run_sweep(
     root = Path(root)
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history)) for cell in cells]
+    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history, collision_distance)) for cell in cells]
     status = {cell.name: 0 for cell, commands in pending if not commands}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)
