@@ -9,7 +9,9 @@ with one that had left the view within the observation history (4 s by default) 
 with one never in view; the median bearing of the obstacle hit (0° ahead) and the goal's; of the
 collisions with an obstacle that had left the view, how many were already on a collision course
 when it left (flying straight on from there passes within the 0.5 m threshold); and the median
-clearance (closest xy approach to an obstacle) of the successful episodes.
+clearance (closest xy approach to an obstacle) of the successful episodes. ``--scripted WORLD ...``
+adds the scripted baseline (``ScriptedPolicy``, 4 s memory of an obstacle's side) flown over
+those worlds' stored pairs.
 """
 
 from __future__ import annotations
@@ -18,9 +20,19 @@ import argparse
 import json
 from pathlib import Path
 
+from mav_nav.batched import evaluate_pairs
 from mav_nav.failures import CATEGORIES, clearance, collision_reports, summarize_collisions
-from mav_nav.training import run_history
+from mav_nav.scripted import ScriptedPolicy
+from mav_nav.training import outcome_record, run_history
 from mav_nav.worlds import load_world
+
+
+def failure_row(source: str, world_name: str, episodes: list[dict], history_steps: int) -> dict:
+    """The row of ``episodes`` (rows of ``episodes-<world>.jsonl``) flown on ``world_name``."""
+    world = load_world(world_name)
+    successes = [clearance(world, e["trajectory"]) for e in episodes if e["outcome"] == "success"]
+    summary = summarize_collisions(collision_reports(world, episodes), len(episodes), history_steps, successes)
+    return {"eval": source, "world": world_name, "history_steps": history_steps, **summary}
 
 
 def failure_modes(eval_dir: Path) -> list[dict]:
@@ -28,14 +40,17 @@ def failure_modes(eval_dir: Path) -> list[dict]:
     history = run_history(eval_dir.parent / "checkpoint.pt")
     rows = []
     for path in sorted(eval_dir.glob("episodes-*.jsonl")):
-        world_name = path.name[len("episodes-"):-len(".jsonl")]
-        world = load_world(world_name)
         with open(path) as f:
             episodes = [json.loads(line) for line in f]
-        successes = [clearance(world, e["trajectory"]) for e in episodes if e["outcome"] == "success"]
-        summary = summarize_collisions(collision_reports(world, episodes), len(episodes), max(history, default=0), successes)
-        rows.append({"eval": str(eval_dir), "world": world_name, "history": list(history), **summary})
+        rows.append(failure_row(str(eval_dir), path.name[len("episodes-"):-len(".jsonl")], episodes, max(history, default=0)))
     return rows
+
+
+def scripted_failure_modes(world_name: str) -> dict:
+    """The scripted baseline's row on ``world_name``'s stored pairs (its memory as the history)."""
+    policy = ScriptedPolicy()
+    episodes = [outcome_record(o) for o in evaluate_pairs(policy, world_name)]
+    return failure_row("scripted baseline", world_name, episodes, policy.hold_steps)
 
 
 def _percent(value: float | None) -> str:
@@ -48,14 +63,19 @@ def _number(value: float | None, digits: int) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--eval", type=Path, nargs="+", required=True,
+    parser.add_argument("--eval", type=Path, nargs="*", default=[],
                         help="evaluation folders (evaluate --out) inside run directories")
+    parser.add_argument("--scripted", nargs="*", default=[], metavar="WORLD",
+                        help="also fly the scripted baseline over these worlds' stored pairs")
     parser.add_argument("--json", type=Path, help="also write the rows here")
     args = parser.parse_args()
+    if not args.eval and not args.scripted:
+        parser.error("give --eval folders, --scripted worlds or both")
     missing = [str(d) for d in args.eval if not any(d.glob("episodes-*.jsonl"))]
     if missing:
         parser.error(f"--eval folders must hold evaluate's episodes-<world>.jsonl; none in {missing}")
     rows = [row for eval_dir in args.eval for row in failure_modes(eval_dir)]
+    rows += [scripted_failure_modes(world) for world in args.scripted]
     heads = ["collision %", "in view %", "left ≤ history %", "left before %", "never seen %", "|bearing|°", "|goal|°",
              "on course when lost %", "course clearance m", "success clearance m"]
     print(f"{'evaluation':>52} {'world':>7} " + " ".join(f"{h:>{max(len(h), 6)}}" for h in heads))
