@@ -49,12 +49,16 @@ def main() -> None:
     policies = [(name, (lambda agent=agent: EvaluationPolicy(agent)), history) for name, agent, history in agents]
     if args.scripted:
         policies.append(("scripted baseline", ScriptedPolicy, ()))
-    rows = [judged_at(name, make, history, world, distance)
-            for name, make, history in policies for world in args.worlds for distance in args.distances]
-    print(f"{'policy':>62} {'world':>7} {'judged at m':>11} {'success %':>9} {'collision %':>11} {'out of band %':>13}")
-    for row in rows:
-        print(f"{row['policy']:>62} {row['world']:>7} {row['collision_distance']:>11.2f} {100 * row['success_rate']:>9.0f} "
-              f"{100 * row['collision_rate']:>11.0f} {100 * row['out_of_bounds_rate']:>13.0f}")
+    print(f"{'policy':>62} {'world':>7} {'judged at m':>11} {'success %':>9} {'collision %':>11} {'out of band %':>13}",
+          flush=True)
+    rows = []
+    for name, make, history in policies:
+        for world in args.worlds:
+            for distance in args.distances:  # printed as it comes: each row is a minute or two
+                row = judged_at(name, make, history, world, distance)
+                rows.append(row)
+                print(f"{name:>62} {world:>7} {distance:>11.2f} {100 * row['success_rate']:>9.0f} "
+                      f"{100 * row['collision_rate']:>11.0f} {100 * row['out_of_bounds_rate']:>13.0f}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
 

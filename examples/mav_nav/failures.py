@@ -20,13 +20,13 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from mav_nav.camera import CameraConfig
+from mav_nav.vehicle import Rates
 from mav_nav.worlds import COLLISION_DISTANCE, World, xy_distance_to_boundary, xy_distance_to_footprint
 
 OUTLINE_SPACING = 0.05  # metres between the sampled points of an obstacle's outline
 # evaluate stores trajectories rounded to 0.1 mm: a collision judged at 0.49996 m may read 0.50003
 STORED_ROUNDING = 1e-3
 COURSE_LENGTH = 3.0  # metres of straight flight over which a course's clearance is measured
-AGENT_RATE_HZ = 10  # observations per second: a step of the recorded trajectory is 0.1 s
 CATEGORIES = ("in view", "left the view within the history", "left the view before the history", "never in view")
 
 
@@ -149,7 +149,7 @@ def collision_report(world: World, trajectory: np.ndarray, goal: Sequence[float]
     since = next((k for k, pose in enumerate(trajectory[::-1]) if in_view(outline, pose, camera)), None)
     nearest = outline[np.argmin(np.hypot(outline[:, 0] - last[0], outline[:, 1] - last[1]))]
     bearing = _wrap_deg(math.atan2(nearest[1] - last[1], nearest[0] - last[0]) - last[3])
-    earlier = trajectory[max(len(trajectory) - 1 - AGENT_RATE_HZ, 0)]
+    earlier = trajectory[max(len(trajectory) - 1 - Rates().control_hz, 0)]  # a second of recorded steps before
     goal_bearing = _wrap_deg(math.atan2(goal[1] - last[1], goal[0] - last[0]) - last[3])
     course = course_clearance(world, obstacle, trajectory[-1 - since]) if since else None
     return CollisionReport(obstacle, bearing, since, _wrap_deg(last[3] - earlier[3]), goal_bearing, course)
