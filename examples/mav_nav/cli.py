@@ -24,7 +24,7 @@ import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.training import DEFAULT_ENVS
+from mav_nav.training import DEFAULT_ENVS, run_collision_distance
 from mav_nav.worlds import COLLISION_DISTANCE
 
 
@@ -37,7 +37,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
         "--backend": (args.backend, config["backend"]), "--time-steps": (args.time_steps, config["time_steps"]),
         "--gradient-steps": (args.gradient_steps, config["gradient_steps"]), "--envs": (args.envs, stored["num_envs"]),
         "--max-steps": (args.max_steps, stored["max_steps"]),
-        "--collision-distance": (args.collision_distance, stored.get("collision_distance", COLLISION_DISTANCE)),
+        "--collision-distance": (args.collision_distance, run_collision_distance(stored)),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }

@@ -18,7 +18,8 @@ import numpy as np
 from spikerl import backends
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.training import CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished
+from mav_nav.training import (CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished,
+                              run_collision_distance)
 from mav_nav.worlds import COLLISION_DISTANCE
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
@@ -141,7 +142,7 @@ def digest_run(run_dir: str | Path) -> dict:
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
                            progress.get("history", []), progress["stages"],
-                           progress.get("collision_distance", COLLISION_DISTANCE)),
+                           run_collision_distance(progress)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,

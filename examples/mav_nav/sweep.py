@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
-from mav_nav.training import DEFAULT_HISTORY, curriculum_finished, run_history
+from mav_nav.training import DEFAULT_HISTORY, curriculum_finished, run_collision_distance, run_history
 from mav_nav.worlds import COLLISION_DISTANCE, load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
@@ -98,7 +98,7 @@ def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), world
         if stored != tuple(history):
             raise ValueError(f"{run_dir} holds a run with history={list(stored)}, not the sweep's {list(history)}: "
                              f"pass --history {' '.join(map(str, stored))} or another --root")
-        kept = json.loads((run_dir / "progress.json").read_text()).get("collision_distance", COLLISION_DISTANCE)
+        kept = run_collision_distance(json.loads((run_dir / "progress.json").read_text()))
         if kept != collision_distance:
             raise ValueError(f"{run_dir} holds a run with collision_distance={kept}, not the sweep's "
                              f"{collision_distance}: pass --collision-distance {kept} or another --root")

@@ -78,10 +78,17 @@ def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int], 
 def check_collision_distance(collision_distance: float) -> float:
     """``collision_distance`` as a float, or a ValueError naming it: the training episodes'
     threshold must be at least Table I's, or evaluation would end episodes training never did."""
-    if isinstance(collision_distance, bool) or not (isinstance(collision_distance, (int, float)) and collision_distance >= COLLISION_DISTANCE):
+    number = isinstance(collision_distance, (int, float)) and not isinstance(collision_distance, bool)
+    if not (number and collision_distance >= COLLISION_DISTANCE):
         raise ValueError(f"collision_distance must be a number of metres >= {COLLISION_DISTANCE} (Table I's "
                          f"threshold, which evaluation keeps), got {collision_distance!r}")
     return float(collision_distance)
+
+
+def run_collision_distance(progress: dict) -> float:
+    """The collision distance a run's training episodes ended at, from its ``progress.json`` (as a
+    dict); runs made before the setting existed ended them at Table I's."""
+    return progress.get("collision_distance", COLLISION_DISTANCE)
 
 
 def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
