@@ -112,24 +112,23 @@ def course_clearance(world: World, obstacle: str, pose: Sequence[float], length:
     return min(obstacle_distance(world, obstacle, x + t * math.cos(yaw), y + t * math.sin(yaw)) for t in steps)
 
 
+def _nearest_counted(world: World, x: float, y: float, z: float) -> tuple[float, str]:
+    """(distance, name) of the nearest obstacle the Fig. 6 judgment counts at height ``z``
+    (pillars as tall as the MAV or taller, and the walls); ``(inf, "")`` if there is none."""
+    names = [f"pillar {i}" for i, p in enumerate(world.pillars) if p.height >= z] + (["wall"] if world.walls else [])
+    return min(((obstacle_distance(world, name, x, y), name) for name in names), default=(math.inf, ""))
+
+
 def clearance(world: World, trajectory: np.ndarray) -> float:
     """The closest an episode came, in the xy plane, to an obstacle the Fig. 6 judgment counts
-    at its height then (pillars taller than the MAV, and the walls)."""
-    closest = math.inf
-    for x, y, z, _ in np.asarray(trajectory, dtype=float):
-        distances = [xy_distance_to_footprint(x, y, p) for p in world.pillars if p.height >= z]
-        if world.walls:
-            distances.append(xy_distance_to_boundary(x, y, world))
-        closest = min([closest, *distances])
-    return closest
+    at its height then."""
+    return min((_nearest_counted(world, x, y, z)[0] for x, y, z, _ in np.asarray(trajectory, dtype=float)),
+               default=math.inf)
 
 
 def collided_obstacle(world: World, position: Sequence[float], threshold: float = COLLISION_DISTANCE) -> str:
     """The nearest obstacle that the Fig. 6 judgment counts as hit at ``position`` (x, y, z)."""
-    x, y, z = position
-    names = [f"pillar {i}" for i, p in enumerate(world.pillars) if p.height >= z] + (["wall"] if world.walls else [])
-    candidates = [(obstacle_distance(world, name, x, y), name) for name in names]
-    distance, name = min(candidates, default=(math.inf, ""))
+    distance, name = _nearest_counted(world, *position)
     if distance >= threshold + STORED_ROUNDING:
         raise ValueError(f"position {tuple(position)} is no collision in world {world.name!r}: the nearest "
                          f"obstacle is {distance:.3f} m away, expected under {threshold} m")
