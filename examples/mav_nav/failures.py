@@ -156,7 +156,7 @@ def collision_report(world: World, trajectory: np.ndarray, goal: Sequence[float]
 
 def collision_reports(world: World, episodes: Iterable[Mapping], camera: CameraConfig | None = None) -> list[CollisionReport]:
     """A report for every collision among ``episodes`` (rows of ``episodes-<world>.jsonl``)."""
-    return [collision_report(world, np.asarray(e["trajectory"]), e["goal"], camera)
+    return [collision_report(world, e["trajectory"], e["goal"], camera)
             for e in episodes if e["outcome"] == "collision"]
 
 
