@@ -133,6 +133,42 @@ def test_a_training_collision_distance_ends_training_episodes_there_and_evaluati
     assert not (files / "closer" / "checkpoint.pt").exists()
 
 
+def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(files, monkeypatch):
+    from mav_nav import batched, training
+    from mav_nav.reward import ProximityPenalty
+    from mav_nav.results import digest_run
+
+    made = []
+
+    class Recording(training.MAVNavEnv):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self.proximity_penalty)
+
+    monkeypatch.setattr(training, "MAVNavEnv", Recording)
+    monkeypatch.setattr(batched, "MAVNavEnv", Recording)
+    out = files / "penalized"
+    main(train_args(files, out, "--proximity-penalty", "0.5", "1.0"))
+    assert json.loads((out / "progress.json").read_text())["proximity_penalty"] == {"weight": 0.5, "band": 1.0}
+    assert made.count(ProximityPenalty(0.5, 1.0)) == 2 * 2  # both stages' two training envs
+    assert ", proximity penalty 0.5 within 1 m" in digest_run(out)["variant"]
+    made.clear()
+    training.evaluate(out / "checkpoint.pt", "eval-1", out / "eval", pairs=1)
+    assert made and set(made) == {None}
+    with pytest.raises(ValueError, match="started with proximity_penalty=\\{'weight': 0.5, 'band': 1.0\\}, "
+                                         "not \\{'weight': 1.0, 'band': 1.0\\}"):
+        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
+              proximity_penalty=ProximityPenalty(1.0, 1.0))
+    with pytest.raises(SystemExit, match="--proximity-penalty ProximityPenalty\\(weight=1.0, band=1.0\\) \\(the run has"):
+        main(["train", "--out", str(out), "--resume", "--proximity-penalty", "1", "1"])
+    with pytest.raises(SystemExit, match="--proximity-penalty 1 0.6: ProximityPenalty band must exceed the collision "
+                                         "distance 0.75 m, got 0.6"):
+        main(train_args(files, files / "narrow", "--collision-distance", "0.75", "--proximity-penalty", "1", "0.6"))
+    with pytest.raises(ValueError, match="band must exceed the collision distance 0.5 m, got 0.5"):
+        train(files / "narrow", "hddpg", None, [Stage(str(files / "tiny.json"), 2)], proximity_penalty=ProximityPenalty(1, 0.5))
+    assert not (files / "narrow" / "checkpoint.pt").exists()
+
+
 def test_resume_refuses_flags_that_disagree_with_the_stored_run(files):
     out = files / "stored"
     main(train_args(files, out))

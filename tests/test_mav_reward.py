@@ -1,10 +1,14 @@
 """Eq. 13 and the Fig. 6 collision judgment, as pure functions and in the running env."""
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, strategies as st
 
 from mav_nav.env import MAVNavEnv
-from mav_nav.reward import COLLISION_REWARD, GOAL_DISTANCE, GOAL_REWARD, PROGRESS_GAIN, collides, judge_step, out_of_bounds
+from mav_nav.reward import (COLLISION_REWARD, GOAL_DISTANCE, GOAL_REWARD, PROGRESS_GAIN, ProximityPenalty, collides,
+                            judge_step, nearest_obstacle, out_of_bounds)
 from mav_nav.worlds import load_world
 
 WORLD = load_world({
@@ -36,6 +40,17 @@ def test_fig6_collision_judgment(position, expected):
     assert collides(WORLD, position) is expected
 
 
+def test_nearest_obstacle_counts_what_fig6_counts():
+    assert nearest_obstacle(WORLD, (0.0, 1.1, 0.8)) == (pytest.approx(0.6), "pillar 0")  # lower than the low pillar
+    assert nearest_obstacle(WORLD, (0.0, 1.1, 1.2))[1] == "pillar 1"  # above it: only the tall one counts
+    assert nearest_obstacle(WORLD, (5.4, -3.0, 1.0)) == (pytest.approx(0.6), "wall")
+    open_world = load_world({"name": "open", "arena": {"size": [12.0, 12.0], "height": 3.0, "walls": False},
+                             "pillars": [], "height_band": [0.3, 3.1], "takeoff_altitude": 1.2,
+                             "sampling": {"pillar_clearance": 1.0, "wall_clearance": 1.0, "goal_height": [0.6, 2.4],
+                                          "min_distance": 4.0}})
+    assert nearest_obstacle(open_world, (0.0, 0.0, 1.0)) == (math.inf, "")
+
+
 def test_height_band_and_arena():
     assert not out_of_bounds(WORLD, (-3.0, -3.0, 1.0))
     assert out_of_bounds(WORLD, (-3.0, -3.0, 0.29)) and out_of_bounds(WORLD, (-3.0, -3.0, 3.11))
@@ -59,6 +74,66 @@ def test_eq13_reward_sign_and_magnitudes():
     # the goal is checked first (eq. 13's order)
     both = judge_step(WORLD, (2.2, 0.0, 1.5), (2.2, 0.1, 1.5), previous_distance=1.0)
     assert both.success and not both.collision
+
+
+@given(weight=st.floats(0.01, 10.0), band=st.floats(0.55, 3.0), clearance=st.floats(0.0, 5.0),
+       farther=st.floats(0.0, 1.0))
+def test_the_proximity_penalty_grows_linearly_from_the_band_to_the_collision_distance(weight, band, clearance, farther):
+    penalty = ProximityPenalty(weight, band)
+    cost = penalty(clearance, 0.5)
+    assert -weight <= cost <= 0.0
+    assert penalty(clearance + farther, 0.5) >= cost  # never costs more farther away
+    if clearance >= band:
+        assert cost == 0.0
+    elif clearance <= 0.5:
+        assert cost == -weight
+    else:
+        assert cost == pytest.approx(-weight * (band - clearance) / (band - 0.5))
+
+
+def test_a_proximity_penalty_adds_to_the_progress_and_leaves_the_ends_alone():
+    goal, penalty = (-4.0, 4.0, 1.5), ProximityPenalty(weight=2.0, band=1.0)
+    beside = (2.5 - 0.75, 0.0, 1.5)  # 0.75 m west of the tall pillar's face at x = 2.5
+    plain = judge_step(WORLD, beside, goal, previous_distance=7.0)
+    shaped = judge_step(WORLD, beside, goal, previous_distance=7.0, proximity=penalty)
+    assert shaped.reward == pytest.approx(plain.reward - 2.0 * 0.5) and not shaped.terminated
+    assert judge_step(WORLD, beside, goal, 7.0, threshold=0.6, proximity=ProximityPenalty(2.0, 0.9)).reward == (
+        pytest.approx(plain.reward - 2.0 * 0.5))  # measured from the threshold it is given
+    far = (-4.0, -1.9, 1.5)
+    assert judge_step(WORLD, far, goal, 2.2, proximity=penalty) == judge_step(WORLD, far, goal, 2.2)
+    for position, end in (((2.2, 0.0, 1.5), COLLISION_REWARD), ((-3.0, -3.0, 3.2), COLLISION_REWARD),
+                          ((2.2, 0.6, 1.5), GOAL_REWARD)):
+        assert judge_step(WORLD, position, (2.2, 0.65, 1.5) if end > 0 else goal, 7.0, proximity=penalty).reward == end
+
+
+@pytest.mark.parametrize("weight, band, message", [
+    (0.0, 1.0, "weight must be a finite number > 0, got 0.0"), (math.nan, 1.0, "weight .* got nan"),
+    (True, 1.0, "weight .* got True"), (1.0, -1.0, "band must be a finite number > 0, got -1.0"),
+])
+def test_a_bad_proximity_penalty_is_refused_by_name(weight, band, message):
+    with pytest.raises(ValueError, match=message):
+        ProximityPenalty(weight, band)
+
+
+def test_the_env_takes_a_proximity_penalty_that_reaches_beyond_its_collision_distance():
+    with pytest.raises(ValueError, match="band must exceed the collision distance 0.75 m, got 0.7"):
+        MAVNavEnv(WORLD, collision_distance=0.75, proximity_penalty=ProximityPenalty(1.0, 0.7))
+    with pytest.raises(ValueError, match="proximity_penalty must be None or a ProximityPenalty, got 0.5"):
+        MAVNavEnv(WORLD, proximity_penalty=0.5)
+
+
+def test_flying_past_a_pillar_costs_the_proximity_penalty_in_the_env():
+    """The same flight beside the tall pillar, with and without the penalty: only the steps
+    within the band lose reward."""
+    rewards = {}
+    for name, penalty in (("plain", None), ("shaped", ProximityPenalty(1.0, 1.5))):
+        e = MAVNavEnv(WORLD, proximity_penalty=penalty)
+        e.reset(options={"start": [2.5 - 0.7, -3.0, np.pi / 2], "goal": [1.8, 4.0, 1.2]})  # 0.7 m west of its face
+        rewards[name] = [e.step(np.array([0.5, 0.0, 0.0], dtype=np.float32))[1] for _ in range(60)]
+        e.close()
+    difference = np.array(rewards["shaped"]) - np.array(rewards["plain"])
+    assert np.all(difference <= 1e-9) and difference.min() < -0.5  # within 0.7 m: -1 * (1.5 - 0.7) / 1.0
+    assert np.all(difference[:10] == 0.0)  # still 1.5 m and more south of the pillar's end at y = -1
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,8 @@ import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.training import DEFAULT_ENVS, run_collision_distance
+from mav_nav.reward import ProximityPenalty
+from mav_nav.training import DEFAULT_ENVS, run_collision_distance, run_proximity_penalty
 from mav_nav.worlds import COLLISION_DISTANCE
 
 
@@ -38,6 +39,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
         "--gradient-steps": (args.gradient_steps, config["gradient_steps"]), "--envs": (args.envs, stored["num_envs"]),
         "--max-steps": (args.max_steps, stored["max_steps"]),
         "--collision-distance": (args.collision_distance, run_collision_distance(stored)),
+        "--proximity-penalty": (proximity_penalty(args), run_proximity_penalty(stored)),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }
@@ -48,6 +50,20 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
             if json.loads(json.dumps(config.get(key))) != value:  # compare as JSON: tuples are lists there
                 conflicts.append(f"--config's {key}={value!r} (the run has {config.get(key)!r})")
     return conflicts
+
+
+def proximity_penalty(args: argparse.Namespace) -> ProximityPenalty | None:
+    """``--proximity-penalty WEIGHT BAND`` as a :class:`ProximityPenalty` (``None`` when not given),
+    checked against the command's ``--collision-distance`` (default Table I's); a bad one exits
+    naming the flag."""
+    if args.proximity_penalty is None:
+        return None
+    weight, band = args.proximity_penalty
+    distance = COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance
+    try:
+        return ProximityPenalty(weight, band).check(distance)
+    except ValueError as error:
+        raise SystemExit(f"--proximity-penalty {weight:g} {band:g}: {error}") from None
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -87,7 +103,7 @@ def _train(args: argparse.Namespace) -> None:
                       num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS,
                       resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
                       restart_noise=args.restart_noise or None, history=args.history,
-                      collision_distance=args.collision_distance)
+                      collision_distance=args.collision_distance, proximity_penalty=proximity_penalty(args))
     except RunInUseError as error:
         raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -192,7 +208,8 @@ def _sweep(args: argparse.Namespace) -> None:
              + (["--restart-noise"] if args.restart_noise else []))
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
                        pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history,
-                       collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance)
+                       collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance,
+                       proximity_penalty=proximity_penalty(args))
     failed = sorted(name for name, code in status.items() if code != 0)
     print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
     if failed:
@@ -316,6 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--collision-distance", type=_training_collision_distance, default=None, metavar="M",
                    help=f"end training episodes at M metres from an obstacle (default Table I's {COLLISION_DISTANCE}; "
                         "larger trains a safety margin; evaluation always uses Table I's)")
+    p.add_argument("--proximity-penalty", type=float, nargs=2, default=None, metavar=("WEIGHT", "BAND"),
+                   help="add a cost to the training reward for every step within BAND metres of an obstacle: WEIGHT "
+                        "at the collision distance, falling linearly to 0 at BAND (not in the paper; default none; "
+                        "a resumed run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
@@ -339,6 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--history", type=int, nargs="*", default=None, metavar="K", help="every cell's observation history (see train)")
     p.add_argument("--collision-distance", type=_training_collision_distance, default=None, metavar="M",
                    help="every cell's training collision distance (see train)")
+    p.add_argument("--proximity-penalty", type=float, nargs=2, default=None, metavar=("WEIGHT", "BAND"),
+                   help="every cell's proximity penalty in the training reward (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

@@ -28,7 +28,7 @@ from spikerl.validation import check_int
 
 from mav_nav.camera import CameraConfig, pool_depth
 from mav_nav.observation import normalize_state, observation_size, raw_state
-from mav_nav.reward import collides, judge_step
+from mav_nav.reward import ProximityPenalty, collides, judge_step
 from mav_nav.simulator import MAVSimulator
 from mav_nav.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
 from mav_nav.worlds import COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair
@@ -62,6 +62,8 @@ class MAVNavEnv(gym.Env):
         vehicle, gains: quadrotor parameters and controller gains.
         include_depth_image: put the ``[H, W]`` metric depth image in ``info["depth_image"]``.
         collision_distance: the Fig. 6 threshold ε_obs,th in metres.
+        proximity_penalty: a cost per step flown near an obstacle (:class:`ProximityPenalty`; not in
+            the paper's eq. 13, so ``None`` by default).
         profile: accumulate physics/control/camera seconds in ``self.sim.timings``.
         history: strictly increasing step offsets k ≥ 1; the observation appends the normalized
             observations of k steps before (the first observation stands in before the episode
@@ -75,7 +77,7 @@ class MAVNavEnv(gym.Env):
                  max_steps: int = DEFAULT_MAX_STEPS, camera: CameraConfig | None = None, rates: Rates | None = None,
                  vehicle: VehicleParams | None = None, gains: ControllerGains | None = None,
                  include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
-                 profile: bool = False, history: Sequence[int] = ()):
+                 profile: bool = False, history: Sequence[int] = (), proximity_penalty: ProximityPenalty | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         max_steps = check_int("max_steps", max_steps, minimum=1)
@@ -87,6 +89,9 @@ class MAVNavEnv(gym.Env):
         self.max_steps = max_steps
         self.include_depth_image = include_depth_image
         self.collision_distance = float(collision_distance)
+        if proximity_penalty is not None and not isinstance(proximity_penalty, ProximityPenalty):
+            raise ValueError(f"proximity_penalty must be None or a ProximityPenalty, got {proximity_penalty!r}")
+        self.proximity_penalty = None if proximity_penalty is None else proximity_penalty.check(self.collision_distance)
         self.sim = MAVSimulator(self.world, camera, rates, vehicle, gains, gui=render_mode == "human", profile=profile)
         self.camera = self.sim.camera
         self.control_hz = self.sim.rates.control_hz
@@ -184,7 +189,8 @@ class MAVNavEnv(gym.Env):
         meas = self.sim.measure()
         self._path_length += math.dist(self._position, meas.position)
         self._position = meas.position
-        result = judge_step(self.world, meas.position, self._goal, self._distance, self.collision_distance)
+        result = judge_step(self.world, meas.position, self._goal, self._distance, self.collision_distance,
+                            self.proximity_penalty)
         self._distance = math.dist(meas.position, self._goal)
         self._steps += 1
         truncated = not result.terminated and self._steps >= self.max_steps

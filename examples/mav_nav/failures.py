@@ -20,6 +20,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from mav_nav.camera import CameraConfig
+from mav_nav.reward import nearest_obstacle
 from mav_nav.vehicle import Rates
 from mav_nav.worlds import COLLISION_DISTANCE, World, xy_distance_to_boundary, xy_distance_to_footprint
 
@@ -112,23 +113,16 @@ def course_clearance(world: World, obstacle: str, pose: Sequence[float], length:
     return min(obstacle_distance(world, obstacle, x + t * math.cos(yaw), y + t * math.sin(yaw)) for t in steps)
 
 
-def _nearest_counted(world: World, x: float, y: float, z: float) -> tuple[float, str]:
-    """(distance, name) of the nearest obstacle the Fig. 6 judgment counts at height ``z``
-    (pillars as tall as the MAV or taller, and the walls); ``(inf, "")`` if there is none."""
-    names = [f"pillar {i}" for i, p in enumerate(world.pillars) if p.height >= z] + (["wall"] if world.walls else [])
-    return min(((obstacle_distance(world, name, x, y), name) for name in names), default=(math.inf, ""))
-
-
 def clearance(world: World, trajectory: np.ndarray) -> float:
     """The closest an episode came, in the xy plane, to an obstacle the Fig. 6 judgment counts
     at its height then."""
-    return min((_nearest_counted(world, x, y, z)[0] for x, y, z, _ in np.asarray(trajectory, dtype=float)),
+    return min((nearest_obstacle(world, (x, y, z))[0] for x, y, z, _ in np.asarray(trajectory, dtype=float)),
                default=math.inf)
 
 
 def collided_obstacle(world: World, position: Sequence[float], threshold: float = COLLISION_DISTANCE) -> str:
     """The nearest obstacle that the Fig. 6 judgment counts as hit at ``position`` (x, y, z)."""
-    distance, name = _nearest_counted(world, *position)
+    distance, name = nearest_obstacle(world, tuple(position))
     if distance >= threshold + STORED_ROUNDING:
         raise ValueError(f"position {tuple(position)} is no collision in world {world.name!r}: the nearest "
                          f"obstacle is {distance:.3f} m away, expected under {threshold} m")

@@ -18,8 +18,9 @@ import numpy as np
 from spikerl import backends
 from spikerl.agents.checkpoint import atomic_write_json
 
+from mav_nav.reward import ProximityPenalty
 from mav_nav.training import (CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished,
-                              run_collision_distance)
+                              run_collision_distance, run_proximity_penalty)
 from mav_nav.worlds import COLLISION_DISTANCE
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
@@ -71,11 +72,12 @@ IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "targe
 
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
             history: Sequence[int] = DEFAULT_HISTORY, stages: Optional[Sequence[dict]] = None,
-            collision_distance: float = COLLISION_DISTANCE) -> str:
+            collision_distance: float = COLLISION_DISTANCE, proximity_penalty: Optional[ProximityPenalty] = None) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together.
     ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum;
-    ``collision_distance`` is the one its training episodes ended at."""
+    ``collision_distance`` is the one its training episodes ended at, ``proximity_penalty`` the
+    cost its training reward added near obstacles."""
     reference = agent_config(agent).to_dict()
     config = IMPLIED_BEFORE_THE_FIELD | config
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
@@ -93,6 +95,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append(f"history {'/'.join(map(str, history))} steps" if history else "the paper's memoryless state")
     if collision_distance != COLLISION_DISTANCE:
         changed.append(f"trained to a {collision_distance:g} m collision distance")
+    if proximity_penalty is not None:
+        changed.append(f"proximity penalty {proximity_penalty.weight:g} within {proximity_penalty.band:g} m")
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
         changed.append("curriculum " + " + ".join(f"{Path(s['world']).stem} x{s['episodes']}" for s in stages))
     return ", ".join(changed)
@@ -142,7 +146,7 @@ def digest_run(run_dir: str | Path) -> dict:
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
                            progress.get("history", []), progress["stages"],
-                           run_collision_distance(progress)),
+                           run_collision_distance(progress), run_proximity_penalty(progress)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,

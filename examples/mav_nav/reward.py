@@ -8,7 +8,8 @@ collision threshold, so no obstacle can be skipped through.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from dataclasses import dataclass
+from typing import NamedTuple, Optional
 
 from mav_nav.worlds import COLLISION_DISTANCE, World, xy_distance_to_boundary, xy_distance_to_footprint
 
@@ -18,15 +19,22 @@ PROGRESS_GAIN = 15.0  # σ, Table I
 GOAL_DISTANCE = 0.54  # ε_goal,th, Table I (3D distance)
 
 
+def nearest_obstacle(world: World, position: tuple[float, float, float]) -> tuple[float, str]:
+    """(xy distance, name) of the nearest obstacle the Fig. 6 judgment counts at ``position``'s
+    height: pillars as tall as the MAV or taller (``"pillar <i>"``, its index in the world file)
+    and the walls (``"wall"``, infinitely tall: flying over them would leave the arena).
+    ``(inf, "")`` where none counts."""
+    x, y, z = position
+    counted = [(xy_distance_to_footprint(x, y, p), f"pillar {i}") for i, p in enumerate(world.pillars) if p.height >= z]
+    if world.walls:
+        counted.append((xy_distance_to_boundary(x, y, world), "wall"))
+    return min(counted, default=(math.inf, ""))
+
+
 def collides(world: World, position: tuple[float, float, float], threshold: float = COLLISION_DISTANCE) -> bool:
     """Fig. 6: a pillar lower than the MAV's height is passable; a taller one (or one of equal
-    height) collides when the xy distance to its footprint is under ``threshold``. Walls count
-    as infinitely tall: flying over them would leave the arena.
-    """
-    x, y, z = position
-    if world.walls and xy_distance_to_boundary(x, y, world) < threshold:
-        return True
-    return any(p.height >= z and xy_distance_to_footprint(x, y, p) < threshold for p in world.pillars)
+    height), or a wall, collides when the xy distance to it is under ``threshold``."""
+    return nearest_obstacle(world, position)[0] < threshold
 
 
 def out_of_bounds(world: World, position: tuple[float, float, float]) -> bool:
@@ -50,20 +58,60 @@ class StepResult(NamedTuple):
         return self.success or self.collision or self.out_of_bounds
 
 
+@dataclass(frozen=True)
+class ProximityPenalty:
+    """Not in the paper, whose outlook is to add geometric information to the reward: a cost
+    for every step flown near an obstacle, so that a policy is taught a margin while the
+    obstacle is still in view instead of only at the collision.
+
+    ``weight`` is the reward lost per step at the collision distance; the cost falls linearly to
+    0 at ``band`` metres (xy, from an obstacle the Fig. 6 judgment counts). Eq. 13's progress
+    term sums to σ times the distance gained whatever the path, so a detour round an obstacle
+    costs no progress, only time.
+    """
+
+    weight: float
+    band: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("weight", "band"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+                raise ValueError(f"ProximityPenalty {name} must be a finite number > 0, got {value!r}")
+
+    def check(self, collision_distance: float) -> "ProximityPenalty":
+        """Itself, or a ValueError naming ``band`` if it does not reach beyond ``collision_distance``."""
+        if not self.band > collision_distance:
+            raise ValueError(f"ProximityPenalty band must exceed the collision distance {collision_distance} m, "
+                             f"got {self.band!r}")
+        return self
+
+    def __call__(self, clearance: float, collision_distance: float) -> float:
+        """The (non-positive) reward of a step that ends ``clearance`` metres from the nearest obstacle."""
+        closeness = (self.band - clearance) / (self.band - collision_distance)
+        return -self.weight * min(max(closeness, 0.0), 1.0)
+
+
 def judge_step(world: World, position: tuple[float, float, float], goal: tuple[float, float, float],
-               previous_distance: float, threshold: float = COLLISION_DISTANCE) -> StepResult:
+               previous_distance: float, threshold: float = COLLISION_DISTANCE,
+               proximity: Optional[ProximityPenalty] = None) -> StepResult:
     """Eq. 13 with the progress sign as intended (approaching the goal earns a positive reward).
 
     Checked in eq. 13's order: the goal first (+30), then a collision (−30). Leaving the height
     band also ends the episode as a failure and costs r_obs (the paper gives it no reward of
-    its own). Otherwise σ times the decrease of the 3D distance to the goal since the last step.
+    its own). Otherwise σ times the decrease of the 3D distance to the goal since the last step,
+    plus ``proximity``'s cost when one is given (a departure from eq. 13).
     """
     distance = math.dist(position, goal)
     if distance < GOAL_DISTANCE:
         return StepResult(GOAL_REWARD, True, False, False)
-    if collides(world, position, threshold):
+    clearance = nearest_obstacle(world, position)[0]
+    if clearance < threshold:
         return StepResult(COLLISION_REWARD, False, True, False)
     if out_of_bounds(world, position):
         return StepResult(COLLISION_REWARD, False, False, True)
     # eq. 13 (r_other, sign flipped from the printed equation)
-    return StepResult(PROGRESS_GAIN * (previous_distance - distance), False, False, False)
+    reward = PROGRESS_GAIN * (previous_distance - distance)
+    if proximity is not None:
+        reward += proximity(clearance, threshold)
+    return StepResult(reward, False, False, False)

@@ -20,7 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
-from mav_nav.training import DEFAULT_HISTORY, curriculum_finished, run_collision_distance, run_history
+from mav_nav.reward import ProximityPenalty
+from mav_nav.training import (DEFAULT_HISTORY, curriculum_finished, run_collision_distance, run_history,
+                               run_proximity_penalty)
 from mav_nav.worlds import COLLISION_DISTANCE, load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
@@ -86,27 +88,39 @@ def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS
     return True
 
 
+def _flags(flag: str, *values: object) -> list[str]:
+    return [flag, *map(str, values)]
+
+
+def _penalty_flags(penalty: Optional[ProximityPenalty]) -> list[str]:
+    return [] if penalty is None else _flags("--proximity-penalty", penalty.weight, penalty.band)
+
+
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
                   pairs: Optional[int] = None, history: Sequence[int] = DEFAULT_HISTORY,
-                  collision_distance: float = COLLISION_DISTANCE) -> list[list[str]]:
-    """The commands still needed for ``cell`` trained with ``history`` and ``collision_distance``:
-    train (fresh or ``--resume``), then evaluate. A ValueError if the cell's directory holds a run
-    with another history or collision distance."""
+                  collision_distance: float = COLLISION_DISTANCE,
+                  proximity_penalty: Optional[ProximityPenalty] = None) -> list[list[str]]:
+    """The commands still needed for ``cell`` trained with ``history``, ``collision_distance`` and
+    ``proximity_penalty``: train (fresh or ``--resume``), then evaluate. A ValueError if the
+    cell's directory holds a run made with another of them."""
     run_dir = root / cell.name
     if (run_dir / "progress.json").is_file():
-        stored = run_history(run_dir / "checkpoint.pt")
-        if stored != tuple(history):
-            raise ValueError(f"{run_dir} holds a run with history={list(stored)}, not the sweep's {list(history)}: "
-                             f"pass --history {' '.join(map(str, stored))} or another --root")
-        kept = run_collision_distance(json.loads((run_dir / "progress.json").read_text()))
-        if kept != collision_distance:
-            raise ValueError(f"{run_dir} holds a run with collision_distance={kept}, not the sweep's "
-                             f"{collision_distance}: pass --collision-distance {kept} or another --root")
+        progress = json.loads((run_dir / "progress.json").read_text())
+        kept_history, kept_distance = list(run_history(run_dir / "checkpoint.pt")), run_collision_distance(progress)
+        kept_penalty = run_proximity_penalty(progress)
+        for name, kept, wanted, flags in (
+                ("history", kept_history, list(history), _flags("--history", *kept_history)),
+                ("collision_distance", kept_distance, collision_distance, _flags("--collision-distance", kept_distance)),
+                ("proximity_penalty", kept_penalty, proximity_penalty, _penalty_flags(kept_penalty))):
+            if kept != wanted:
+                raise ValueError(f"{run_dir} holds a run with {name}={kept}, not the sweep's {wanted}: "
+                                 f"pass {' '.join(flags) or 'no --proximity-penalty'} or another --root")
     python = [sys.executable, "-m", "mav_nav"]
     commands = []
     if not training_finished(run_dir):
         train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra,
-                          "--history", *map(str, history), "--collision-distance", str(collision_distance)]
+                          *_flags("--history", *history), *_flags("--collision-distance", collision_distance),
+                          *_penalty_flags(proximity_penalty)]
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
@@ -126,6 +140,7 @@ def run_sweep(
     pairs: Optional[int] = None,
     history: Sequence[int] = DEFAULT_HISTORY,
     collision_distance: float = COLLISION_DISTANCE,
+    proximity_penalty: Optional[ProximityPenalty] = None,
     poll_seconds: float = 2.0,
 ) -> dict[str, int]:
     """Run the cells' remaining commands, at most ``workers`` cells at a time.
@@ -134,7 +149,7 @@ def run_sweep(
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
     (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only; ``history`` and ``collision_distance`` are every cell's (see :func:`cell_commands`). A cell
+    only; ``history``, ``collision_distance`` and ``proximity_penalty`` are every cell's (see :func:`cell_commands`). A cell
     that another process is training (a second sweep over the same root) fails at once with
     that process named in its log, and leaves the other's run untouched.
     """
@@ -143,7 +158,8 @@ def run_sweep(
     root = Path(root)
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history, collision_distance)) for cell in cells]
+    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history, collision_distance,
+                                           proximity_penalty)) for cell in cells]
     status = {cell.name: 0 for cell, commands in pending if not commands}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)

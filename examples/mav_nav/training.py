@@ -14,7 +14,7 @@ import json
 import os
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Iterator, Optional, Sequence
 
@@ -30,6 +30,7 @@ from spikerl.validation import check_int
 
 from mav_nav.batched import EpisodeOutcome, evaluate_pairs, summarize
 from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv, check_history
+from mav_nav.reward import ProximityPenalty
 from mav_nav.worlds import COLLISION_DISTANCE, load_world
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
@@ -69,9 +70,11 @@ def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history:
         env.close()
 
 
-def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int], collision_distance: float) -> SyncVectorEnv:
+def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int], collision_distance: float,
+                proximity_penalty: Optional[ProximityPenalty]) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
-    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history, collision_distance=collision_distance)
+    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history, collision_distance=collision_distance,
+                                            proximity_penalty=proximity_penalty)
                           for _ in range(count)], autoreset_mode=AutoresetMode.DISABLED)
 
 
@@ -89,6 +92,13 @@ def run_collision_distance(progress: dict) -> float:
     """The collision distance a run's training episodes ended at, from its ``progress.json`` (as a
     dict); runs made before the setting existed ended them at Table I's."""
     return progress.get("collision_distance", COLLISION_DISTANCE)
+
+
+def run_proximity_penalty(progress: dict) -> Optional[ProximityPenalty]:
+    """The proximity penalty of a run's training reward, from its ``progress.json`` (as a dict);
+    ``None`` for eq. 13's reward, which runs made before the setting existed had."""
+    stored = progress.get("proximity_penalty")
+    return None if stored is None else ProximityPenalty(**stored)
 
 
 def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
@@ -143,6 +153,7 @@ def train(
     restart_noise: Optional[bool] = None,
     history: Optional[Sequence[int]] = None,
     collision_distance: Optional[float] = None,
+    proximity_penalty: Optional[ProximityPenalty] = None,
 ) -> ActorCriticAgent:
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was
     (``stages`` may extend a run's own with more, which a finished run then goes on to train).
@@ -153,7 +164,8 @@ def train(
     ``history``; default :data:`DEFAULT_HISTORY`, ``()`` the paper's memoryless state);
     ``collision_distance`` ends the training episodes at that xy distance from an obstacle
     (default Table I's ε_obs,th, 0.5 m; a larger one trains a safety margin, and evaluation keeps
-    0.5 m). A resumed run keeps the settings it was started with. Returns the trained agent; a
+    0.5 m); ``proximity_penalty`` adds its cost near obstacles to the training reward (default
+    none, eq. 13's reward). A resumed run keeps the settings it was started with. Returns the trained agent; a
     :class:`RunInUseError` if another process is training in ``run_dir``.
     The run directory's files are described in the module docstring.
     """
@@ -177,16 +189,20 @@ def train(
             _keep_setting(run_dir, progress, "history", None if history is None else list(check_history(history)), [])
             _keep_setting(run_dir, progress, "collision_distance",
                           None if collision_distance is None else check_collision_distance(collision_distance), COLLISION_DISTANCE)
+            _keep_setting(run_dir, progress, "proximity_penalty", None if proximity_penalty is None else asdict(proximity_penalty), None)
         else:
             history = check_history(DEFAULT_HISTORY if history is None else history)
             collision_distance = check_collision_distance(COLLISION_DISTANCE if collision_distance is None else collision_distance)
+            if proximity_penalty is not None:
+                proximity_penalty.check(collision_distance)
             for stage in stages:
                 load_world(stage.world)  # fail now on a bad world, not after hours
             learner = make_agent(agent, config or agent_config(agent), stages[0].world, history)
             progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                         "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
                         "max_steps": max_steps, "restart_noise": bool(restart_noise),
-                        "history": list(history), "collision_distance": collision_distance}
+                        "history": list(history), "collision_distance": collision_distance,
+                        "proximity_penalty": None if proximity_penalty is None else asdict(proximity_penalty)}
 
         def save() -> None:
             learner.save(checkpoint)
@@ -198,7 +214,7 @@ def train(
             if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
                 learner.restart_exploration()  # idempotent when a run resumes at a stage's start
             envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"],
-                               progress["collision_distance"])
+                               progress["collision_distance"], run_proximity_penalty(progress))
             bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                        desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
                        disable=not progress_bar)
