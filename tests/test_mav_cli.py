@@ -100,19 +100,27 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
     assert json.loads((files / "shipped-eval" / "summary-eval-1.json").read_text())["history"] == [3, 6]
 
 
-def test_a_training_collision_distance_ends_training_episodes_there_and_evaluation_keeps_table_1s(files, monkeypatch):
+def envs_made(monkeypatch, attribute: str) -> list:
+    """``attribute`` of every MAVNavEnv that training and evaluation make from now on, in order."""
     from mav_nav import batched, training
-    from mav_nav.results import digest_run
 
     made = []
 
     class Recording(training.MAVNavEnv):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
-            made.append(self.collision_distance)
+            made.append(getattr(self, attribute))
 
     monkeypatch.setattr(training, "MAVNavEnv", Recording)
     monkeypatch.setattr(batched, "MAVNavEnv", Recording)
+    return made
+
+
+def test_a_training_collision_distance_ends_training_episodes_there_and_evaluation_keeps_table_1s(files, monkeypatch):
+    from mav_nav import training
+    from mav_nav.results import digest_run
+
+    made = envs_made(monkeypatch, "collision_distance")
     out = files / "margin"
     main(train_args(files, out, "--collision-distance", "0.75"))
     assert json.loads((out / "progress.json").read_text())["collision_distance"] == 0.75
@@ -134,19 +142,11 @@ def test_a_training_collision_distance_ends_training_episodes_there_and_evaluati
 
 
 def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(files, monkeypatch):
-    from mav_nav import batched, training
+    from mav_nav import training
     from mav_nav.reward import ProximityPenalty
     from mav_nav.results import digest_run
 
-    made = []
-
-    class Recording(training.MAVNavEnv):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            made.append(self.proximity_penalty)
-
-    monkeypatch.setattr(training, "MAVNavEnv", Recording)
-    monkeypatch.setattr(batched, "MAVNavEnv", Recording)
+    made = envs_made(monkeypatch, "proximity_penalty")
     out = files / "penalized"
     main(train_args(files, out, "--proximity-penalty", "0.5", "1.0"))
     assert json.loads((out / "progress.json").read_text())["proximity_penalty"] == {"weight": 0.5, "band": 1.0}
