@@ -165,8 +165,8 @@ def train(
     ``collision_distance`` ends the training episodes at that xy distance from an obstacle
     (default Table I's ε_obs,th, 0.5 m; a larger one trains a safety margin, and evaluation keeps
     0.5 m); ``proximity_penalty`` adds its cost near obstacles to the training reward (default
-    none, eq. 13's reward). A resumed run keeps the settings it was started with. Returns the trained agent; a
-    :class:`RunInUseError` if another process is training in ``run_dir``.
+    none, eq. 13's reward). A resumed run keeps the settings it was started with. Returns the
+    trained agent; a :class:`RunInUseError` if another process is training in ``run_dir``.
     The run directory's files are described in the module docstring.
     """
     if not stages:
