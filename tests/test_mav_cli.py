@@ -148,19 +148,23 @@ def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(f
 
     made = envs_made(monkeypatch, "proximity_penalty")
     out = files / "penalized"
-    main(train_args(files, out, "--proximity-penalty", "0.5", "1.0"))
-    assert json.loads((out / "progress.json").read_text())["proximity_penalty"] == {"weight": 0.5, "band": 1.0}
-    assert made.count(ProximityPenalty(0.5, 1.0)) == 2 * 2  # both stages' two training envs
-    assert ", proximity penalty 0.5 within 1 m" in digest_run(out)["variant"]
+    main(train_args(files, out, "--proximity-penalty", "0.5", "1.0", "--proximity-in-plane"))
+    assert json.loads((out / "progress.json").read_text())["proximity_penalty"] == {"weight": 0.5, "band": 1.0,
+                                                                                    "over_pillars": False}
+    assert made.count(ProximityPenalty(0.5, 1.0, over_pillars=False)) == 2 * 2  # both stages' two training envs
+    assert ", in-plane proximity penalty 0.5 within 1 m" in digest_run(out)["variant"]
     made.clear()
     training.evaluate(out / "checkpoint.pt", "eval-1", out / "eval", pairs=1)
     assert made and set(made) == {None}
-    with pytest.raises(ValueError, match="started with proximity_penalty=\\{'weight': 0.5, 'band': 1.0\\}, "
-                                         "not \\{'weight': 1.0, 'band': 1.0\\}"):
+    with pytest.raises(ValueError, match="started with proximity_penalty=\\{'weight': 0.5, 'band': 1.0, 'over_pillars': "
+                                         "False\\}, not \\{'weight': 0.5, 'band': 1.0, 'over_pillars': True\\}"):
         train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              proximity_penalty=ProximityPenalty(1.0, 1.0))
-    with pytest.raises(SystemExit, match="--proximity-penalty ProximityPenalty\\(weight=1.0, band=1.0\\) \\(the run has"):
-        main(["train", "--out", str(out), "--resume", "--proximity-penalty", "1", "1"])
+              proximity_penalty=ProximityPenalty(0.5, 1.0))
+    with pytest.raises(SystemExit, match="--proximity-penalty ProximityPenalty\\(weight=0.5, band=1.0, over_pillars=True\\) "
+                                         "\\(the run has"):
+        main(["train", "--out", str(out), "--resume", "--proximity-penalty", "0.5", "1"])
+    with pytest.raises(SystemExit, match="--proximity-in-plane measures a --proximity-penalty WEIGHT BAND: give one"):
+        main(train_args(files, files / "narrow", "--proximity-in-plane"))
     with pytest.raises(SystemExit, match="--proximity-penalty 1 0.6: ProximityPenalty band must exceed the collision "
                                          "distance 0.75 m, got 0.6"):
         main(train_args(files, files / "narrow", "--collision-distance", "0.75", "--proximity-penalty", "1", "0.6"))

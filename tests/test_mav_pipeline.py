@@ -64,14 +64,17 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
         cell_commands(cell, tmp_path, collision_distance=0.75)
     # ... nor one trained with another reward (a run from before the setting had eq. 13's)
     with pytest.raises(ValueError, match="proximity_penalty=None, not the sweep's ProximityPenalty\\(weight=0.5, "
-                                         "band=1.0\\): pass no --proximity-penalty"):
+                                         "band=1.0, over_pillars=True\\): pass no --proximity-penalty"):
         cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0))
     progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
     (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "proximity_penalty": {"weight": 0.5, "band": 1.0}}))
-    with pytest.raises(ValueError, match="pass --proximity-penalty 0.5 1.0 or another --root"):
+    with pytest.raises(ValueError, match="pass --proximity-penalty 0.5 1.0 --proximity-in-plane or another --root"):
         cell_commands(cell, tmp_path)
-    shaped = cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0))
-    assert shaped[0][-4:] == ["--proximity-penalty", "0.5", "1.0", "--resume"]
+    # a penalty stored before over_pillars existed was measured in the plane
+    with pytest.raises(ValueError, match="pass --proximity-penalty 0.5 1.0 --proximity-in-plane or another --root"):
+        cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0))
+    shaped = cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0, over_pillars=False))
+    assert shaped[0][-5:] == ["--proximity-penalty", "0.5", "1.0", "--proximity-in-plane", "--resume"]
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     (tmp_path / cell.name / "eval").mkdir()
@@ -226,6 +229,8 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", config, DEFAULT_ENVS, collision_distance=0.75) == "trained to a 0.75 m collision distance"
     assert variant("hddpg", config, DEFAULT_ENVS, proximity_penalty=ProximityPenalty(0.5, 1.0)) == (
         "proximity penalty 0.5 within 1 m")
+    assert variant("hddpg", config, DEFAULT_ENVS, proximity_penalty=ProximityPenalty(0.5, 1.0, over_pillars=False)) == (
+        "in-plane proximity penalty 0.5 within 1 m")
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum + [{"world": "train-4", "episodes": 400}]) == (
         "curriculum train-1 x100 + train-2 x200 + train-3 x300 + train-4 x400 + train-4 x400")
 

@@ -8,7 +8,7 @@ from hypothesis import given, strategies as st
 
 from mav_nav.env import MAVNavEnv
 from mav_nav.reward import (COLLISION_REWARD, GOAL_DISTANCE, GOAL_REWARD, PROGRESS_GAIN, ProximityPenalty, collides,
-                            judge_step, nearest_obstacle, out_of_bounds)
+                            distance_to_solids, judge_step, nearest_obstacle, out_of_bounds)
 from mav_nav.worlds import load_world
 
 WORLD = load_world({
@@ -80,9 +80,9 @@ def test_eq13_reward_sign_and_magnitudes():
        farther=st.floats(0.0, 1.0))
 def test_the_proximity_penalty_grows_linearly_from_the_band_to_the_collision_distance(weight, band, clearance, farther):
     penalty = ProximityPenalty(weight, band)
-    cost = penalty(clearance, 0.5)
+    cost = penalty.cost(clearance, 0.5)
     assert -weight <= cost <= 0.0
-    assert penalty(clearance + farther, 0.5) >= cost  # never costs more farther away
+    assert penalty.cost(clearance + farther, 0.5) >= cost  # never costs more farther away
     if clearance >= band:
         assert cost == 0.0
     elif clearance <= 0.5:
@@ -113,6 +113,21 @@ def test_a_proximity_penalty_adds_to_the_progress_and_leaves_the_ends_alone():
 def test_a_bad_proximity_penalty_is_refused_by_name(weight, band, message):
     with pytest.raises(ValueError, match=message):
         ProximityPenalty(weight, band)
+    with pytest.raises(ValueError, match="over_pillars must be a bool, got 1"):
+        ProximityPenalty(1.0, 1.0, over_pillars=1)
+
+
+def test_over_pillars_a_pillar_below_costs_by_the_height_above_its_top():
+    """Flying 0.1 m over the low pillar escapes the in-plane penalty (Fig. 6 does not count a
+    lower pillar) but not the 3D one, which is the in-plane one beside a pillar as tall as the MAV."""
+    over = (0.0, 0.0, 1.1)  # the low pillar's top is at 1.0 m
+    assert distance_to_solids(WORLD, over) == pytest.approx(0.1)
+    assert ProximityPenalty(1.0, 1.0)(WORLD, over, 0.5) == -1.0
+    assert ProximityPenalty(1.0, 1.0, over_pillars=False)(WORLD, over, 0.5) == 0.0  # the tall one is 2.5 m away
+    assert distance_to_solids(WORLD, (0.0, 1.3, 1.4)) == pytest.approx(math.hypot(0.8, 0.4))
+    beside_tall = (1.75, 0.0, 1.5)
+    assert ProximityPenalty(1.0, 1.0)(WORLD, beside_tall, 0.5) == ProximityPenalty(1.0, 1.0, False)(WORLD, beside_tall, 0.5)
+    assert distance_to_solids(WORLD, (5.4, 5.0, 2.0)) == pytest.approx(0.6)  # the walls
 
 
 def test_the_env_takes_a_proximity_penalty_that_reaches_beyond_its_collision_distance():

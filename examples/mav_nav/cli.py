@@ -53,15 +53,18 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
 
 
 def proximity_penalty(args: argparse.Namespace) -> ProximityPenalty | None:
-    """``--proximity-penalty WEIGHT BAND`` as a :class:`ProximityPenalty` (``None`` when not given),
+    """``--proximity-penalty WEIGHT BAND`` (and ``--proximity-in-plane``) as a :class:`ProximityPenalty`
+    (``None`` when not given),
     checked against the command's ``--collision-distance`` (default Table I's); a bad one exits
     naming the flag."""
     if args.proximity_penalty is None:
+        if args.proximity_in_plane:
+            raise SystemExit("--proximity-in-plane measures a --proximity-penalty WEIGHT BAND: give one")
         return None
     weight, band = args.proximity_penalty
     distance = COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance
     try:
-        return ProximityPenalty(weight, band).check(distance)
+        return ProximityPenalty(weight, band, over_pillars=not args.proximity_in_plane).check(distance)
     except ValueError as error:
         raise SystemExit(f"--proximity-penalty {weight:g} {band:g}: {error}") from None
 
@@ -337,6 +340,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add a cost to the training reward for every step within BAND metres of an obstacle: WEIGHT "
                         "at the collision distance, falling linearly to 0 at BAND (not in the paper; default none; "
                         "a resumed run keeps its setting)")
+    p.add_argument("--proximity-in-plane", action="store_true",
+                   help="measure the proximity penalty's distance as the Fig. 6 judgment does, in the xy plane to "
+                        "the obstacles at the MAV's height (default: in 3D to every pillar, so flying just over one "
+                        "costs too)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
@@ -362,6 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every cell's training collision distance (see train)")
     p.add_argument("--proximity-penalty", type=float, nargs=2, default=None, metavar=("WEIGHT", "BAND"),
                    help="every cell's proximity penalty in the training reward (see train)")
+    p.add_argument("--proximity-in-plane", action="store_true", help="every cell's proximity penalty in the plane (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

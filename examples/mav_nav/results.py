@@ -96,7 +96,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
     if collision_distance != COLLISION_DISTANCE:
         changed.append(f"trained to a {collision_distance:g} m collision distance")
     if proximity_penalty is not None:
-        changed.append(f"proximity penalty {proximity_penalty.weight:g} within {proximity_penalty.band:g} m")
+        changed.append(("" if proximity_penalty.over_pillars else "in-plane ")
+                       + f"proximity penalty {proximity_penalty.weight:g} within {proximity_penalty.band:g} m")
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
         changed.append("curriculum " + " + ".join(f"{Path(s['world']).stem} x{s['episodes']}" for s in stages))
     return ", ".join(changed)

@@ -58,6 +58,16 @@ class StepResult(NamedTuple):
         return self.success or self.collision or self.out_of_bounds
 
 
+def distance_to_solids(world: World, position: tuple[float, float, float]) -> float:
+    """3D distance from ``position`` to the nearest pillar's solid (its footprint from the floor
+    to its top) or wall: a pillar the MAV flies over counts by how far above its top it is."""
+    x, y, z = position
+    distances = [math.hypot(xy_distance_to_footprint(x, y, p), max(z - p.height, 0.0)) for p in world.pillars]
+    if world.walls:
+        distances.append(xy_distance_to_boundary(x, y, world))
+    return min(distances, default=math.inf)
+
+
 @dataclass(frozen=True)
 class ProximityPenalty:
     """Not in the paper, whose outlook is to add geometric information to the reward: a cost
@@ -65,19 +75,24 @@ class ProximityPenalty:
     obstacle is still in view instead of only at the collision.
 
     ``weight`` is the reward lost per step at the collision distance; the cost falls linearly to
-    0 at ``band`` metres (xy, from an obstacle the Fig. 6 judgment counts). Eq. 13's progress
-    term sums to σ times the distance gained whatever the path, so a detour round an obstacle
-    costs no progress, only time.
+    0 at ``band`` metres. With ``over_pillars`` the distance is :func:`distance_to_solids`', so
+    flying just over a pillar costs as much as passing just beside it; without, it is the Fig. 6
+    judgment's (:func:`nearest_obstacle`), which a policy escapes by climbing over the pillars
+    (the first two runs with it did). Eq. 13's progress term sums to σ times the distance gained
+    whatever the path, so a detour round an obstacle costs no progress, only time.
     """
 
     weight: float
     band: float = 1.0
+    over_pillars: bool = True
 
     def __post_init__(self) -> None:
         for name in ("weight", "band"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
                 raise ValueError(f"ProximityPenalty {name} must be a finite number > 0, got {value!r}")
+        if not isinstance(self.over_pillars, bool):
+            raise ValueError(f"ProximityPenalty over_pillars must be a bool, got {self.over_pillars!r}")
 
     def check(self, collision_distance: float) -> "ProximityPenalty":
         """Itself, or a ValueError naming ``band`` if it does not reach beyond ``collision_distance``."""
@@ -86,10 +101,15 @@ class ProximityPenalty:
                              f"got {self.band!r}")
         return self
 
-    def __call__(self, clearance: float, collision_distance: float) -> float:
+    def cost(self, clearance: float, collision_distance: float) -> float:
         """The (non-positive) reward of a step that ends ``clearance`` metres from the nearest obstacle."""
         closeness = (self.band - clearance) / (self.band - collision_distance)
         return -self.weight * min(max(closeness, 0.0), 1.0)
+
+    def __call__(self, world: World, position: tuple[float, float, float], collision_distance: float) -> float:
+        """:meth:`cost` at ``position``, measured as ``over_pillars`` says."""
+        clearance = distance_to_solids(world, position) if self.over_pillars else nearest_obstacle(world, position)[0]
+        return self.cost(clearance, collision_distance)
 
 
 def judge_step(world: World, position: tuple[float, float, float], goal: tuple[float, float, float],
@@ -105,13 +125,12 @@ def judge_step(world: World, position: tuple[float, float, float], goal: tuple[f
     distance = math.dist(position, goal)
     if distance < GOAL_DISTANCE:
         return StepResult(GOAL_REWARD, True, False, False)
-    clearance = nearest_obstacle(world, position)[0]
-    if clearance < threshold:
+    if collides(world, position, threshold):
         return StepResult(COLLISION_REWARD, False, True, False)
     if out_of_bounds(world, position):
         return StepResult(COLLISION_REWARD, False, False, True)
     # eq. 13 (r_other, sign flipped from the printed equation)
     reward = PROGRESS_GAIN * (previous_distance - distance)
     if proximity is not None:
-        reward += proximity(clearance, threshold)
+        reward += proximity(world, position, threshold)
     return StepResult(reward, False, False, False)

@@ -93,7 +93,9 @@ def _flags(flag: str, *values: object) -> list[str]:
 
 
 def _penalty_flags(penalty: Optional[ProximityPenalty]) -> list[str]:
-    return [] if penalty is None else _flags("--proximity-penalty", penalty.weight, penalty.band)
+    if penalty is None:
+        return []
+    return _flags("--proximity-penalty", penalty.weight, penalty.band) + ([] if penalty.over_pillars else ["--proximity-in-plane"])
 
 
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,

@@ -96,9 +96,10 @@ def run_collision_distance(progress: dict) -> float:
 
 def run_proximity_penalty(progress: dict) -> Optional[ProximityPenalty]:
     """The proximity penalty of a run's training reward, from its ``progress.json`` (as a dict);
-    ``None`` for eq. 13's reward, which runs made before the setting existed had."""
+    ``None`` for eq. 13's reward, which runs made before the setting existed had. A penalty
+    stored without ``over_pillars`` was made before that field, when it was measured in the plane."""
     stored = progress.get("proximity_penalty")
-    return None if stored is None else ProximityPenalty(**stored)
+    return None if stored is None else ProximityPenalty(**{"over_pillars": False, **stored})
 
 
 def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
