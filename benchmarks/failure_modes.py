@@ -9,7 +9,8 @@ with one that had left the view within the observation history (4 s by default) 
 with one never in view; the median bearing of the obstacle hit (0° ahead) and the goal's; of the
 collisions with an obstacle that had left the view, how many were already on a collision course
 when it left (flying straight on from there passes within the 0.5 m threshold); and the median
-clearance (closest xy approach to an obstacle) of the successful episodes. ``--scripted WORLD ...``
+clearance (closest xy approach to an obstacle) of the successful episodes, and the median of
+each episode's highest altitude (a policy that climbs over pillars escapes them). ``--scripted WORLD ...``
 adds the scripted baseline (``ScriptedPolicy``, 4 s memory of an obstacle's side) flown over
 those worlds' stored pairs.
 """
@@ -19,6 +20,8 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+
+import numpy as np
 
 from mav_nav.batched import evaluate_pairs
 from mav_nav.failures import CATEGORIES, clearance, collision_reports, summarize_collisions
@@ -32,7 +35,8 @@ def failure_row(source: str, world_name: str, episodes: list[dict], history_step
     world = load_world(world_name)
     successes = [clearance(world, e["trajectory"]) for e in episodes if e["outcome"] == "success"]
     summary = summarize_collisions(collision_reports(world, episodes), len(episodes), history_steps, successes)
-    return {"eval": source, "world": world_name, "history_steps": history_steps, **summary}
+    top = float(np.median([max(z for _, _, z, _ in e["trajectory"]) for e in episodes]))
+    return {"eval": source, "world": world_name, "history_steps": history_steps, **summary, "median_top_height": top}
 
 
 def failure_modes(eval_dir: Path) -> list[dict]:
@@ -77,14 +81,14 @@ def main() -> None:
     rows = [row for eval_dir in args.eval for row in failure_modes(eval_dir)]
     rows += [scripted_failure_modes(world) for world in args.scripted]
     heads = ["collision %", "in view %", "left ≤ history %", "left before %", "never seen %", "|bearing|°", "|goal|°",
-             "on course when lost %", "course clearance m", "success clearance m"]
+             "on course when lost %", "course clearance m", "success clearance m", "top height m"]
     print(f"{'evaluation':>52} {'world':>7} " + " ".join(f"{h:>{max(len(h), 6)}}" for h in heads))
     for row in rows:
         by = row["by_category"]
         values = [_percent(row["collision_rate"]), *(_percent(by[c]) for c in CATEGORIES),
                   _number(row["median_abs_bearing_deg"], 0), _number(row["median_abs_goal_bearing_deg"], 0),
                   _percent(row["on_course_when_lost"]), _number(row["median_course_clearance"], 2),
-                  _number(row["median_success_clearance"], 2)]
+                  _number(row["median_success_clearance"], 2), _number(row["median_top_height"], 2)]
         print(f"{row['eval']:>52} {row['world']:>7} " + " ".join(f"{v:>{max(len(h), 6)}}" for v, h in zip(values, heads)))
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
