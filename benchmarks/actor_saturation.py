@@ -30,7 +30,7 @@ PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
 def saturation(checkpoint: Path, count: int, seed: int) -> dict:
     """The row of one checkpoint: pinned shares per rate channel and the v_z command's statistics."""
     agent = load_for_inference(checkpoint)
-    states = replay_states(agent, count, seed, checkpoint)
+    states, _ = replay_states(agent, count, seed, checkpoint)
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
         v_z = agent.action_map(rates)[:, 2].numpy()

@@ -81,13 +81,15 @@ def checkpoint_parser(description: str, states: int, what: str) -> argparse.Argu
     return parser
 
 
-def replay_states(agent, count: int, seed: int, checkpoint: Path) -> torch.Tensor:
-    """``count`` states drawn without replacement from ``agent``'s replay buffer (the one saved in
-    ``checkpoint``), the same ones for every checkpoint of one buffer size under one ``seed``."""
+def replay_states(agent, count: int, seed: int, checkpoint: Path) -> tuple[torch.Tensor, torch.Tensor]:
+    """``count`` (actor states, critic inputs) drawn without replacement from ``agent``'s replay
+    buffer (the one saved in ``checkpoint``), the same ones for every checkpoint of one buffer
+    size under one ``seed``; a critic input is the state and what only an asymmetric critic sees."""
     if len(agent.replay) < count:
         raise SystemExit(f"{checkpoint} holds {len(agent.replay)} stored transitions, fewer than --states {count}")
     index = np.random.default_rng(seed).choice(len(agent.replay), count, replace=False)
-    return torch.as_tensor(agent.replay.states[index])
+    states = torch.as_tensor(agent.replay.states[index])
+    return states, torch.cat((states, torch.as_tensor(agent.replay.critic_extras[index])), dim=1)
 
 
 def measure_checkpoints(checkpoints: Sequence[Path], measure: Callable[[Path], dict], header: str,

@@ -44,7 +44,7 @@ from mav_nav.training import load_for_inference  # noqa: E402
 SURROGATES = {"rectangular": Rectangular(), "exponential": ExponentialPDF()}
 
 
-def actor_gradient_norm(agent, encoded: torch.Tensor, states: torch.Tensor, surrogate) -> float:
+def actor_gradient_norm(agent, encoded: torch.Tensor, critic_inputs: torch.Tensor, surrogate) -> float:
     """‖∂L_Q/∂θ_actor‖ with the actor's neurons given ``surrogate`` and the eager ``stbp`` backend."""
     net = agent.actor.net
     kept = (net.neurons, net.backend)
@@ -52,7 +52,7 @@ def actor_gradient_norm(agent, encoded: torch.Tensor, states: torch.Tensor, surr
     net.backend = "stbp"
     try:
         net.zero_grad()
-        actor_loss(agent.critic(states, rate_decode(net(encoded)))).backward()
+        actor_loss(agent.critic(critic_inputs, rate_decode(net(encoded)))).backward()
         return float(torch.sqrt(sum((p.grad ** 2).sum() for p in net.parameters())))
     finally:
         net.neurons, net.backend = kept
@@ -79,7 +79,7 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
     agent = load_for_inference(checkpoint)
     if not agent.spiking:
         raise SystemExit(f"{checkpoint} holds a {type(agent).__name__}: this measures spiking actors only")
-    states = replay_states(agent, count, seed, checkpoint)
+    states, critic_inputs = replay_states(agent, count, seed, checkpoint)
     encoded = uniform_encode(states, agent.actor.time_steps, torch.Generator().manual_seed(seed))
     net = agent.actor.net
     outside, spikes = [], encoded
@@ -89,7 +89,7 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
             # outside the rectangular window at every step: eq. 28 passes nothing for this state
             outside.append(float(((voltages - neuron.threshold).abs() >= 0.5).all(0).float().mean()))
         rates = spikes.mean(0)
-    grads = {name: actor_gradient_norm(agent, encoded, states, s) for name, s in SURROGATES.items()}
+    grads = {name: actor_gradient_norm(agent, encoded, critic_inputs, s) for name, s in SURROGATES.items()}
     trained_with = backends.own_surrogate(agent.config.backend) or net.neurons[0].surrogate_fn
     return {"checkpoint": str(checkpoint), "backend": agent.config.backend, "surrogate": trained_with.name,
             "detach_reset": net.neurons[0].detach_reset, "outside_window": outside,

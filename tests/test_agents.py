@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import spikerl.agents.agent as agent_module
-from spikerl.agents import (DDPG, HDDPG, AgentConfig, actor_loss, clipped_double_q, critic_loss, inverted_gradients,
+from spikerl.agents import (CRITIC_OBSERVATION_KEY, DDPG, HDDPG, AgentConfig, actor_loss, clipped_double_q, critic_loss, inverted_gradients,
                            smoothed_rates, soft_update_, td_target)
 
 TINY = dict(actor_hidden=(16,), critic_hidden=(16,), batch_size=16, learning_starts=32, log_interval=25,
@@ -472,3 +472,98 @@ def test_evaluate_episodes_is_repeatable():
     agent = make(HDDPG, pendulum())
     first = evaluate_episodes(agent, pendulum(), episodes=2, seed=3)
     assert len(first) == 2 and first == evaluate_episodes(agent, pendulum(), episodes=2, seed=3)
+
+
+# ----------------------------------------------------------------- an asymmetric critic
+
+class HiddenSignEnv(gym.Env):
+    """One-step episodes: the observation is always 0, the reward a sign drawn at reset that only
+    ``info["critic_observation"]`` tells (with the step count, so that rows can be traced)."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    critic_space = gym.spaces.Box(np.array([-1.0, 0.0], np.float32), np.array([1.0, 10.0], np.float32))
+
+    def __init__(self, length: int = 1):
+        self.length, self.t, self.sign = length, 0, 1.0
+
+    def _info(self):
+        return {CRITIC_OBSERVATION_KEY: np.array([self.sign, self.t], np.float32)}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t, self.sign = 0, float(self.np_random.choice([-1.0, 1.0]))
+        return np.zeros(1, np.float32), self._info()
+
+    def step(self, action):
+        self.t += 1
+        end = self.t >= self.length
+        return np.zeros(1, np.float32), self.sign if end else 0.0, end, False, self._info()
+
+
+def asymmetric(cls=DDPG, **kw):
+    env = HiddenSignEnv()
+    return cls(env.observation_space, env.action_space, AgentConfig(**{**TINY, **kw}),
+               critic_observation_space=HiddenSignEnv.critic_space)
+
+
+def test_a_critic_observation_reaches_the_critic_only_and_it_values_by_it():
+    agent = asymmetric(learning_starts=16).learn(HiddenSignEnv(), 400, progress_bar=False)
+    # eq. 2's bipolar channels of the symmetric sign dimension, one of the step count
+    assert agent.actor.net[0].in_features == 1 and agent.critic.net[0].in_features == 1 + 3 + agent.action_map.channels
+    state, rates = torch.zeros(1, 1), torch.full((1, agent.action_map.channels), 0.5)
+    values = {sign: agent.critic(torch.cat((state, agent.critic_normalizer(np.array([[sign, 1.0]]))), 1), rates).item()
+              for sign in (-1.0, 1.0)}
+    assert values[1.0] - values[-1.0] > 1.0  # Q = r = ±1 for these one-step episodes
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED])
+def test_critic_observations_are_stored_with_the_transition_they_belong_to(mode):
+    envs = SyncVectorEnv([lambda: HiddenSignEnv(length=3) for _ in range(2)], autoreset_mode=mode)
+    agent = asymmetric(learning_starts=10_000)
+    agent.learn(envs, 30, progress_bar=False)
+    n = len(agent.replay)
+    steps_before = agent.replay.critic_extras[:n, 2] * 10  # the step-count channel, un-normalized
+    steps_after = agent.replay.next_critic_extras[:n, 2] * 10
+    np.testing.assert_allclose(steps_after - steps_before, 1.0, atol=1e-5)  # never across a reset
+    assert sorted(set(np.round(steps_before).astype(int))) == [0, 1, 2]
+    # the sign channels hold one episode's sign on both sides of every transition
+    np.testing.assert_array_equal(agent.replay.critic_extras[:n, :2], agent.replay.next_critic_extras[:n, :2])
+    np.testing.assert_array_equal(agent.replay.rewards[:n] != 0, np.round(steps_after) == 3)
+
+
+def test_an_env_without_the_critic_observation_is_refused_by_key_and_shape():
+    with pytest.raises(ValueError, match="info has no 'critic_observation'"):
+        asymmetric().learn(CounterEnv(), 5, progress_bar=False)
+
+    class WrongShape(HiddenSignEnv):
+        def _info(self):
+            return {CRITIC_OBSERVATION_KEY: np.zeros(3, np.float32)}
+
+    with pytest.raises(ValueError, match=r"must have shape \(1, 2\)"):
+        asymmetric().learn(WrongShape(), 5, progress_bar=False)
+    with pytest.raises(ValueError, match="bounded"):
+        DDPG(CounterEnv().observation_space, CounterEnv().action_space, AgentConfig(**TINY),
+             critic_observation_space=gym.spaces.Box(-np.inf, np.inf, (2,)))
+    with pytest.raises(TypeError, match="Box critic observation space"):
+        DDPG(CounterEnv().observation_space, CounterEnv().action_space, critic_observation_space=gym.spaces.Discrete(2))
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_an_asymmetric_critic_resumes_exactly_and_old_checkpoints_load(cls, tmp_path):
+    whole = asymmetric(cls, seed=2, **TD3).learn(HiddenSignEnv(3), 90, progress_bar=False)
+    asymmetric(cls, seed=2, **TD3).learn(HiddenSignEnv(3), 45, progress_bar=False).save(tmp_path / "ckpt.pt")
+    resumed = cls.load(tmp_path / "ckpt.pt").learn(HiddenSignEnv(3), 45, progress_bar=False)
+    assert resumed.critic_observation_space == HiddenSignEnv.critic_space
+    for name, module in whole._modules().items():
+        for p, q in zip(module.state_dict().values(), resumed._modules()[name].state_dict().values()):
+            assert torch.equal(p, q), f"{name} differs after resume"
+    np.testing.assert_array_equal(whole.replay.next_critic_extras[:90], resumed.replay.next_critic_extras[:90])
+
+    make(cls, CounterEnv()).learn(CounterEnv(), 40, progress_bar=False).save(tmp_path / "old.pt")
+    data = torch.load(tmp_path / "old.pt", weights_only=False)
+    del data["critic_observation_space"], data["replay"]["critic_extras"], data["replay"]["next_critic_extras"]
+    torch.save(data, tmp_path / "old.pt")
+    old = cls.load(tmp_path / "old.pt")
+    assert old.critic_observation_space is None and len(old.replay) == 40
+    old.learn(CounterEnv(), 10, progress_bar=False)

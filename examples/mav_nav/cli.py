@@ -40,6 +40,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
         "--max-steps": (args.max_steps, stored["max_steps"]),
         "--collision-distance": (args.collision_distance, run_collision_distance(stored)),
         "--proximity-penalty": (proximity_penalty(args), run_proximity_penalty(stored)),
+        "--privileged-critic": (args.privileged_critic or None, stored.get("privileged_critic", False)),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }
@@ -106,7 +107,8 @@ def _train(args: argparse.Namespace) -> None:
                       num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS,
                       resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
                       restart_noise=args.restart_noise or None, history=args.history,
-                      collision_distance=args.collision_distance, proximity_penalty=proximity_penalty(args))
+                      collision_distance=args.collision_distance, proximity_penalty=proximity_penalty(args),
+                      privileged_critic=args.privileged_critic or None)
     except RunInUseError as error:
         raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -212,7 +214,7 @@ def _sweep(args: argparse.Namespace) -> None:
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
                        pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history,
                        collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance,
-                       proximity_penalty=proximity_penalty(args))
+                       proximity_penalty=proximity_penalty(args), privileged_critic=args.privileged_critic)
     failed = sorted(name for name, code in status.items() if code != 0)
     print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
     if failed:
@@ -344,6 +346,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="measure the proximity penalty's distance as the Fig. 6 judgment does, in the xy plane to "
                         "the obstacles at the MAV's height (default: in 3D to every pillar, so flying just over one "
                         "costs too)")
+    p.add_argument("--privileged-critic", action="store_true",
+                   help="let the critic see the obstacles all round the MAV and its height in the band (an "
+                        "asymmetric critic, not in the paper; the actor still sees the observation alone; a resumed "
+                        "run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
@@ -370,6 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--proximity-penalty", type=float, nargs=2, default=None, metavar=("WEIGHT", "BAND"),
                    help="every cell's proximity penalty in the training reward (see train)")
     p.add_argument("--proximity-in-plane", action="store_true", help="every cell's proximity penalty in the plane (see train)")
+    p.add_argument("--privileged-critic", action="store_true", help="every cell's critic sees the MAV's surroundings (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

@@ -23,6 +23,7 @@ from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
+from spikerl.agents import CRITIC_OBSERVATION_KEY
 from spikerl.coding import NeuroPlannerVelocityMap
 from spikerl.validation import check_int
 
@@ -30,6 +31,7 @@ from mav_nav.camera import CameraConfig, pool_depth
 from mav_nav.observation import normalize_state, observation_size, raw_state
 from mav_nav.reward import ProximityPenalty, collides, judge_step
 from mav_nav.simulator import MAVSimulator
+from mav_nav.surroundings import surroundings, surroundings_space
 from mav_nav.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
 from mav_nav.worlds import COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair
 
@@ -69,6 +71,10 @@ class MAVNavEnv(gym.Env):
             observations of k steps before (the first observation stands in before the episode
             began). The forward camera sees 58°: a pillar beside the MAV is out of view while
             still within the collision distance, and a memoryless policy cannot know it is there.
+        critic_observation: put :func:`mav_nav.surroundings.surroundings` (the obstacles all
+            round the MAV, and its height in the band) in ``info["critic_observation"]`` at every
+            reset and step, for an agent with an asymmetric critic; its space is
+            ``self.critic_observation_space`` (``None`` without).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -77,7 +83,8 @@ class MAVNavEnv(gym.Env):
                  max_steps: int = DEFAULT_MAX_STEPS, camera: CameraConfig | None = None, rates: Rates | None = None,
                  vehicle: VehicleParams | None = None, gains: ControllerGains | None = None,
                  include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
-                 profile: bool = False, history: Sequence[int] = (), proximity_penalty: ProximityPenalty | None = None):
+                 profile: bool = False, history: Sequence[int] = (), proximity_penalty: ProximityPenalty | None = None,
+                 critic_observation: bool = False):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         max_steps = check_int("max_steps", max_steps, minimum=1)
@@ -100,6 +107,9 @@ class MAVNavEnv(gym.Env):
         self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
         channels = self.observation_channels(self.history, self.camera)
         self.observation_space = gym.spaces.Box(0.0, 1.0, (channels,), dtype=np.float32)
+        if not isinstance(critic_observation, bool):
+            raise ValueError(f"critic_observation must be a bool, got {critic_observation!r}")
+        self.critic_observation_space = surroundings_space() if critic_observation else None
         self._past: deque[np.ndarray] = deque(maxlen=max(self.history, default=1))
         self._pairs: list[Pair] | None = None
         self._goal: tuple[float, float, float] | None = None
@@ -221,6 +231,8 @@ class MAVNavEnv(gym.Env):
         }
         if self.include_depth_image:
             info["depth_image"] = depth
+        if self.critic_observation_space is not None:
+            info[CRITIC_OBSERVATION_KEY] = surroundings(self.world, meas.position, yaw)
         return self._with_history(normalize_state(state)), info
 
     def _with_history(self, current: np.ndarray) -> np.ndarray:

@@ -72,12 +72,14 @@ IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "targe
 
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
             history: Sequence[int] = DEFAULT_HISTORY, stages: Optional[Sequence[dict]] = None,
-            collision_distance: float = COLLISION_DISTANCE, proximity_penalty: Optional[ProximityPenalty] = None) -> str:
+            collision_distance: float = COLLISION_DISTANCE, proximity_penalty: Optional[ProximityPenalty] = None,
+            privileged_critic: bool = False) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together.
     ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum;
     ``collision_distance`` is the one its training episodes ended at, ``proximity_penalty`` the
-    cost its training reward added near obstacles."""
+    cost its training reward added near obstacles, ``privileged_critic`` whether its critic saw
+    the MAV's surroundings."""
     reference = agent_config(agent).to_dict()
     config = IMPLIED_BEFORE_THE_FIELD | config
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
@@ -98,6 +100,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
     if proximity_penalty is not None:
         changed.append(("" if proximity_penalty.over_pillars else "in-plane ")
                        + f"proximity penalty {proximity_penalty.weight:g} within {proximity_penalty.band:g} m")
+    if privileged_critic:
+        changed.append("privileged critic")
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
         changed.append("curriculum " + " + ".join(f"{Path(s['world']).stem} x{s['episodes']}" for s in stages))
     return ", ".join(changed)
@@ -147,7 +151,8 @@ def digest_run(run_dir: str | Path) -> dict:
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
                            progress.get("history", []), progress["stages"],
-                           run_collision_distance(progress), run_proximity_penalty(progress)),
+                           run_collision_distance(progress), run_proximity_penalty(progress),
+                           progress.get("privileged_critic", False)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Optional
 
-from mav_nav.worlds import COLLISION_DISTANCE, World, xy_distance_to_boundary, xy_distance_to_footprint
+from mav_nav.worlds import COLLISION_DISTANCE, Pillar, World, xy_distance_to_boundary, xy_distance_to_footprint
 
 GOAL_REWARD = 30.0  # r_goal, Table I
 COLLISION_REWARD = -30.0  # r_obs, Table I
@@ -19,13 +19,18 @@ PROGRESS_GAIN = 15.0  # σ, Table I
 GOAL_DISTANCE = 0.54  # ε_goal,th, Table I (3D distance)
 
 
+def counted_pillars(world: World, height: float) -> list[tuple[int, Pillar]]:
+    """(index in the world file, pillar) of the pillars Fig. 6's judgment counts at ``height``:
+    those as tall as the MAV or taller; a lower one is passable."""
+    return [(i, p) for i, p in enumerate(world.pillars) if p.height >= height]
+
+
 def nearest_obstacle(world: World, position: tuple[float, float, float]) -> tuple[float, str]:
     """(xy distance, name) of the nearest obstacle the Fig. 6 judgment counts at ``position``'s
-    height: pillars as tall as the MAV or taller (``"pillar <i>"``, its index in the world file)
-    and the walls (``"wall"``, infinitely tall: flying over them would leave the arena).
-    ``(inf, "")`` where none counts."""
+    height: the :func:`counted_pillars` (``"pillar <i>"``) and the walls (``"wall"``, infinitely
+    tall: flying over them would leave the arena). ``(inf, "")`` where none counts."""
     x, y, z = position
-    counted = [(xy_distance_to_footprint(x, y, p), f"pillar {i}") for i, p in enumerate(world.pillars) if p.height >= z]
+    counted = [(xy_distance_to_footprint(x, y, p), f"pillar {i}") for i, p in counted_pillars(world, z)]
     if world.walls:
         counted.append((xy_distance_to_boundary(x, y, world), "wall"))
     return min(counted, default=(math.inf, ""))

@@ -98,31 +98,36 @@ def _penalty_flags(penalty: Optional[ProximityPenalty]) -> list[str]:
     return _flags("--proximity-penalty", penalty.weight, penalty.band) + ([] if penalty.over_pillars else ["--proximity-in-plane"])
 
 
+def _critic_flags(privileged_critic: bool) -> list[str]:
+    return ["--privileged-critic"] if privileged_critic else []
+
+
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
                   pairs: Optional[int] = None, history: Sequence[int] = DEFAULT_HISTORY,
                   collision_distance: float = COLLISION_DISTANCE,
-                  proximity_penalty: Optional[ProximityPenalty] = None) -> list[list[str]]:
-    """The commands still needed for ``cell`` trained with ``history``, ``collision_distance`` and
-    ``proximity_penalty``: train (fresh or ``--resume``), then evaluate. A ValueError if the
-    cell's directory holds a run made with another of them."""
+                  proximity_penalty: Optional[ProximityPenalty] = None, privileged_critic: bool = False) -> list[list[str]]:
+    """The commands still needed for ``cell`` trained with ``history``, ``collision_distance``,
+    ``proximity_penalty`` and ``privileged_critic``: train (fresh or ``--resume``), then
+    evaluate. A ValueError if the cell's directory holds a run made with another of them."""
     run_dir = root / cell.name
     if (run_dir / "progress.json").is_file():
         progress = json.loads((run_dir / "progress.json").read_text())
         kept_history, kept_distance = list(run_history(run_dir / "checkpoint.pt")), run_collision_distance(progress)
-        kept_penalty = run_proximity_penalty(progress)
+        kept_penalty, kept_critic = run_proximity_penalty(progress), progress.get("privileged_critic", False)
         for name, kept, wanted, flags in (
                 ("history", kept_history, list(history), _flags("--history", *kept_history)),
                 ("collision_distance", kept_distance, collision_distance, _flags("--collision-distance", kept_distance)),
-                ("proximity_penalty", kept_penalty, proximity_penalty, _penalty_flags(kept_penalty))):
+                ("proximity_penalty", kept_penalty, proximity_penalty, _penalty_flags(kept_penalty) or ["no --proximity-penalty"]),
+                ("privileged_critic", kept_critic, privileged_critic, _critic_flags(kept_critic) or ["no --privileged-critic"])):
             if kept != wanted:
                 raise ValueError(f"{run_dir} holds a run with {name}={kept}, not the sweep's {wanted}: "
-                                 f"pass {' '.join(flags) or 'no --proximity-penalty'} or another --root")
+                                 f"pass {' '.join(flags)} or another --root")
     python = [sys.executable, "-m", "mav_nav"]
     commands = []
     if not training_finished(run_dir):
         train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra,
                           *_flags("--history", *history), *_flags("--collision-distance", collision_distance),
-                          *_penalty_flags(proximity_penalty)]
+                          *_penalty_flags(proximity_penalty), *_critic_flags(privileged_critic)]
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
@@ -143,6 +148,7 @@ def run_sweep(
     history: Sequence[int] = DEFAULT_HISTORY,
     collision_distance: float = COLLISION_DISTANCE,
     proximity_penalty: Optional[ProximityPenalty] = None,
+    privileged_critic: bool = False,
     poll_seconds: float = 2.0,
 ) -> dict[str, int]:
     """Run the cells' remaining commands, at most ``workers`` cells at a time.
@@ -151,7 +157,8 @@ def run_sweep(
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
     (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only; ``history``, ``collision_distance`` and ``proximity_penalty`` are every cell's (see :func:`cell_commands`). A cell
+    only; ``history``, ``collision_distance``, ``proximity_penalty`` and ``privileged_critic`` are
+    every cell's (see :func:`cell_commands`). A cell
     that another process is training (a second sweep over the same root) fails at once with
     that process named in its log, and leaves the other's run untouched.
     """
@@ -161,7 +168,7 @@ def run_sweep(
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history, collision_distance,
-                                           proximity_penalty)) for cell in cells]
+                                           proximity_penalty, privileged_critic)) for cell in cells]
     status = {cell.name: 0 for cell, commands in pending if not commands}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)

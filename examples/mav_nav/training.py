@@ -60,21 +60,24 @@ def agent_config(agent: str, **overrides: Any) -> AgentConfig:
     return AgentConfig.from_json(CONFIG_FILE, agent).replace(**{k: v for k, v in overrides.items() if v is not None})
 
 
-def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history: Sequence[int] = ()) -> ActorCriticAgent:
+def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history: Sequence[int] = (),
+               privileged_critic: bool = False) -> ActorCriticAgent:
     """An agent for the MAV spaces (with ``history``, :class:`MAVNavEnv`'s) with the paper's eq. 7
-    action map (4 rates → 3 velocities)."""
-    env = MAVNavEnv(world, history=history)
+    action map (4 rates → 3 velocities); with ``privileged_critic``, a critic that also sees the
+    env's critic observation (:mod:`mav_nav.surroundings`)."""
+    env = MAVNavEnv(world, history=history, critic_observation=privileged_critic)
     try:
-        return AGENTS[agent](env.observation_space, env.action_space, config, action_map=NeuroPlannerVelocityMap())
+        return AGENTS[agent](env.observation_space, env.action_space, config, action_map=NeuroPlannerVelocityMap(),
+                             critic_observation_space=env.critic_observation_space)
     finally:
         env.close()
 
 
 def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int], collision_distance: float,
-                proximity_penalty: Optional[ProximityPenalty]) -> SyncVectorEnv:
+                proximity_penalty: Optional[ProximityPenalty], privileged_critic: bool) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
     return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history, collision_distance=collision_distance,
-                                            proximity_penalty=proximity_penalty)
+                                            proximity_penalty=proximity_penalty, critic_observation=privileged_critic)
                           for _ in range(count)], autoreset_mode=AutoresetMode.DISABLED)
 
 
@@ -155,6 +158,7 @@ def train(
     history: Optional[Sequence[int]] = None,
     collision_distance: Optional[float] = None,
     proximity_penalty: Optional[ProximityPenalty] = None,
+    privileged_critic: Optional[bool] = None,
 ) -> ActorCriticAgent:
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was
     (``stages`` may extend a run's own with more, which a finished run then goes on to train).
@@ -166,7 +170,9 @@ def train(
     ``collision_distance`` ends the training episodes at that xy distance from an obstacle
     (default Table I's ε_obs,th, 0.5 m; a larger one trains a safety margin, and evaluation keeps
     0.5 m); ``proximity_penalty`` adds its cost near obstacles to the training reward (default
-    none, eq. 13's reward). A resumed run keeps the settings it was started with. Returns the
+    none, eq. 13's reward); ``privileged_critic`` gives the critic the obstacles all round the
+    MAV (:mod:`mav_nav.surroundings`; default off, eq. 9's critic of the state), while the actor
+    still sees the observation alone. A resumed run keeps the settings it was started with. Returns the
     trained agent; a :class:`RunInUseError` if another process is training in ``run_dir``.
     The run directory's files are described in the module docstring.
     """
@@ -191,6 +197,7 @@ def train(
             _keep_setting(run_dir, progress, "collision_distance",
                           None if collision_distance is None else check_collision_distance(collision_distance), COLLISION_DISTANCE)
             _keep_setting(run_dir, progress, "proximity_penalty", None if proximity_penalty is None else asdict(proximity_penalty), None)
+            _keep_setting(run_dir, progress, "privileged_critic", privileged_critic, False)
         else:
             history = check_history(DEFAULT_HISTORY if history is None else history)
             collision_distance = check_collision_distance(COLLISION_DISTANCE if collision_distance is None else collision_distance)
@@ -198,12 +205,13 @@ def train(
                 proximity_penalty.check(collision_distance)
             for stage in stages:
                 load_world(stage.world)  # fail now on a bad world, not after hours
-            learner = make_agent(agent, config or agent_config(agent), stages[0].world, history)
+            learner = make_agent(agent, config or agent_config(agent), stages[0].world, history, bool(privileged_critic))
             progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                         "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
                         "max_steps": max_steps, "restart_noise": bool(restart_noise),
                         "history": list(history), "collision_distance": collision_distance,
-                        "proximity_penalty": None if proximity_penalty is None else asdict(proximity_penalty)}
+                        "proximity_penalty": None if proximity_penalty is None else asdict(proximity_penalty),
+                        "privileged_critic": bool(privileged_critic)}
 
         def save() -> None:
             learner.save(checkpoint)
@@ -215,7 +223,7 @@ def train(
             if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
                 learner.restart_exploration()  # idempotent when a run resumes at a stage's start
             envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"],
-                               progress["collision_distance"], run_proximity_penalty(progress))
+                               progress["collision_distance"], run_proximity_penalty(progress), progress["privileged_critic"])
             bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                        desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
                        disable=not progress_bar)

@@ -91,17 +91,28 @@ class Pair:
 # geometry shared with the collision judgment
 
 
+def nearest_point_of_footprint(x: float, y: float, pillar: Pillar) -> tuple[float, float]:
+    """The point of a pillar's footprint rectangle nearest to (x, y) ((x, y) itself inside it)."""
+    (cx, cy), (sx, sy) = pillar.center, pillar.size
+    return min(max(x, cx - sx / 2), cx + sx / 2), min(max(y, cy - sy / 2), cy + sy / 2)
+
+
 def xy_distance_to_footprint(x: float, y: float, pillar: Pillar) -> float:
     """Horizontal distance from (x, y) to a pillar's footprint rectangle (0 inside it)."""
-    dx = max(abs(x - pillar.center[0]) - pillar.size[0] / 2, 0.0)
-    dy = max(abs(y - pillar.center[1]) - pillar.size[1] / 2, 0.0)
-    return math.hypot(dx, dy)
+    px, py = nearest_point_of_footprint(x, y, pillar)
+    return math.hypot(x - px, y - py)
 
 
 def xy_distance_to_boundary(x: float, y: float, world: World) -> float:
     """Distance from (x, y) to the nearest arena boundary (the walls' inner faces); < 0 outside."""
     hx, hy = world.half_size
     return min(hx - abs(x), hy - abs(y))
+
+
+def nearest_points_of_walls(x: float, y: float, world: World) -> list[tuple[float, float]]:
+    """The point of each of the four walls' inner faces nearest to (x, y) inside the arena."""
+    hx, hy = world.half_size
+    return [(hx, y), (-hx, y), (x, hy), (x, -hy)]
 
 
 # ---------------------------------------------------------------------------------------------

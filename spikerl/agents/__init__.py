@@ -1,6 +1,6 @@
 """Actor-critic agents: HDDPG (spiking actor + deep critic) and DDPG (ANN actor), one implementation."""
 
-from spikerl.agents.agent import AGENT_CLASSES, DDPG, HDDPG, ActorCriticAgent, load_agent
+from spikerl.agents.agent import AGENT_CLASSES, CRITIC_OBSERVATION_KEY, DDPG, HDDPG, ActorCriticAgent, load_agent
 from spikerl.agents.config import AgentConfig
 from spikerl.agents.evaluation import evaluate_episodes, mean_return
 from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, inverted_gradients, smoothed_rates,
@@ -10,6 +10,7 @@ from spikerl.agents.replay import Batch, ReplayBuffer
 
 __all__ = [
     "AGENT_CLASSES",
+    "CRITIC_OBSERVATION_KEY",
     "ActorCriticAgent",
     "AgentConfig",
     "AnnActor",

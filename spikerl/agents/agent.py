@@ -30,6 +30,8 @@ from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNor
 from spikerl.validation import check_int
 
 CHECKPOINT_FORMAT = 1
+# Where an env puts what only an asymmetric critic sees, in the info of every reset and step.
+CRITIC_OBSERVATION_KEY = "critic_observation"
 Callback = Callable[["ActorCriticAgent", dict], Optional[bool]]
 
 
@@ -59,6 +61,13 @@ class ActorCriticAgent:
             default: :class:`~spikerl.coding.BoxNormalizer` of the observation space.
         action_map: callable ``rates [B, K] -> actions [B, D]`` with ``channels``; default:
             :class:`~spikerl.coding.BoxActionMap` of the action space.
+        critic_observation_space: a bounded ``Box`` of what the critic sees besides the actor's
+            state (asymmetric actor-critic, Pinto et al., 2018; not in the paper): the env puts
+            it in ``info["critic_observation"]`` at every reset and step, and only the critic
+            reads it, so the trained actor still acts on the observation alone. Simulation
+            knows what a sensor does not (say, an obstacle out of the camera's view); a critic
+            that knows it values the actor's actions by it. Default ``None``: a critic of the
+            actor's state (eq. 9).
     """
 
     spiking: bool = False
@@ -71,15 +80,20 @@ class ActorCriticAgent:
         *,
         normalizer: Optional[Callable] = None,
         action_map: Optional[ActionMap] = None,
+        critic_observation_space: Optional[gym.spaces.Space] = None,
         **overrides: Any,
     ):
         who = type(self).__name__
         self.observation_space = _require_box("observation space", observation_space, who)
         self.action_space = _require_box("action space", action_space, who)
         self.config = (config or AgentConfig()).replace(**overrides)
+        self.critic_observation_space = (None if critic_observation_space is None else
+                                         _require_box("critic observation space", critic_observation_space, who))
         try:
             self.normalizer = normalizer or self._default_normalizer(observation_space)
             self.action_map = action_map or BoxActionMap.from_space(action_space, self.config.action_population)
+            self.critic_normalizer = (None if critic_observation_space is None else
+                                      BoxNormalizer.from_space(critic_observation_space))
         except ValueError as error:
             raise ValueError(f"{who}: {error}") from None
         if np.asarray(self.action_map.low).shape != self.action_space.shape:
@@ -89,14 +103,15 @@ class ActorCriticAgent:
             )
         cfg = self.config
         state_dim, rate_dim = self.normalizer.num_channels, self.action_map.channels
+        extra_dim = 0 if self.critic_normalizer is None else self.critic_normalizer.num_channels
         with torch.random.fork_rng(devices=[]):
             # nn.Linear initialises from the global RNG: seed it locally so that runs repeat
             # without touching the caller's random state.
             torch.manual_seed(cfg.seed)
             self.actor = self._make_actor(self.actor_sizes)
-            self.critic = Critic(state_dim, rate_dim, cfg.critic_hidden)
+            self.critic = Critic(state_dim + extra_dim, rate_dim, cfg.critic_hidden)
             # drawn after the others, so that turning it on leaves their initialisation as it was
-            self.twin_critic = Critic(state_dim, rate_dim, cfg.critic_hidden) if cfg.twin_critics else None
+            self.twin_critic = Critic(state_dim + extra_dim, rate_dim, cfg.critic_hidden) if cfg.twin_critics else None
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
         self.twin_critic_target = copy.deepcopy(self.twin_critic)
@@ -104,7 +119,7 @@ class ActorCriticAgent:
             target.requires_grad_(False)
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
         self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr)
-        self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim)
+        self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim, extra_dim)
         self.generator = torch.Generator().manual_seed(cfg.seed)  # encoding, noise, exploration
         self.predict_generator = torch.Generator().manual_seed(cfg.seed + 1)  # predict() only
         self.rng = np.random.default_rng(cfg.seed)  # minibatches and episode seeds
@@ -203,19 +218,21 @@ class ActorCriticAgent:
         cfg = self.config
         update = self.num_updates + 1
         batch = self.replay.sample(cfg.batch_size, self.rng)
+        critic_states = torch.cat((batch.states, batch.critic_extras), dim=1)
         with torch.no_grad():
             # eq. 10: the target spiking actor sees its own encoding of s′
             next_rates = self.actor_target(batch.next_states, self.generator)
             if cfg.target_noise_std > 0:
                 next_rates = smoothed_rates(next_rates, cfg.target_noise_std, cfg.target_noise_clip, self.generator)
-            next_q = self.critic_target(batch.next_states, next_rates)
+            next_critic_states = torch.cat((batch.next_states, batch.next_critic_extras), dim=1)
+            next_q = self.critic_target(next_critic_states, next_rates)
             if self.twin_critic_target is not None:
-                next_q = clipped_double_q(next_q, self.twin_critic_target(batch.next_states, next_rates))
+                next_q = clipped_double_q(next_q, self.twin_critic_target(next_critic_states, next_rates))
             target = td_target(batch.rewards, batch.terminated, next_q, cfg.gamma)
-        q = self.critic(batch.states, batch.rates)
+        q = self.critic(critic_states, batch.rates)
         loss_critic = critic_loss(q, target)
         if self.twin_critic is not None:  # both critics fit the one shared target; the logged loss is their sum
-            loss_critic = loss_critic + critic_loss(self.twin_critic(batch.states, batch.rates), target)
+            loss_critic = loss_critic + critic_loss(self.twin_critic(critic_states, batch.rates), target)
         self._check_loss("critic", loss_critic, update)
         self.critic_optimizer.zero_grad(set_to_none=True)
         loss_critic.backward()
@@ -226,7 +243,7 @@ class ActorCriticAgent:
             rates = self.actor(batch.states, self.generator)
             if cfg.invert_gradients:
                 rates = inverted_gradients(rates)
-            loss_actor = actor_loss(self.critic(batch.states, rates))
+            loss_actor = actor_loss(self.critic(critic_states, rates))
             self._check_loss("actor", loss_actor, update)
             self.actor_optimizer.zero_grad(set_to_none=True)
             loss_actor.backward()
@@ -280,6 +297,7 @@ class ActorCriticAgent:
         needs_reset = np.ones(n, dtype=bool)
         is_reset_step = np.zeros(n, dtype=bool)
         observations: Optional[np.ndarray] = None
+        critic_extras = np.zeros((n, self.replay.critic_extras.shape[1]), dtype=np.float32)
         episode_return, episode_length = np.zeros(n), np.zeros(n, dtype=int)
         losses: list[dict] = []
         next_log = self.num_timesteps + cfg.log_interval
@@ -289,7 +307,8 @@ class ActorCriticAgent:
         try:
             while self.num_timesteps < end:
                 if needs_reset.any():
-                    observations = self._reset(envs, needs_reset, observations)
+                    observations, reset_infos = self._reset(envs, needs_reset, observations)
+                    critic_extras[needs_reset] = self._critic_extras(reset_infos, n)[needs_reset]
                     episode_return[needs_reset], episode_length[needs_reset] = 0.0, 0
                     needs_reset[:] = False
                 states = self._states(observations)
@@ -299,9 +318,11 @@ class ActorCriticAgent:
                 self._check_step(next_observations, rewards)
                 stored = ~is_reset_step
                 next_states = self._states(next_observations)
+                next_critic_extras = self._critic_extras(infos, n)
+                extras = () if self.critic_normalizer is None else (critic_extras[stored], next_critic_extras[stored])
                 self.replay.add(
                     states[stored].numpy(), rates[stored].numpy(), rewards[stored],
-                    next_states[stored].numpy(), terminated[stored].astype(np.float32),
+                    next_states[stored].numpy(), terminated[stored].astype(np.float32), *extras,
                 )
                 done = (terminated | truncated) & stored
                 episode_return[stored] += rewards[stored]
@@ -318,7 +339,7 @@ class ActorCriticAgent:
                     needs_reset = done.copy()
                 else:
                     is_reset_step = done.copy()
-                observations = next_observations
+                observations, critic_extras = next_observations, next_critic_extras
                 new = int(stored.sum())
                 self.num_timesteps += new
                 bar.update(new)
@@ -363,12 +384,30 @@ class ActorCriticAgent:
             )
         return envs, mode
 
-    def _reset(self, envs: VectorEnv, mask: np.ndarray, observations: Optional[np.ndarray]) -> np.ndarray:
+    def _reset(self, envs: VectorEnv, mask: np.ndarray, observations: Optional[np.ndarray]) -> tuple[np.ndarray, dict]:
         seeds = [int(self.rng.integers(2**31 - 1)) if m else None for m in mask]
         # the first reset of a call resets every sub-env (a vector env needs it before a masked one)
         options = None if observations is None else {"reset_mask": mask}
-        fresh, _ = envs.reset(seed=seeds, options=options)
-        return fresh
+        return envs.reset(seed=seeds, options=options)
+
+    def _critic_extras(self, infos: dict, num_envs: int) -> np.ndarray:
+        """``[num_envs, extra]`` normalized critic observations from a vector env's infos (rows of
+        sub-envs that did not report one are zeros); ``[num_envs, 0]`` for a critic of the state."""
+        if self.critic_normalizer is None:
+            return np.zeros((num_envs, 0), dtype=np.float32)
+        if CRITIC_OBSERVATION_KEY not in infos:
+            raise ValueError(f"env info has no {CRITIC_OBSERVATION_KEY!r}: an agent made with a critic_observation_space "
+                             "needs the critic's observation in the info of every reset and step")
+        values = np.asarray(infos[CRITIC_OBSERVATION_KEY], dtype=np.float64)
+        expected = (num_envs, *self.critic_observation_space.shape)
+        if values.shape != expected:
+            raise ValueError(f"info[{CRITIC_OBSERVATION_KEY!r}] must have shape {expected} (sub-envs × "
+                             f"critic_observation_space), got {values.shape}")
+        reported = np.asarray(infos.get("_" + CRITIC_OBSERVATION_KEY, np.ones(num_envs, dtype=bool)))
+        extras = np.zeros((num_envs, self.critic_normalizer.num_channels), dtype=np.float32)
+        if reported.any():
+            extras[reported] = self.critic_normalizer(values[reported]).numpy()
+        return extras
 
     def _check_step(self, observations: np.ndarray, rewards: np.ndarray) -> None:
         for name, value in (("observation", observations), ("reward", rewards)):
@@ -426,6 +465,7 @@ class ActorCriticAgent:
             "config": self.config.to_dict(),
             "observation_space": _box_spec(self.observation_space),
             "action_space": _box_spec(self.action_space),
+            "critic_observation_space": None if self.critic_observation_space is None else _box_spec(self.critic_observation_space),
             "normalizer": self.normalizer,
             "action_map": self.action_map,
             "modules": {name: m.state_dict() for name, m in modules.items()},
@@ -460,9 +500,11 @@ class ActorCriticAgent:
         if fixed:
             raise ValueError(f"cannot override {fixed} when loading {path}: they shape the trained policy")
         config = AgentConfig.from_dict(data["config"])
+        critic_space = data.get("critic_observation_space")  # absent from checkpoints before it existed
         agent = cls(
             _box_from_spec(data["observation_space"]), _box_from_spec(data["action_space"]), config.replace(**overrides),
             normalizer=data["normalizer"], action_map=data["action_map"],
+            critic_observation_space=None if critic_space is None else _box_from_spec(critic_space),
         )
         agent._restore(data)
         return agent

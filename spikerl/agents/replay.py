@@ -11,44 +11,59 @@ from spikerl.validation import check_int
 
 
 class Batch(NamedTuple):
-    """A sampled minibatch (float32 tensors): s, a (rates), r, s′ and the termination flag ε."""
+    """A sampled minibatch (float32 tensors): s, a (rates), r, s′, the termination flag ε, and
+    what only the critic sees of s and s′ (``[B, 0]`` for a critic that sees the actor's state)."""
 
     states: torch.Tensor
     rates: torch.Tensor
     rewards: torch.Tensor
     next_states: torch.Tensor
     terminated: torch.Tensor
+    critic_extras: torch.Tensor
+    next_critic_extras: torch.Tensor
+
+
+FIELDS = ("states", "rates", "rewards", "next_states", "terminated", "critic_extras", "next_critic_extras")
 
 
 class ReplayBuffer:
-    """Stores (s, a, r, s′, terminated) with s already normalized and a as action rates.
+    """Stores (s, a, r, s′, terminated) with s already normalized and a as action rates, and the
+    ``critic_extra_dim`` normalized channels of s and s′ that only an asymmetric critic reads.
 
     Only *termination* is stored: a truncated episode's last transition bootstraps from s′ like
     any other (eq. 10's ε is 1 only when the environment says the episode truly ended).
     """
 
-    def __init__(self, capacity: int, state_dim: int, rate_dim: int):
+    def __init__(self, capacity: int, state_dim: int, rate_dim: int, critic_extra_dim: int = 0):
         self.capacity = check_int("capacity", capacity)
         self.states = np.zeros((capacity, state_dim), dtype=np.float32)
         self.rates = np.zeros((capacity, rate_dim), dtype=np.float32)
         self.rewards = np.zeros(capacity, dtype=np.float32)
         self.next_states = np.zeros((capacity, state_dim), dtype=np.float32)
         self.terminated = np.zeros(capacity, dtype=np.float32)
+        critic_extra_dim = check_int("critic_extra_dim", critic_extra_dim, minimum=0)
+        self.critic_extras = np.zeros((capacity, critic_extra_dim), dtype=np.float32)
+        self.next_critic_extras = np.zeros((capacity, critic_extra_dim), dtype=np.float32)
         self.position = 0
         self.size = 0
 
     def __len__(self) -> int:
         return self.size
 
-    def add(self, states, rates, rewards, next_states, terminated) -> None:
-        """Append a batch of transitions (arrays with a leading batch dim)."""
+    def add(self, states, rates, rewards, next_states, terminated, critic_extras=None, next_critic_extras=None) -> None:
+        """Append a batch of transitions (arrays with a leading batch dim); the critic's extras
+        are required exactly when the buffer was made with ``critic_extra_dim`` > 0."""
         n = len(rewards)
+        extras = {"critic_extras": critic_extras, "next_critic_extras": next_critic_extras}
+        for name, value in extras.items():
+            if (value is None) != (self.critic_extras.shape[1] == 0):
+                raise ValueError(f"{name} must be given exactly when the buffer holds critic extras "
+                                 f"(critic_extra_dim={self.critic_extras.shape[1]}), got {'None' if value is None else 'an array'}")
         index = (self.position + np.arange(n)) % self.capacity
-        self.states[index] = states
-        self.rates[index] = rates
-        self.rewards[index] = rewards
-        self.next_states[index] = next_states
-        self.terminated[index] = terminated
+        given = {"states": states, "rates": rates, "rewards": rewards, "next_states": next_states, "terminated": terminated,
+                 **{k: v for k, v in extras.items() if v is not None}}
+        for name, value in given.items():
+            getattr(self, name)[index] = value
         self.position = int((self.position + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
@@ -57,7 +72,7 @@ class ReplayBuffer:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         index = rng.integers(0, self.size, size=batch_size)
-        return Batch(*(torch.from_numpy(a[index]) for a in (self.states, self.rates, self.rewards, self.next_states, self.terminated)))
+        return Batch(*(torch.from_numpy(getattr(self, name)[index]) for name in FIELDS))
 
     def state_dict(self) -> dict:
         """The filled part of the buffer and its cursor, for a checkpoint."""
@@ -66,18 +81,19 @@ class ReplayBuffer:
             "capacity": self.capacity,
             "position": self.position,
             "size": self.size,
-            **{k: getattr(self, k)[filled].copy() for k in ("states", "rates", "rewards", "next_states", "terminated")},
+            **{k: getattr(self, k)[filled].copy() for k in FIELDS},
         }
 
     def load_state_dict(self, data: dict) -> None:
-        """Restore what :meth:`state_dict` returned (same capacity and widths required)."""
-        if data["capacity"] != self.capacity or data["states"].shape[1:] != self.states.shape[1:] or data["rates"].shape[1:] != self.rates.shape[1:]:
-            raise ValueError(
-                f"replay buffer mismatch: checkpoint has capacity {data['capacity']}, state width "
-                f"{data['states'].shape[1:]}, rate width {data['rates'].shape[1:]}; this buffer has "
-                f"{self.capacity}, {self.states.shape[1:]}, {self.rates.shape[1:]}"
-            )
+        """Restore what :meth:`state_dict` returned (same capacity and widths required). A buffer
+        saved before critic extras existed has none."""
         n = data["size"]
-        for k in ("states", "rates", "rewards", "next_states", "terminated"):
+        data = {"critic_extras": np.zeros((n, 0), np.float32), "next_critic_extras": np.zeros((n, 0), np.float32), **data}
+        widths = {k: tuple(data[k].shape[1:]) for k in ("states", "rates", "critic_extras")}
+        own = {k: tuple(getattr(self, k).shape[1:]) for k in widths}
+        if data["capacity"] != self.capacity or widths != own:
+            raise ValueError(f"replay buffer mismatch: checkpoint has capacity {data['capacity']}, widths {widths}; "
+                             f"this buffer has {self.capacity}, {own}")
+        for k in FIELDS:
             getattr(self, k)[:n] = data[k]
         self.position, self.size = data["position"], n

@@ -1,0 +1,52 @@
+"""What the camera does not see: the obstacles all round the MAV, for an asymmetric critic.
+
+Not in the paper. The forward camera sees 58°, and most collisions of the trained policies are
+near misses of pillars that had left its view (the README's failure modes). A critic trained in
+simulation may know more than the sensor: given the obstacles beside and behind the MAV, it can
+value a turn into one the actor no longer sees, and its gradient (eq. 11) teaches the actor,
+which still acts on the observation alone, to avoid it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+
+from mav_nav.reward import counted_pillars
+from mav_nav.worlds import World, nearest_point_of_footprint, nearest_points_of_walls
+
+SECTORS = 8  # 45° each, the first centred straight ahead
+REACH = 3.0  # m: beyond it an obstacle is reported as absent (a sector of 1)
+
+
+def surroundings_space(sectors: int = SECTORS) -> gym.spaces.Box:
+    """The ``Box(0, 1, (sectors + 1,))`` that :func:`surroundings` returns values of."""
+    return gym.spaces.Box(0.0, 1.0, (sectors + 1,), dtype=np.float32)
+
+
+def surroundings(world: World, position: tuple[float, float, float], yaw: float,
+                 sectors: int = SECTORS, reach: float = REACH) -> np.ndarray:
+    """``[sectors + 1]`` values in [0, 1]: for each body-frame sector (counter-clockwise from
+    the one centred ahead), the xy distance to the nearest obstacle point in it over ``reach``
+    (1 where none is nearer), then the MAV's height within the world's height band.
+
+    Obstacles are those Fig. 6's judgment counts at the MAV's height (:func:`counted_pillars`
+    and the walls), each by its point nearest to the MAV: the one a collision would touch.
+    """
+    x, y, z = position
+    points = [nearest_point_of_footprint(x, y, p) for _, p in counted_pillars(world, z)]
+    if world.walls:
+        points += nearest_points_of_walls(x, y, world)
+    clearance = np.full(sectors, reach)
+    width = 2 * math.pi / sectors
+    for px, py in points:
+        distance = math.hypot(px - x, py - y)
+        if distance < reach:
+            bearing = math.atan2(py - y, px - x) - yaw
+            sector = int(((bearing + width / 2) % (2 * math.pi)) // width) % sectors
+            clearance[sector] = min(clearance[sector], distance)
+    low, high = world.height_band
+    height = min(max((z - low) / (high - low), 0.0), 1.0)  # clipped: the step that leaves the band
+    return np.append(clearance / reach, height).astype(np.float32)
