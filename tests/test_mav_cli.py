@@ -62,9 +62,9 @@ def test_a_privileged_critic_sees_the_surroundings_the_actor_does_not_and_a_resu
     assert json.loads((out / "progress.json").read_text())["privileged_critic"] is True
     agent = load_agent(out / "checkpoint.pt")
     assert agent.actor.net.sizes[0] == 4 * 21 * 10  # the observation alone
-    assert agent.critic.net[0].in_features == 4 * 21 * 10 + 9 + agent.action_map.channels
+    assert agent.critic.net[0].in_features == 4 * 21 * 10 + 8 + agent.action_map.channels
     extras = agent.replay.critic_extras[:len(agent.replay)]
-    assert extras.shape[1] == 9 and 0 <= extras.min() and extras.max() <= 1 and (extras[:, :8] < 1).any()
+    assert extras.shape[1] == 8 and 0 <= extras.min() and extras.max() <= 1 and (extras < 1).any()
     main(["train", "--out", str(out), "--resume", "--add-stage", str(files / "tiny.json"), "1", "--no-progress"])  # no flag: kept
     assert load_agent(out / "checkpoint.pt").critic_observation_space is not None
     main(train_args(files, plain))

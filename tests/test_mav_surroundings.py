@@ -1,4 +1,4 @@
-"""The asymmetric critic's view of the MAV's surroundings: sectors, heights and the env's info."""
+"""The asymmetric critic's view of the MAV's surroundings: its sectors and the env's info."""
 
 import math
 
@@ -28,7 +28,7 @@ def test_an_obstacle_falls_in_the_sector_of_its_bearing_from_the_heading(yaw, se
     values = surroundings(WORLD, (0.0, 0.0, 2.0), yaw)
     expected = np.ones(SECTORS)
     expected[sector] = 1.5 / REACH
-    np.testing.assert_allclose(values[:SECTORS], expected, rtol=1e-6)
+    np.testing.assert_allclose(values, expected, rtol=1e-6)
 
 
 def test_a_pillar_counts_only_where_fig6_counts_it():
@@ -38,18 +38,13 @@ def test_a_pillar_counts_only_where_fig6_counts_it():
     assert surroundings(WORLD, (0.0, 0.0, 3.05), 0.0)[0] == 1.0  # over the tall one too
 
 
-@pytest.mark.parametrize("z, height", [(0.3, 0.0), (3.1, 1.0), (1.7, 0.5), (0.1, 0.0), (3.3, 1.0)])
-def test_the_last_value_is_the_height_in_the_band_clipped(z, height):
-    assert surroundings(WORLD, (0.0, 0.0, z), 0.0)[-1] == pytest.approx(height)
-
-
 @settings(max_examples=200, deadline=None)
 @given(x=st.floats(-5.5, 5.5), y=st.floats(-5.5, 5.5), z=st.floats(0.3, 3.1), yaw=st.floats(-math.pi, math.pi))
 def test_the_nearest_sector_is_the_collision_judgments_distance(x, y, z, yaw):
     values = surroundings(EVAL_1, (x, y, z), yaw)
     assert surroundings_space().contains(values)
     judged = nearest_obstacle(EVAL_1, (x, y, z))[0]
-    assert values[:SECTORS].min() * REACH == pytest.approx(min(judged, REACH), abs=1e-5)
+    assert values.min() * REACH == pytest.approx(min(judged, REACH), abs=1e-5)
 
 
 def test_the_env_reports_it_only_when_asked():

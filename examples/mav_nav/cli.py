@@ -347,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "the obstacles at the MAV's height (default: in 3D to every pillar, so flying just over one "
                         "costs too)")
     p.add_argument("--privileged-critic", action="store_true",
-                   help="let the critic see the obstacles all round the MAV and its height in the band (an "
+                   help="let the critic see the obstacles all round the MAV (an "
                         "asymmetric critic, not in the paper; the actor still sees the observation alone; a resumed "
                         "run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")

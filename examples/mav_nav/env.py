@@ -72,9 +72,9 @@ class MAVNavEnv(gym.Env):
             began). The forward camera sees 58°: a pillar beside the MAV is out of view while
             still within the collision distance, and a memoryless policy cannot know it is there.
         critic_observation: put :func:`mav_nav.surroundings.surroundings` (the obstacles all
-            round the MAV, and its height in the band) in ``info["critic_observation"]`` at every
-            reset and step, for an agent with an asymmetric critic; its space is
-            ``self.critic_observation_space`` (``None`` without).
+            round the MAV) in ``info["critic_observation"]`` at every reset and step, for an
+            agent with an asymmetric critic; its space is ``self.critic_observation_space``
+            (``None`` without).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}

@@ -22,18 +22,20 @@ REACH = 3.0  # m: beyond it an obstacle is reported as absent (a sector of 1)
 
 
 def surroundings_space(sectors: int = SECTORS) -> gym.spaces.Box:
-    """The ``Box(0, 1, (sectors + 1,))`` that :func:`surroundings` returns values of."""
-    return gym.spaces.Box(0.0, 1.0, (sectors + 1,), dtype=np.float32)
+    """The ``Box(0, 1, (sectors,))`` that :func:`surroundings` returns values of."""
+    return gym.spaces.Box(0.0, 1.0, (sectors,), dtype=np.float32)
 
 
 def surroundings(world: World, position: tuple[float, float, float], yaw: float,
                  sectors: int = SECTORS, reach: float = REACH) -> np.ndarray:
-    """``[sectors + 1]`` values in [0, 1]: for each body-frame sector (counter-clockwise from
-    the one centred ahead), the xy distance to the nearest obstacle point in it over ``reach``
-    (1 where none is nearer), then the MAV's height within the world's height band.
+    """``[sectors]`` values in [0, 1]: for each body-frame sector (counter-clockwise from the
+    one centred ahead), the xy distance to the nearest obstacle point in it over ``reach`` (1
+    where none is nearer).
 
     Obstacles are those Fig. 6's judgment counts at the MAV's height (:func:`counted_pillars`
     and the walls), each by its point nearest to the MAV: the one a collision would touch.
+    The MAV's height is left out: with it, the first two runs' actors were pinned within 300
+    training episodes, one climbing out of the band on every episode (the README's results).
     """
     x, y, z = position
     points = [nearest_point_of_footprint(x, y, p) for _, p in counted_pillars(world, z)]
@@ -47,6 +49,4 @@ def surroundings(world: World, position: tuple[float, float, float], yaw: float,
             bearing = math.atan2(py - y, px - x) - yaw
             sector = int(((bearing + width / 2) % (2 * math.pi)) // width) % sectors
             clearance[sector] = min(clearance[sector], distance)
-    low, high = world.height_band
-    height = min(max((z - low) / (high - low), 0.0), 1.0)  # clipped: the step that leaves the band
-    return np.append(clearance / reach, height).astype(np.float32)
+    return (clearance / reach).astype(np.float32)
