@@ -1,0 +1,101 @@
+"""Would a longer or denser observation history tell where the passed pillars are?
+
+    python benchmarks/history_probe.py --checkpoint runs/history-td3-privileged/hddpg-stbp-compiled-T5-s0/checkpoint.pt \
+        --json benchmarks/results/history-probe.json
+
+Flies a trained policy (with its own history, deterministic) over ``--episodes`` random
+start/goal pairs of ``--world``, recording each step's normalized observation with every
+earlier one of the last ``--longest`` steps and the obstacles around the MAV
+(``mav_nav.surroundings``). Then fits :mod:`memory_probe`'s probe from several histories to those
+sectors: none (the paper's state), the task's 1 / 2 / 4 s, and denser or longer ones. Episodes
+are split 80 / 20 into fitted and scored ones. If no history tells the sides, a memory that
+integrates the MAV's motion is needed; frame stacking is not enough.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+
+from common import measure_checkpoints  # noqa: E402
+from memory_probe import GROUPS, fit_probe, scores  # noqa: E402
+from tqdm.auto import tqdm  # noqa: E402
+
+from mav_nav.env import MAVNavEnv  # noqa: E402
+from mav_nav.training import load_for_inference, run_history  # noqa: E402
+
+HISTORIES = {"none (the paper's state)": (), "1 / 2 / 4 s (the task's)": (10, 20, 40),
+             "every 0.5 s to 4 s": tuple(range(5, 41, 5)), "every 0.2 s to 2 s": tuple(range(2, 21, 2)),
+             "every 0.5 s to 8 s": tuple(range(5, 81, 5))}
+
+
+def fly(checkpoint: Path, world: str, episodes: int, longest: int, seed: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per episode: ``[steps, longest + 1, 21]`` observations (now, 1 step before, …) and ``[steps, 8]`` sectors."""
+    agent = load_for_inference(checkpoint)
+    own = run_history(checkpoint)
+    env = MAVNavEnv(world, history=tuple(range(1, longest + 1)), critic_observation=True)
+    width = MAVNavEnv.observation_channels()
+    generator = torch.Generator().manual_seed(seed)
+    frames, sectors = [], []
+    for episode in tqdm(range(episodes), desc="flying", unit="episode"):
+        obs, info = env.reset(seed=seed * 100_003 + episode)
+        rows, seen, done = [], [], False
+        while not done:
+            stack = obs.reshape(longest + 1, width)
+            rows.append(stack)
+            seen.append(info["critic_observation"])
+            action, _ = agent.predict(stack[[0, *own]].reshape(-1), generator=generator)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        frames.append(np.stack(rows))
+        sectors.append(np.stack(seen))
+    env.close()
+    return frames, sectors
+
+
+def probe_histories(checkpoint: Path, world: str, episodes: int, seed: int) -> dict:
+    """The row of one checkpoint: the probe's scores from each of :data:`HISTORIES`."""
+    longest = max(max(h, default=0) for h in HISTORIES.values())
+    frames, sectors = fly(checkpoint, world, episodes, longest, seed)
+    split = int(0.8 * episodes)
+    row = {"checkpoint": str(checkpoint), "world": world, "episodes": episodes,
+           "steps": int(sum(len(f) for f in frames))}
+    for name, history in HISTORIES.items():
+        picked = [0, *history]
+        inputs = [torch.as_tensor(np.concatenate([f[:, picked].reshape(len(f), -1) for f in part]))
+                  for part in (frames[:split], frames[split:])]
+        targets = [torch.as_tensor(np.concatenate(part)) for part in (sectors[:split], sectors[split:])]
+        probe = fit_probe(inputs[0], targets[0], seed)
+        with torch.no_grad():
+            row[name] = scores(probe(inputs[1]).numpy(), targets[1].numpy())
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", type=Path, required=True, help="a trained policy (its run's history is used)")
+    parser.add_argument("--world", default="train-4")
+    parser.add_argument("--episodes", type=int, default=150)
+    parser.add_argument("--seed", type=int, default=0, help="the pairs, the encoder and the probes")
+    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    header = f"{'history':>26} " + " ".join(f"{g + ' R²/err m':>22}" for g in GROUPS)
+
+    def line(row: dict) -> str:
+        return "\n".join(f"{name:>26} " + " ".join(f"{row[name][g]['r2']:>12.2f} {row[name][g]['near_error_m']:>9.2f}"
+                                                   for g in GROUPS) for name in HISTORIES)
+
+    measure_checkpoints([args.checkpoint], lambda c: probe_histories(c, args.world, args.episodes, args.seed), header,
+                        line, args.json, world=args.world, episodes=args.episodes, seed=args.seed)
+
+
+if __name__ == "__main__":
+    main()
