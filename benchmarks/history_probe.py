@@ -14,7 +14,6 @@ integrates the MAV's motion is needed; frame stacking is not enough.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -25,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
 
 from common import measure_checkpoints  # noqa: E402
-from memory_probe import GROUPS, fit_probe, scores  # noqa: E402
+from memory_probe import fit_probe, probe_parser, score_cells, score_header, scores  # noqa: E402
 from tqdm.auto import tqdm  # noqa: E402
 
 from mav_nav.env import MAVNavEnv  # noqa: E402
@@ -79,19 +78,16 @@ def probe_histories(checkpoint: Path, world: str, episodes: int, seed: int) -> d
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = probe_parser(__doc__, "the pairs, the encoder and the probes")
     parser.add_argument("--checkpoint", type=Path, required=True, help="a trained policy (its run's history is used)")
     parser.add_argument("--world", default="train-4")
     parser.add_argument("--episodes", type=int, default=150)
-    parser.add_argument("--seed", type=int, default=0, help="the pairs, the encoder and the probes")
-    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    header = f"{'history':>26} " + " ".join(f"{g + ' R²/err m':>22}" for g in GROUPS)
+    header = f"{'history':>26} " + score_header()
 
     def line(row: dict) -> str:
-        return "\n".join(f"{name:>26} " + " ".join(f"{row[name][g]['r2']:>12.2f} {row[name][g]['near_error_m']:>9.2f}"
-                                                   for g in GROUPS) for name in HISTORIES)
+        return "\n".join(f"{name:>26} {score_cells(row[name])}" for name in HISTORIES)
 
     measure_checkpoints([args.checkpoint], lambda c: probe_histories(c, args.world, args.episodes, args.seed), header,
                         line, args.json, world=args.world, episodes=args.episodes, seed=args.seed)

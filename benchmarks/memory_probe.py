@@ -68,6 +68,24 @@ def scores(predicted: np.ndarray, true: np.ndarray) -> dict[str, dict[str, float
     return rows
 
 
+def probe_parser(description: str, seed_help: str) -> argparse.ArgumentParser:
+    """The options every probe script shares: ``--seed`` and ``--json``."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seed", type=int, default=0, help=seed_help)
+    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
+    return parser
+
+
+def score_header() -> str:
+    """The table header of :func:`score_cells`' columns."""
+    return " ".join(f"{g + ' R²/err m':>22}" for g in GROUPS)
+
+
+def score_cells(group_scores: dict[str, dict[str, float]]) -> str:
+    """One input's :func:`scores` as table cells: R² and the near error per sector group."""
+    return " ".join(f"{group_scores[g]['r2']:>12.2f} {group_scores[g]['near_error_m']:>9.2f}" for g in GROUPS)
+
+
 def probe_checkpoint(checkpoint: Path, seed: int) -> dict:
     """The row of one checkpoint: scores from the current observation and from all of it."""
     agent = load_agent(checkpoint)
@@ -91,19 +109,16 @@ def probe_checkpoint(checkpoint: Path, seed: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = probe_parser(__doc__, "the probes' initialisation and minibatches")
     parser.add_argument("--checkpoints", type=Path, nargs="+", required=True,
                         help="checkpoints of --privileged-critic runs, saved with their buffer")
-    parser.add_argument("--seed", type=int, default=0, help="the probes' initialisation and minibatches")
-    parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    header = f"{'checkpoint':>62} {'input':>20} " + " ".join(f"{g + ' R²/err m':>22}" for g in GROUPS)
+    header = f"{'checkpoint':>62} {'input':>20} " + score_header()
 
     def line(row: dict) -> str:
-        return "\n".join(f"{row['checkpoint']:>62} {name:>20} " + " ".join(
-            f"{row[name][g]['r2']:>12.2f} {row[name][g]['near_error_m']:>9.2f}" for g in GROUPS)
-            for name in ("current observation", "with the history"))
+        return "\n".join(f"{row['checkpoint']:>62} {name:>20} " + score_cells(row[name])
+                         for name in ("current observation", "with the history"))
 
     measure_checkpoints(args.checkpoints, lambda c: probe_checkpoint(c, args.seed), header, line, args.json,
                         seed=args.seed, steps=STEPS, near_m=NEAR)
