@@ -25,7 +25,7 @@ import torch
 from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.reward import ProximityPenalty
-from mav_nav.training import DEFAULT_ENVS, run_collision_distance, run_proximity_penalty
+from mav_nav.training import DEFAULT_ENVS, run_collision_distance, run_privileged_critic, run_proximity_penalty
 from mav_nav.worlds import COLLISION_DISTANCE
 
 
@@ -40,7 +40,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
         "--max-steps": (args.max_steps, stored["max_steps"]),
         "--collision-distance": (args.collision_distance, run_collision_distance(stored)),
         "--proximity-penalty": (proximity_penalty(args), run_proximity_penalty(stored)),
-        "--privileged-critic": (args.privileged_critic or None, stored.get("privileged_critic", False)),
+        "--privileged-critic": (args.privileged_critic or None, run_privileged_critic(stored)),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }

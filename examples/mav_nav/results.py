@@ -20,7 +20,7 @@ from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.reward import ProximityPenalty
 from mav_nav.training import (CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished,
-                              run_collision_distance, run_proximity_penalty)
+                              run_collision_distance, run_privileged_critic, run_proximity_penalty)
 from mav_nav.worlds import COLLISION_DISTANCE
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
@@ -152,7 +152,7 @@ def digest_run(run_dir: str | Path) -> dict:
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
                            progress.get("history", []), progress["stages"],
                            run_collision_distance(progress), run_proximity_penalty(progress),
-                           progress.get("privileged_critic", False)),
+                           run_privileged_critic(progress)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,

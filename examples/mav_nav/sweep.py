@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 
 from mav_nav.reward import ProximityPenalty
 from mav_nav.training import (DEFAULT_HISTORY, curriculum_finished, run_collision_distance, run_history,
-                               run_proximity_penalty)
+                               run_privileged_critic, run_proximity_penalty)
 from mav_nav.worlds import COLLISION_DISTANCE, load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
@@ -113,7 +113,7 @@ def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), world
     if (run_dir / "progress.json").is_file():
         progress = json.loads((run_dir / "progress.json").read_text())
         kept_history, kept_distance = list(run_history(run_dir / "checkpoint.pt")), run_collision_distance(progress)
-        kept_penalty, kept_critic = run_proximity_penalty(progress), progress.get("privileged_critic", False)
+        kept_penalty, kept_critic = run_proximity_penalty(progress), run_privileged_critic(progress)
         for name, kept, wanted, flags in (
                 ("history", kept_history, list(history), _flags("--history", *kept_history)),
                 ("collision_distance", kept_distance, collision_distance, _flags("--collision-distance", kept_distance)),

@@ -105,6 +105,12 @@ def run_proximity_penalty(progress: dict) -> Optional[ProximityPenalty]:
     return None if stored is None else ProximityPenalty(**{"over_pillars": False, **stored})
 
 
+def run_privileged_critic(progress: dict) -> bool:
+    """Whether a run's critic saw the MAV's surroundings, from its ``progress.json`` (as a dict);
+    runs made before the setting existed had eq. 9's critic of the state."""
+    return progress.get("privileged_critic", False)
+
+
 def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
     """A resumed run keeps its settings: refuse a ``given`` one that differs from the stored.
     ``before_the_setting`` is the value runs made before the setting existed had anyway."""
