@@ -20,12 +20,13 @@ from pathlib import Path
 
 from mav_nav.batched import evaluate_pairs, summarize
 from mav_nav.scripted import ScriptedPolicy
-from mav_nav.training import EvaluationPolicy, load_for_inference, run_history
+from mav_nav.training import EvaluationPolicy, load_for_inference, observation_settings
 
 
-def judged_at(policy_name: str, make_policy, history: tuple[int, ...], world: str, distance: float) -> dict:
-    """One row: ``make_policy()`` flown over ``world``'s stored pairs, collisions at ``distance``."""
-    outcomes = evaluate_pairs(make_policy(), world, env_kwargs={"history": history, "collision_distance": distance})
+def judged_at(policy_name: str, make_policy, observation: dict, world: str, distance: float) -> dict:
+    """One row: ``make_policy()`` flown over ``world``'s stored pairs on the ``observation`` it
+    takes (:func:`observation_settings`), collisions at ``distance``."""
+    outcomes = evaluate_pairs(make_policy(), world, env_kwargs={**observation, "collision_distance": distance})
     summary = summarize(outcomes)
     return {"policy": policy_name, "world": world, "collision_distance": distance,
             **{k: summary[k] for k in ("success_rate", "collision_rate", "out_of_bounds_rate", "truncated_rate")}}
@@ -44,18 +45,18 @@ def main() -> None:
     bad = [d for d in args.distances if not d > 0]
     if bad:
         parser.error(f"--distances must be > 0 metres, got {bad}")
-    agents = [(str(c), load_for_inference(c), run_history(c)) for c in args.checkpoints]  # each loaded once
+    agents = [(str(c), load_for_inference(c), observation_settings(c)) for c in args.checkpoints]  # each loaded once
     # a fresh EvaluationPolicy per row: every row's encoder generators start from the same seeds
-    policies = [(name, (lambda agent=agent: EvaluationPolicy(agent)), history) for name, agent, history in agents]
+    policies = [(name, (lambda agent=agent: EvaluationPolicy(agent)), observation) for name, agent, observation in agents]
     if args.scripted:
-        policies.append(("scripted baseline", ScriptedPolicy, ()))
+        policies.append(("scripted baseline", ScriptedPolicy, {}))
     print(f"{'policy':>62} {'world':>7} {'judged at m':>11} {'success %':>9} {'collision %':>11} {'out of band %':>13}",
           flush=True)
     rows = []
-    for name, make, history in policies:
+    for name, make, observation in policies:
         for world in args.worlds:
             for distance in args.distances:  # printed as it comes: each row is a minute or two
-                row = judged_at(name, make, history, world, distance)
+                row = judged_at(name, make, observation, world, distance)
                 rows.append(row)
                 print(f"{name:>62} {world:>7} {distance:>11.2f} {100 * row['success_rate']:>9.0f} "
                       f"{100 * row['collision_rate']:>11.0f} {100 * row['out_of_bounds_rate']:>13.0f}", flush=True)

@@ -73,6 +73,31 @@ def test_a_privileged_critic_sees_the_surroundings_the_actor_does_not_and_a_resu
         main(train_args(files, plain, "--resume", "--privileged-critic"))
 
 
+def test_an_obstacle_memory_run_widens_the_actors_input_and_is_evaluated_and_shipped_with_it(files):
+    out, plain = files / "memory", files / "plain"
+    main(train_args(files, out, "--obstacle-memory"))
+    assert json.loads((out / "progress.json").read_text())["obstacle_memory"] is True
+    agent = load_agent(out / "checkpoint.pt")
+    assert agent.actor.net.sizes[0] == (4 * 21 + 8) * 10  # the frames and the 8 remembered sectors
+    assert agent.replay.states[:len(agent.replay), -8:].max() > 0  # the tiny world's pillar was seen
+    main(["train", "--out", str(out), "--resume", "--add-stage", str(files / "tiny.json"), "1", "--no-progress"])  # no flag: kept
+    assert json.loads((out / "progress.json").read_text())["obstacle_memory"] is True
+    # evaluate finds it in the run's progress.json, a shipped copy in its record
+    main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
+    assert json.loads((out / "eval" / "summary-eval-1.json").read_text())["obstacle_memory"] is True
+    main(["ship", "--run", str(out), "--out", str(files / "policies" / "m.pt"), "--command-line", "train --obstacle-memory"])
+    main(["evaluate", "--checkpoint", str(files / "policies" / "m.pt"), "--worlds", "eval-1", "--pairs", "1",
+          "--out", str(files / "shipped-eval")])
+    assert json.loads((files / "shipped-eval" / "summary-eval-1.json").read_text())["obstacle_memory"] is True
+    main(train_args(files, plain))
+    assert json.loads((plain / "progress.json").read_text())["obstacle_memory"] is False
+    with pytest.raises(SystemExit, match=r"--obstacle-memory True \(the run has False\)"):
+        main(train_args(files, plain, "--resume", "--obstacle-memory"))
+    with pytest.raises(ValueError, match="started with obstacle_memory=False, not True"):
+        train(plain, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
+              obstacle_memory=True)
+
+
 def test_history_alone_trains_on_the_papers_memoryless_state(files):
     out = files / "memoryless"
     main(train_args(files, out, "--history"))

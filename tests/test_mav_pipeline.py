@@ -83,6 +83,14 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     with pytest.raises(ValueError, match="pass --privileged-critic or another --root"):
         cell_commands(cell, tmp_path)
     assert cell_commands(cell, tmp_path, privileged_critic=True)[0][-2:] == ["--privileged-critic", "--resume"]
+    # ... nor one whose actor saw other than this sweep's (a run from before the setting had no memory)
+    with pytest.raises(ValueError, match="obstacle_memory=False, not the sweep's True: pass no --obstacle-memory"):
+        cell_commands(cell, tmp_path, privileged_critic=True, obstacle_memory=True)
+    progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
+    (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "privileged_critic": False, "obstacle_memory": True}))
+    with pytest.raises(ValueError, match="pass --obstacle-memory or another --root"):
+        cell_commands(cell, tmp_path)
+    assert cell_commands(cell, tmp_path, obstacle_memory=True)[0][-2:] == ["--obstacle-memory", "--resume"]
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     (tmp_path / cell.name / "eval").mkdir()
@@ -240,6 +248,9 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", config, DEFAULT_ENVS, proximity_penalty=ProximityPenalty(0.5, 1.0, over_pillars=False)) == (
         "in-plane proximity penalty 0.5 within 1 m")
     assert variant("hddpg", config, DEFAULT_ENVS, privileged_critic=True) == "privileged critic"
+    assert variant("hddpg", config, DEFAULT_ENVS, obstacle_memory=True) == "obstacle memory"
+    assert variant("hddpg", config, DEFAULT_ENVS, obstacle_memory=True, privileged_critic=True) == (
+        "obstacle memory, privileged critic")
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum + [{"world": "train-4", "episodes": 400}]) == (
         "curriculum train-1 x100 + train-2 x200 + train-3 x300 + train-4 x400 + train-4 x400")
 

@@ -25,7 +25,8 @@ import torch
 from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.reward import ProximityPenalty
-from mav_nav.training import DEFAULT_ENVS, run_collision_distance, run_privileged_critic, run_proximity_penalty
+from mav_nav.training import (DEFAULT_ENVS, run_collision_distance, run_obstacle_memory, run_privileged_critic,
+                               run_proximity_penalty)
 from mav_nav.worlds import COLLISION_DISTANCE
 
 
@@ -41,6 +42,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
         "--collision-distance": (args.collision_distance, run_collision_distance(stored)),
         "--proximity-penalty": (proximity_penalty(args), run_proximity_penalty(stored)),
         "--privileged-critic": (args.privileged_critic or None, run_privileged_critic(stored)),
+        "--obstacle-memory": (args.obstacle_memory or None, run_obstacle_memory(stored)),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }
@@ -108,7 +110,7 @@ def _train(args: argparse.Namespace) -> None:
                       resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
                       restart_noise=args.restart_noise or None, history=args.history,
                       collision_distance=args.collision_distance, proximity_penalty=proximity_penalty(args),
-                      privileged_critic=args.privileged_critic or None)
+                      privileged_critic=args.privileged_critic or None, obstacle_memory=args.obstacle_memory or None)
     except RunInUseError as error:
         raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -152,12 +154,12 @@ def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: i
     """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs
     (one per control step of each episode while it runs)."""
     from mav_nav.batched import evaluate_pairs
-    from mav_nav.training import EvaluationPolicy, load_for_inference, run_history
+    from mav_nav.training import EvaluationPolicy, load_for_inference, observation_settings
     from mav_nav.worlds import load_pairs
 
     seen: list[np.ndarray] = []  # only the running episodes': an ended one repeats its last observation
     evaluate_pairs(EvaluationPolicy(load_for_inference(checkpoint), seed), world, load_pairs(world)[:pairs],
-                   env_kwargs={"history": run_history(checkpoint)}, observe=seen.append)
+                   env_kwargs=observation_settings(checkpoint), observe=seen.append)
     return np.concatenate(seen)
 
 
@@ -214,7 +216,8 @@ def _sweep(args: argparse.Namespace) -> None:
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
                        pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history,
                        collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance,
-                       proximity_penalty=proximity_penalty(args), privileged_critic=args.privileged_critic)
+                       proximity_penalty=proximity_penalty(args), privileged_critic=args.privileged_critic,
+                       obstacle_memory=args.obstacle_memory)
     failed = sorted(name for name, code in status.items() if code != 0)
     print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
     if failed:
@@ -280,6 +283,7 @@ def _ship(args: argparse.Namespace) -> None:
         "agent": progress["agent"], "backend": config["backend"] if agent.spiking else None,
         "time_steps": config["time_steps"] if agent.spiking else None, "seed": config["seed"],
         "command": args.command_line, "num_envs": progress["num_envs"], "history": progress.get("history", []),
+        "obstacle_memory": run_obstacle_memory(progress),
         "training_minutes": round(sum(s["seconds"] for s in progress["completed"]) / 60, 1),
         "episodes": agent.num_episodes, "steps": agent.num_timesteps, "updates": agent.num_updates,
         "stages": [{k: s[k] for k in ("world", "episodes", "seconds")} for s in progress["completed"]],
@@ -350,6 +354,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="let the critic see the obstacles all round the MAV (an "
                         "asymmetric critic, not in the paper; the actor still sees the observation alone; a resumed "
                         "run keeps its setting)")
+    p.add_argument("--obstacle-memory", action="store_true",
+                   help="append to the actor's observation the nearest obstacle per 45° sector among those the "
+                        "episode's depth images showed (not in the paper; a resumed run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
@@ -377,6 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every cell's proximity penalty in the training reward (see train)")
     p.add_argument("--proximity-in-plane", action="store_true", help="every cell's proximity penalty in the plane (see train)")
     p.add_argument("--privileged-critic", action="store_true", help="every cell's critic sees the MAV's surroundings (see train)")
+    p.add_argument("--obstacle-memory", action="store_true", help="every cell's actor sees the obstacles its camera has seen (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

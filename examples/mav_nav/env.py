@@ -2,7 +2,9 @@
 
 Observation: ``Box(0, 1, (21,), float32)``, the normalized state of eq. 2 (:mod:`mav_nav.observation`);
 with ``history=(k₁, k₂, …)`` it is followed by the observations of k₁, k₂, … steps before
-(``Box(0, 1, (21 · (1 + len(history)),))``), a departure from the paper's memoryless state.
+(``Box(0, 1, (21 · (1 + len(history)),))``), a departure from the paper's memoryless state; with
+``obstacle_memory`` 8 more channels follow, the nearest obstacle the camera has seen per
+body-frame sector (:mod:`mav_nav.obstacle_memory`), another departure.
 Action: ``Box`` (v_xy ∈ [0.05, 0.5] m/s forward, v_yaw ∈ [−1.8, 1.8] rad/s, v_z ∈ [−0.18, 0.18]
 m/s), the range of the paper's eq. 7 map (:class:`spikerl.coding.NeuroPlannerVelocityMap`).
 Each step holds the setpoint for 1/control_hz seconds (0.1 s by default).
@@ -29,9 +31,10 @@ from spikerl.validation import check_int
 
 from mav_nav.camera import CameraConfig, pool_depth
 from mav_nav.observation import normalize_state, observation_size, raw_state
+from mav_nav.obstacle_memory import ObstacleMemory
 from mav_nav.reward import ProximityPenalty, collides, judge_step
 from mav_nav.simulator import MAVSimulator
-from mav_nav.surroundings import surroundings, surroundings_space
+from mav_nav.surroundings import SECTORS, surroundings, surroundings_space
 from mav_nav.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
 from mav_nav.worlds import COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair
 
@@ -75,6 +78,9 @@ class MAVNavEnv(gym.Env):
             round the MAV) in ``info["critic_observation"]`` at every reset and step, for an
             agent with an asymmetric critic; its space is ``self.critic_observation_space``
             (``None`` without).
+        obstacle_memory: append :class:`mav_nav.obstacle_memory.ObstacleMemory`'s sectors to the
+            observation: per 45° body-frame sector, how near the nearest obstacle point any of the
+            episode's depth images showed is (eq. 2's d_min/d, 0 where none is within 3 m).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -84,7 +90,7 @@ class MAVNavEnv(gym.Env):
                  vehicle: VehicleParams | None = None, gains: ControllerGains | None = None,
                  include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
                  profile: bool = False, history: Sequence[int] = (), proximity_penalty: ProximityPenalty | None = None,
-                 critic_observation: bool = False):
+                 critic_observation: bool = False, obstacle_memory: bool = False):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         max_steps = check_int("max_steps", max_steps, minimum=1)
@@ -105,7 +111,10 @@ class MAVNavEnv(gym.Env):
         velocity_map = NeuroPlannerVelocityMap()
         self.action_space = gym.spaces.Box(velocity_map.low, velocity_map.high, dtype=np.float32)
         self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
-        channels = self.observation_channels(self.history, self.camera)
+        if not isinstance(obstacle_memory, bool):
+            raise ValueError(f"obstacle_memory must be a bool, got {obstacle_memory!r}")
+        self.memory = ObstacleMemory(self.world, self.camera) if obstacle_memory else None
+        channels = self.observation_channels(self.history, self.camera, obstacle_memory)
         self.observation_space = gym.spaces.Box(0.0, 1.0, (channels,), dtype=np.float32)
         if not isinstance(critic_observation, bool):
             raise ValueError(f"critic_observation must be a bool, got {critic_observation!r}")
@@ -116,9 +125,12 @@ class MAVNavEnv(gym.Env):
         self.pair: Pair | None = None
 
     @staticmethod
-    def observation_channels(history: Sequence[int] = (), camera: CameraConfig | None = None) -> int:
-        """Length of the observation with ``history`` and ``camera`` (default: 21 for the defaults)."""
-        return (1 + len(check_history(history))) * observation_size((camera or CameraConfig()).patches)
+    def observation_channels(history: Sequence[int] = (), camera: CameraConfig | None = None,
+                             obstacle_memory: bool = False) -> int:
+        """Length of the observation with ``history``, ``camera`` and ``obstacle_memory`` (default:
+        21 for the defaults)."""
+        frames = (1 + len(check_history(history))) * observation_size((camera or CameraConfig()).patches)
+        return frames + (SECTORS if obstacle_memory else 0)
 
     # -- episode ----------------------------------------------------------------------------------
 
@@ -173,6 +185,8 @@ class MAVNavEnv(gym.Env):
         self._distance = math.dist(meas.position, self._goal)
         self._steps, self._path_length = 0, 0.0
         self._past.clear()
+        if self.memory is not None:
+            self.memory.clear()
         obs, info = self._observe(meas)
         info.update(is_success=False, collision=False, out_of_bounds=False, takeoff_time=self.takeoff_time)
         return obs, info
@@ -213,7 +227,8 @@ class MAVNavEnv(gym.Env):
     def _observe(self, meas) -> tuple[np.ndarray, dict[str, Any]]:
         depth = self.sim.depth(meas)
         features = pool_depth(depth, self.camera.grid, self.camera.d_max)
-        yaw = yaw_of(rotation_matrix(meas.quaternion))
+        rotation = rotation_matrix(meas.quaternion)
+        yaw = yaw_of(rotation)
         yaw_rate = meas.angular_velocity[2]
         state = raw_state(meas.position, yaw, meas.velocity, yaw_rate, self._goal, features)
         elapsed = self._steps / self.control_hz
@@ -233,7 +248,11 @@ class MAVNavEnv(gym.Env):
             info["depth_image"] = depth
         if self.critic_observation_space is not None:
             info[CRITIC_OBSERVATION_KEY] = surroundings(self.world, meas.position, yaw)
-        return self._with_history(normalize_state(state)), info
+        obs = self._with_history(normalize_state(state))
+        if self.memory is not None:
+            self.memory.see(depth, meas.position, rotation)
+            obs = np.concatenate([obs, self.memory.sectors_seen(meas.position, yaw)])
+        return obs, info
 
     def _with_history(self, current: np.ndarray) -> np.ndarray:
         if not self.history:

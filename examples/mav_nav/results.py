@@ -20,7 +20,8 @@ from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.reward import ProximityPenalty
 from mav_nav.training import (CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished,
-                              run_collision_distance, run_privileged_critic, run_proximity_penalty)
+                              run_collision_distance, run_obstacle_memory, run_privileged_critic,
+                              run_proximity_penalty)
 from mav_nav.worlds import COLLISION_DISTANCE
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
@@ -73,13 +74,14 @@ IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "targe
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
             history: Sequence[int] = DEFAULT_HISTORY, stages: Optional[Sequence[dict]] = None,
             collision_distance: float = COLLISION_DISTANCE, proximity_penalty: Optional[ProximityPenalty] = None,
-            privileged_critic: bool = False) -> str:
+            privileged_critic: bool = False, obstacle_memory: bool = False) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together.
     ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum;
     ``collision_distance`` is the one its training episodes ended at, ``proximity_penalty`` the
     cost its training reward added near obstacles, ``privileged_critic`` whether its critic saw
-    the MAV's surroundings."""
+    the MAV's surroundings, ``obstacle_memory`` whether its actor saw the obstacles its camera had
+    seen."""
     reference = agent_config(agent).to_dict()
     config = IMPLIED_BEFORE_THE_FIELD | config
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
@@ -100,6 +102,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
     if proximity_penalty is not None:
         changed.append(("" if proximity_penalty.over_pillars else "in-plane ")
                        + f"proximity penalty {proximity_penalty.weight:g} within {proximity_penalty.band:g} m")
+    if obstacle_memory:
+        changed.append("obstacle memory")
     if privileged_critic:
         changed.append("privileged critic")
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
@@ -152,7 +156,7 @@ def digest_run(run_dir: str | Path) -> dict:
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
                            progress.get("history", []), progress["stages"],
                            run_collision_distance(progress), run_proximity_penalty(progress),
-                           run_privileged_critic(progress)),
+                           run_privileged_critic(progress), run_obstacle_memory(progress)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,

@@ -41,12 +41,21 @@ def surroundings(world: World, position: tuple[float, float, float], yaw: float,
     points = [nearest_point_of_footprint(x, y, p) for _, p in counted_pillars(world, z)]
     if world.walls:
         points += nearest_points_of_walls(x, y, world)
-    clearance = np.full(sectors, reach)
+    xy = np.array(points, dtype=np.float64).reshape(-1, 2)
+    return (sector_clearance(xy, (x, y), yaw, sectors, reach) / reach).astype(np.float32)
+
+
+def sector_clearance(points: np.ndarray, origin: tuple[float, float], yaw: float,
+                     sectors: int = SECTORS, reach: float = REACH) -> np.ndarray:
+    """``[sectors]`` float64: the xy distance from ``origin`` to the nearest of ``points``
+    (``[N, 2]`` world xy) in each body-frame sector of a MAV heading ``yaw``, counter-clockwise
+    from the one centred ahead; ``reach`` where none is nearer."""
+    offsets = np.asarray(points, dtype=np.float64).reshape(-1, 2) - np.asarray(origin, dtype=np.float64)
+    distance = np.hypot(offsets[:, 0], offsets[:, 1])
+    near = distance < reach
     width = 2 * math.pi / sectors
-    for px, py in points:
-        distance = math.hypot(px - x, py - y)
-        if distance < reach:
-            bearing = math.atan2(py - y, px - x) - yaw
-            sector = int(((bearing + width / 2) % (2 * math.pi)) // width) % sectors
-            clearance[sector] = min(clearance[sector], distance)
-    return (clearance / reach).astype(np.float32)
+    bearing = np.arctan2(offsets[near, 1], offsets[near, 0]) - yaw
+    sector = (((bearing + width / 2) % (2 * math.pi)) // width).astype(np.int64) % sectors
+    clearance = np.full(sectors, float(reach))
+    np.minimum.at(clearance, sector, distance[near])
+    return clearance

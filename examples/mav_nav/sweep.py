@@ -5,8 +5,8 @@ sweep and a hand-started run are the same thing) and then evaluated into ``<cell
 whose curriculum is complete is not trained again, a stopped one is resumed with ``--resume``, and
 a cell whose evaluation summaries exist is not evaluated again, so rerunning the same sweep
 command after an interruption only does what is left. A cell directory that holds a run with
-another observation history or training collision distance than the sweep's is refused rather
-than taken for one of its cells.
+other settings than the sweep's (observation history, obstacle memory, training collision
+distance, proximity penalty, privileged critic) is refused rather than taken for one of its cells.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Optional, Sequence
 
 from mav_nav.reward import ProximityPenalty
 from mav_nav.training import (DEFAULT_HISTORY, curriculum_finished, run_collision_distance, run_history,
-                               run_privileged_critic, run_proximity_penalty)
+                               run_obstacle_memory, run_privileged_critic, run_proximity_penalty)
 from mav_nav.worlds import COLLISION_DISTANCE, load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
@@ -98,27 +98,31 @@ def _penalty_flags(penalty: Optional[ProximityPenalty]) -> list[str]:
     return _flags("--proximity-penalty", penalty.weight, penalty.band) + ([] if penalty.over_pillars else ["--proximity-in-plane"])
 
 
-def _critic_flags(privileged_critic: bool) -> list[str]:
-    return ["--privileged-critic"] if privileged_critic else []
+def _switch(flag: str, on: bool) -> list[str]:
+    return [flag] if on else []
 
 
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
                   pairs: Optional[int] = None, history: Sequence[int] = DEFAULT_HISTORY,
                   collision_distance: float = COLLISION_DISTANCE,
-                  proximity_penalty: Optional[ProximityPenalty] = None, privileged_critic: bool = False) -> list[list[str]]:
+                  proximity_penalty: Optional[ProximityPenalty] = None, privileged_critic: bool = False,
+                  obstacle_memory: bool = False) -> list[list[str]]:
     """The commands still needed for ``cell`` trained with ``history``, ``collision_distance``,
-    ``proximity_penalty`` and ``privileged_critic``: train (fresh or ``--resume``), then
-    evaluate. A ValueError if the cell's directory holds a run made with another of them."""
+    ``proximity_penalty``, ``privileged_critic`` and ``obstacle_memory``: train (fresh or
+    ``--resume``), then evaluate. A ValueError if the cell's directory holds a run made with
+    another of them."""
     run_dir = root / cell.name
     if (run_dir / "progress.json").is_file():
         progress = json.loads((run_dir / "progress.json").read_text())
         kept_history, kept_distance = list(run_history(run_dir / "checkpoint.pt")), run_collision_distance(progress)
         kept_penalty, kept_critic = run_proximity_penalty(progress), run_privileged_critic(progress)
+        kept_memory = run_obstacle_memory(progress)
         for name, kept, wanted, flags in (
                 ("history", kept_history, list(history), _flags("--history", *kept_history)),
                 ("collision_distance", kept_distance, collision_distance, _flags("--collision-distance", kept_distance)),
                 ("proximity_penalty", kept_penalty, proximity_penalty, _penalty_flags(kept_penalty) or ["no --proximity-penalty"]),
-                ("privileged_critic", kept_critic, privileged_critic, _critic_flags(kept_critic) or ["no --privileged-critic"])):
+                ("privileged_critic", kept_critic, privileged_critic, _switch("--privileged-critic", kept_critic) or ["no --privileged-critic"]),
+                ("obstacle_memory", kept_memory, obstacle_memory, _switch("--obstacle-memory", kept_memory) or ["no --obstacle-memory"])):
             if kept != wanted:
                 raise ValueError(f"{run_dir} holds a run with {name}={kept}, not the sweep's {wanted}: "
                                  f"pass {' '.join(flags)} or another --root")
@@ -127,7 +131,8 @@ def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), world
     if not training_finished(run_dir):
         train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra,
                           *_flags("--history", *history), *_flags("--collision-distance", collision_distance),
-                          *_penalty_flags(proximity_penalty), *_critic_flags(privileged_critic)]
+                          *_penalty_flags(proximity_penalty), *_switch("--privileged-critic", privileged_critic),
+                          *_switch("--obstacle-memory", obstacle_memory)]
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
@@ -149,6 +154,7 @@ def run_sweep(
     collision_distance: float = COLLISION_DISTANCE,
     proximity_penalty: Optional[ProximityPenalty] = None,
     privileged_critic: bool = False,
+    obstacle_memory: bool = False,
     poll_seconds: float = 2.0,
 ) -> dict[str, int]:
     """Run the cells' remaining commands, at most ``workers`` cells at a time.
@@ -157,8 +163,8 @@ def run_sweep(
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
     (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only; ``history``, ``collision_distance``, ``proximity_penalty`` and ``privileged_critic`` are
-    every cell's (see :func:`cell_commands`). A cell
+    only; ``history``, ``collision_distance``, ``proximity_penalty``, ``privileged_critic`` and
+    ``obstacle_memory`` are every cell's (see :func:`cell_commands`). A cell
     that another process is training (a second sweep over the same root) fails at once with
     that process named in its log, and leaves the other's run untouched.
     """
@@ -168,7 +174,7 @@ def run_sweep(
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history, collision_distance,
-                                           proximity_penalty, privileged_critic)) for cell in cells]
+                                           proximity_penalty, privileged_critic, obstacle_memory)) for cell in cells]
     status = {cell.name: 0 for cell, commands in pending if not commands}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)

@@ -61,11 +61,11 @@ def agent_config(agent: str, **overrides: Any) -> AgentConfig:
 
 
 def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history: Sequence[int] = (),
-               privileged_critic: bool = False) -> ActorCriticAgent:
-    """An agent for the MAV spaces (with ``history``, :class:`MAVNavEnv`'s) with the paper's eq. 7
-    action map (4 rates → 3 velocities); with ``privileged_critic``, a critic that also sees the
-    env's critic observation (:mod:`mav_nav.surroundings`)."""
-    env = MAVNavEnv(world, history=history, critic_observation=privileged_critic)
+               privileged_critic: bool = False, obstacle_memory: bool = False) -> ActorCriticAgent:
+    """An agent for the MAV spaces (with ``history`` and ``obstacle_memory``, :class:`MAVNavEnv`'s)
+    with the paper's eq. 7 action map (4 rates → 3 velocities); with ``privileged_critic``, a
+    critic that also sees the env's critic observation (:mod:`mav_nav.surroundings`)."""
+    env = MAVNavEnv(world, history=history, critic_observation=privileged_critic, obstacle_memory=obstacle_memory)
     try:
         return AGENTS[agent](env.observation_space, env.action_space, config, action_map=NeuroPlannerVelocityMap(),
                              critic_observation_space=env.critic_observation_space)
@@ -74,10 +74,12 @@ def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history:
 
 
 def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int], collision_distance: float,
-                proximity_penalty: Optional[ProximityPenalty], privileged_critic: bool) -> SyncVectorEnv:
+                proximity_penalty: Optional[ProximityPenalty], privileged_critic: bool,
+                obstacle_memory: bool) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
     return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history, collision_distance=collision_distance,
-                                            proximity_penalty=proximity_penalty, critic_observation=privileged_critic)
+                                            proximity_penalty=proximity_penalty, critic_observation=privileged_critic,
+                                            obstacle_memory=obstacle_memory)
                           for _ in range(count)], autoreset_mode=AutoresetMode.DISABLED)
 
 
@@ -109,6 +111,13 @@ def run_privileged_critic(progress: dict) -> bool:
     """Whether a run's critic saw the MAV's surroundings, from its ``progress.json`` (as a dict);
     runs made before the setting existed had eq. 9's critic of the state."""
     return progress.get("privileged_critic", False)
+
+
+def run_obstacle_memory(progress: dict) -> bool:
+    """Whether a run's actor saw the obstacles its camera had seen (:mod:`mav_nav.obstacle_memory`),
+    from its ``progress.json`` or shipped record (as a dict); runs made before the setting
+    existed had none."""
+    return progress.get("obstacle_memory", False)
 
 
 def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
@@ -165,6 +174,7 @@ def train(
     collision_distance: Optional[float] = None,
     proximity_penalty: Optional[ProximityPenalty] = None,
     privileged_critic: Optional[bool] = None,
+    obstacle_memory: Optional[bool] = None,
 ) -> ActorCriticAgent:
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was
     (``stages`` may extend a run's own with more, which a finished run then goes on to train).
@@ -178,7 +188,9 @@ def train(
     0.5 m); ``proximity_penalty`` adds its cost near obstacles to the training reward (default
     none, eq. 13's reward); ``privileged_critic`` gives the critic the obstacles all round the
     MAV (:mod:`mav_nav.surroundings`; default off, eq. 9's critic of the state), while the actor
-    still sees the observation alone. A resumed run keeps the settings it was started with. Returns the
+    still sees the observation alone; ``obstacle_memory`` appends to the observation the nearest
+    obstacle per sector among those the episode's depth images showed (:mod:`mav_nav.obstacle_memory`;
+    default off). A resumed run keeps the settings it was started with. Returns the
     trained agent; a :class:`RunInUseError` if another process is training in ``run_dir``.
     The run directory's files are described in the module docstring.
     """
@@ -204,6 +216,7 @@ def train(
                           None if collision_distance is None else check_collision_distance(collision_distance), COLLISION_DISTANCE)
             _keep_setting(run_dir, progress, "proximity_penalty", None if proximity_penalty is None else asdict(proximity_penalty), None)
             _keep_setting(run_dir, progress, "privileged_critic", privileged_critic, False)
+            _keep_setting(run_dir, progress, "obstacle_memory", obstacle_memory, False)
         else:
             history = check_history(DEFAULT_HISTORY if history is None else history)
             collision_distance = check_collision_distance(COLLISION_DISTANCE if collision_distance is None else collision_distance)
@@ -211,13 +224,14 @@ def train(
                 proximity_penalty.check(collision_distance)
             for stage in stages:
                 load_world(stage.world)  # fail now on a bad world, not after hours
-            learner = make_agent(agent, config or agent_config(agent), stages[0].world, history, bool(privileged_critic))
+            learner = make_agent(agent, config or agent_config(agent), stages[0].world, history, bool(privileged_critic),
+                                 bool(obstacle_memory))
             progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                         "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
                         "max_steps": max_steps, "restart_noise": bool(restart_noise),
                         "history": list(history), "collision_distance": collision_distance,
                         "proximity_penalty": None if proximity_penalty is None else asdict(proximity_penalty),
-                        "privileged_critic": bool(privileged_critic)}
+                        "privileged_critic": bool(privileged_critic), "obstacle_memory": bool(obstacle_memory)}
 
         def save() -> None:
             learner.save(checkpoint)
@@ -229,7 +243,8 @@ def train(
             if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
                 learner.restart_exploration()  # idempotent when a run resumes at a stage's start
             envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"],
-                               progress["collision_distance"], run_proximity_penalty(progress), progress["privileged_critic"])
+                               progress["collision_distance"], run_proximity_penalty(progress), progress["privileged_critic"],
+                               progress["obstacle_memory"])
             bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                        desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
                        disable=not progress_bar)
@@ -315,17 +330,29 @@ def outcome_record(outcome: EpisodeOutcome) -> dict:
     }
 
 
-def run_history(checkpoint: str | Path) -> tuple[int, ...]:
-    """The observation history a checkpoint was trained with, as recorded beside it: by its run's
-    ``progress.json``, or for a shipped policy by the ``policies.json`` that ``ship`` writes;
-    none where neither records one."""
+def run_record(checkpoint: str | Path) -> dict:
+    """The settings recorded beside a checkpoint: its run's ``progress.json``, or for a shipped
+    policy its entry in the ``policies.json`` that ``ship`` writes; ``{}`` where neither is."""
     checkpoint = Path(checkpoint)
     progress, records = checkpoint.parent / "progress.json", checkpoint.parent / "policies.json"
     if progress.is_file():
-        return tuple(json.loads(progress.read_text()).get("history", []))
+        return json.loads(progress.read_text())
     if records.is_file():
-        return tuple(json.loads(records.read_text()).get(checkpoint.name, {}).get("history", []))
-    return ()
+        return json.loads(records.read_text()).get(checkpoint.name, {})
+    return {}
+
+
+def run_history(checkpoint: str | Path) -> tuple[int, ...]:
+    """The observation history a checkpoint was trained with (:func:`run_record`; none where
+    nothing records one)."""
+    return tuple(run_record(checkpoint).get("history", []))
+
+
+def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
+    """The :class:`MAVNavEnv` arguments that make the observation a checkpoint's actor was
+    trained on (``history``, ``obstacle_memory``), from :func:`run_record`."""
+    record = run_record(checkpoint)
+    return {"history": tuple(record.get("history", [])), "obstacle_memory": run_obstacle_memory(record)}
 
 
 def evaluate(
@@ -334,7 +361,8 @@ def evaluate(
 ) -> dict:
     """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all).
 
-    ``history`` (default: :func:`run_history`) must be the one the agent was trained with.
+    ``history`` (default: :func:`run_history`) must be the one the agent was trained with; the
+    obstacle memory is the run's (:func:`observation_settings`).
     Writes ``episodes-<world name>.jsonl`` (one row per episode, with its trajectory) and
     ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last, and
     returns the summary.
@@ -345,19 +373,23 @@ def evaluate(
         check_int("pairs", pairs)
     name = load_world(world).name  # a world given as a file path is stored under its name
     agent = load_for_inference(checkpoint)
-    history = check_history(run_history(checkpoint) if history is None else history)
+    settings = observation_settings(checkpoint)
+    history = check_history(settings["history"] if history is None else history)
+    settings["history"] = history
     expected = agent.observation_space.shape[0]
-    received = MAVNavEnv.observation_channels(history)
+    received = MAVNavEnv.observation_channels(**settings)
     if received != expected:
-        raise ValueError(f"{checkpoint} takes {expected}-channel observations; history={list(history)} gives {received}")
+        raise ValueError(f"{checkpoint} takes {expected}-channel observations; history={list(history)} gives {received}"
+                         + (" with the obstacle memory" if settings["obstacle_memory"] else ""))
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
-    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs={"history": history})
+    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs=settings)
     out_dir = Path(out_dir)
     rows = "".join(json.dumps(outcome_record(outcome)) + "\n" for outcome in outcomes).encode()
     atomic_write(out_dir / f"episodes-{name}.jsonl", lambda f: f.write(rows))
     summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": name,
                "backend": agent.config.backend if agent.spiking else None,
                "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(history),
+               "obstacle_memory": settings["obstacle_memory"],
                **summarize(outcomes)}
     atomic_write_json(summary, out_dir / f"summary-{name}.json")
     return summary
