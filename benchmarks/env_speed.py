@@ -4,7 +4,8 @@
     python benchmarks/env_speed.py --steps 3000 --pairs 100
 
 Rows: one ``MAVNavEnv`` (train-4 and eval-2 with the default 120 Hz controller; train-4 with
-the controller at every 240 Hz physics step) stepped with seeded random actions, resetting (take-off included) whenever an episode
+the controller at every 240 Hz physics step; train-4 with the actor's obstacle memory,
+:mod:`mav_nav.obstacle_memory`, whose cost lands in "other") stepped with seeded random actions, resetting (take-off included) whenever an episode
 ends; then the batched runner (:func:`mav_nav.evaluate_pairs`, the scripted baseline over
 eval-1's stored pairs, all episodes at once, one policy call per control step).
 
@@ -39,8 +40,8 @@ from mav_nav.worlds import load_world
 class SingleEnvRun:
     """One env under seeded random actions, timed step by step, resetting when an episode ends."""
 
-    def __init__(self, world: str, rates: Rates, seed: int = 0):
-        self.env = MAVNavEnv(world, rates=rates, profile=True)
+    def __init__(self, world: str, rates: Rates, seed: int = 0, **env_kwargs):
+        self.env = MAVNavEnv(world, rates=rates, profile=True, **env_kwargs)
         self.env.action_space.seed(seed)
         self.env.reset(seed=seed)
         self.samples: dict[str, list[float]] = {"step": [], "physics": [], "control": [], "camera": [], "other": []}
@@ -125,10 +126,11 @@ def main() -> None:
               f"{'other':>7} {'reset ms':>9} {'x real time':>11} {'CPU share':>9}")
     print(header)
     print("-" * len(header))
-    rows = [("train-4 (default: controller 120 Hz)", "train-4", Rates()),
-            ("eval-2 (default: controller 120 Hz)", "eval-2", Rates()),
-            ("train-4, controller 240 Hz", "train-4", Rates(controller_hz=240))]
-    runs = [SingleEnvRun(world, rates) for _, world, rates in rows]
+    rows = [("train-4 (default: controller 120 Hz)", "train-4", Rates(), {}),
+            ("eval-2 (default: controller 120 Hz)", "eval-2", Rates(), {}),
+            ("train-4, controller 240 Hz", "train-4", Rates(controller_hz=240), {}),
+            ("train-4, obstacle memory", "train-4", Rates(), {"obstacle_memory": True})]
+    runs = [SingleEnvRun(world, rates, **kwargs) for _, world, rates, kwargs in rows]
     for run in runs:
         run.run(100, record=False)  # warm-up
     # Interleaved rounds, so that a burst of load from other users spreads over every row.
@@ -136,7 +138,7 @@ def main() -> None:
         for run in runs:
             run.run(args.steps // args.rounds)
     base = None
-    for (label, _, _), run in zip(rows, runs):
+    for (label, *_), run in zip(rows, runs):
         r = run.result()
         run.env.close()
         rate = 1e3 / r["step"]
