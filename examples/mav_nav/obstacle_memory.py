@@ -101,8 +101,10 @@ class ObstacleMemory:
         the MAV was seen in it."""
         x, y, z = position
         cx, cy = (int((v - o) // self.cell) for v, o in zip((x, y), self.origin))
+        # a MAV off the floor plan (its last step, out of bounds) would give a negative stop, which
+        # slices most of the grid: its cells lie beyond the reach, so only time would be lost
         lo_x, lo_y = max(cx - self._window, 0), max(cy - self._window, 0)
-        window = self.top[lo_x:cx + self._window + 1, lo_y:cy + self._window + 1]
+        window = self.top[lo_x:max(cx + self._window + 1, 0), lo_y:max(cy + self._window + 1, 0)]
         ix, iy = np.nonzero(window >= z - HEIGHT_MARGIN)
         centres = self.origin + (np.stack([ix + lo_x, iy + lo_y], axis=1) + 0.5) * self.cell
         return sector_clearance(centres, (x, y), yaw, self.sectors, self.reach)
