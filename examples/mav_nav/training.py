@@ -343,9 +343,9 @@ def run_record(checkpoint: str | Path) -> dict:
 
 
 def run_history(checkpoint: str | Path) -> tuple[int, ...]:
-    """The observation history a checkpoint was trained with (:func:`run_record`; none where
-    nothing records one)."""
-    return tuple(run_record(checkpoint).get("history", []))
+    """The observation history a checkpoint was trained with (:func:`observation_settings`; none
+    where nothing records one)."""
+    return observation_settings(checkpoint)["history"]
 
 
 def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
