@@ -334,6 +334,21 @@ def test_plot_add_grows_a_digest_run_by_run_without_the_earlier_run_directories(
         add_to_digest([runs / cells[1].name], tmp_path / "none.json")
 
 
+def test_plot_with_a_refused_variant_leaves_the_digest_as_it_was(swept, tmp_path):
+    runs, cells = swept
+    grown = tmp_path / "results.json"
+    main(["plot", "--runs", str(runs / cells[0].name), "--results", str(grown), "--out", str(tmp_path / "first")])
+    before = grown.read_bytes()
+    with pytest.raises(SystemExit, match="--variants: variants must be among"):
+        main(["plot", "--add", "--runs", str(runs / cells[1].name), "--results", str(grown), "--out",
+              str(tmp_path / "f"), "--variants", "bogus"])
+    assert grown.read_bytes() == before
+    fresh = tmp_path / "fresh"
+    with pytest.raises(SystemExit, match="--variants: variants must be among"):
+        main(["plot", "--runs", str(runs / cells[0].name), "--out", str(fresh), "--variants", "bogus"])
+    assert not (fresh / "results.json").exists()
+
+
 def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it(swept, tmp_path, capsys):
     runs, _ = swept
     policies = tmp_path / "policies"

@@ -226,10 +226,12 @@ def _sweep(args: argparse.Namespace) -> None:
 
 def _plot(args: argparse.Namespace) -> None:
     from mav_nav.plots import all_figures
-    from mav_nav.results import add_to_digest, markdown_table, run_identity, select_variants, write_digest
+    from mav_nav.results import add_to_digest, digest, markdown_table, run_identity, select_variants
+    from spikerl.agents.checkpoint import atomic_write_json
 
     if args.add and not (args.runs and args.results):
         raise SystemExit("--add needs the run directories to add (--runs) and the digest to add them to (--results)")
+    written = None  # the digest's path when this call made or grew it
     if args.results and not args.runs:
         result = json.loads(args.results.read_text())
     else:
@@ -243,16 +245,19 @@ def _plot(args: argparse.Namespace) -> None:
                 result, replaced = add_to_digest(runs, args.results)
             except (FileNotFoundError, ValueError) as error:
                 raise SystemExit(f"--add: {error}") from None
-            for run in replaced:
-                print(f"replaced {run_identity(run)} in {args.results}")
         else:
-            result = write_digest(runs, args.results or args.out / "results.json")
+            result, replaced = digest(runs), []
+        written = args.results or args.out / "results.json"
     try:
         drawn = result if args.variants is None else select_variants(result, args.variants)
     except ValueError as error:
         raise SystemExit(f"--variants: {error}") from None
     if args.variants is not None and not drawn["runs"]:
         raise SystemExit(f"--variants: the digest has no task-config run and none of {args.variants}; nothing to draw")
+    if written is not None:  # only now: a refused --variants leaves the digest as it was
+        atomic_write_json(result, written)
+        for run in replaced:
+            print(f"replaced {run_identity(run)} in {written}")
     for path in all_figures(drawn, args.out):
         print(f"wrote {path}")
     print(markdown_table(result))

@@ -183,13 +183,6 @@ def digest(run_dirs: Iterable[str | Path]) -> dict:
     return _digest_of(runs)
 
 
-def write_digest(run_dirs: Iterable[str | Path], path: str | Path) -> dict:
-    """Digest ``run_dirs`` and write the JSON atomically to ``path``; returns the digest."""
-    result = digest(run_dirs)
-    atomic_write_json(result, path)
-    return result
-
-
 def merge_digests(result: dict, added: dict) -> tuple[dict, list[dict]]:
     """``result`` with ``added``'s runs in it, and the runs of ``result`` they replaced.
 
@@ -206,14 +199,13 @@ def merge_digests(result: dict, added: dict) -> tuple[dict, list[dict]]:
 
 
 def add_to_digest(run_dirs: Iterable[str | Path], path: str | Path) -> tuple[dict, list[dict]]:
-    """Digest ``run_dirs`` into the digest at ``path`` (:func:`merge_digests`), written back
-    atomically; returns the merged digest and the runs it replaced."""
+    """Digest ``run_dirs`` into the digest at ``path`` (:func:`merge_digests`); returns the merged
+    digest and the runs it replaced. Nothing is written: the caller writes the digest once it
+    has checked what it draws from it."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"path must be an existing results digest to add runs to, got {str(path)!r}")
-    merged, replaced = merge_digests(json.loads(path.read_text()), digest(run_dirs))
-    atomic_write_json(merged, path)
-    return merged, replaced
+    return merge_digests(json.loads(path.read_text()), digest(run_dirs))
 
 
 def select_variants(result: dict, variants: Sequence[str]) -> dict:
