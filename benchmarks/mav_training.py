@@ -29,7 +29,8 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from mav_nav.env import MAVNavEnv, check_history
-from mav_nav.training import DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, make_agent
+from mav_nav.task_settings import DEFAULT_HISTORY
+from mav_nav.training import DEFAULT_ENVS, agent_config, make_agent
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_time  # noqa: E402

@@ -24,7 +24,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from mav_nav.training import DEFAULT_HISTORY, agent_config, make_agent
+from mav_nav.task_settings import DEFAULT_HISTORY
+from mav_nav.training import agent_config, make_agent
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import interleaved_median_times  # noqa: E402

@@ -15,8 +15,8 @@ import torch
 from spikerl.agents import load_agent
 
 from mav_nav.cli import main
-from mav_nav.training import (DEFAULT_HISTORY, EvaluationPolicy, Stage, agent_config, hold_run_dir, make_agent,
-                              run_history, train)
+from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.training import EvaluationPolicy, Stage, agent_config, hold_run_dir, make_agent, run_history, train
 from mav_tiny import TINY, train_args, write_tiny_files
 
 
@@ -95,7 +95,7 @@ def test_an_obstacle_memory_run_widens_the_actors_input_and_is_evaluated_and_shi
         main(train_args(files, plain, "--resume", "--obstacle-memory"))
     with pytest.raises(ValueError, match="started with obstacle_memory=False, not True"):
         train(plain, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              obstacle_memory=True)
+              settings=TaskSettings(obstacle_memory=True))
 
 
 def test_history_alone_trains_on_the_papers_memoryless_state(files):
@@ -133,7 +133,7 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
               "--out", str(out / "eval"), "--history"])
     with pytest.raises(ValueError, match="started with history=\\[3, 6\\], not \\[3\\]"):
         train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              history=[3])
+              settings=TaskSettings(history=(3,)))
     # a shipped copy keeps the history in its record, and is flown with it
     main(["ship", "--run", str(out), "--out", str(files / "policies" / "h.pt"), "--command-line", "train --history 3 6"])
     assert run_history(files / "policies" / "h.pt") == (3, 6)
@@ -173,11 +173,11 @@ def test_a_training_collision_distance_ends_training_episodes_there_and_evaluati
     assert made and set(made) == {0.5}
     with pytest.raises(ValueError, match="started with collision_distance=0.75, not 0.5"):
         train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              collision_distance=0.5)
+              settings=TaskSettings(collision_distance=0.5))
     with pytest.raises(SystemExit, match="--collision-distance 0.6 \\(the run has 0.75\\)"):
         main(["train", "--out", str(out), "--resume", "--collision-distance", "0.6"])
     with pytest.raises(ValueError, match="collision_distance must be a number of metres >= 0.5 .* got 0.4"):
-        train(files / "closer", "hddpg", None, [Stage(str(files / "tiny.json"), 2)], collision_distance=0.4)
+        TaskSettings(collision_distance=0.4)
     with pytest.raises(SystemExit):
         main(train_args(files, files / "closer", "--collision-distance", "0.4"))
     assert not (files / "closer" / "checkpoint.pt").exists()
@@ -201,7 +201,7 @@ def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(f
     with pytest.raises(ValueError, match="started with proximity_penalty=\\{'weight': 0.5, 'band': 1.0, 'over_pillars': "
                                          "False\\}, not \\{'weight': 0.5, 'band': 1.0, 'over_pillars': True\\}"):
         train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              proximity_penalty=ProximityPenalty(0.5, 1.0))
+              settings=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0)))
     with pytest.raises(SystemExit, match="--proximity-penalty ProximityPenalty\\(weight=0.5, band=1.0, over_pillars=True\\) "
                                          "\\(the run has"):
         main(["train", "--out", str(out), "--resume", "--proximity-penalty", "0.5", "1"])
@@ -211,7 +211,7 @@ def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(f
                                          "distance 0.75 m, got 0.6"):
         main(train_args(files, files / "narrow", "--collision-distance", "0.75", "--proximity-penalty", "1", "0.6"))
     with pytest.raises(ValueError, match="band must exceed the collision distance 0.5 m, got 0.5"):
-        train(files / "narrow", "hddpg", None, [Stage(str(files / "tiny.json"), 2)], proximity_penalty=ProximityPenalty(1, 0.5))
+        TaskSettings(proximity_penalty=ProximityPenalty(1, 0.5))
     assert not (files / "narrow" / "checkpoint.pt").exists()
 
 

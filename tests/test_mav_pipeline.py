@@ -13,7 +13,8 @@ from spikerl.agents import load_agent
 from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
 from mav_nav.reward import ProximityPenalty
-from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, run_history
+from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, agent_config, run_history
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
                              method_label, method_rows, select_variants, variant)
@@ -58,39 +59,40 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     assert stopped[0][-1] == "--resume" and stopped[1][-2:] == ["--pairs", "3"]
     # a cell directory trained with another history is not one of this sweep's cells
     with pytest.raises(ValueError, match="history=\\[10, 20, 40\\], not the sweep's \\[\\]: pass --history 10 20 40"):
-        cell_commands(cell, tmp_path, history=())
+        cell_commands(cell, tmp_path, settings=TaskSettings(history=()))
     # ... nor is one trained to another collision distance (a run from before the setting had 0.5 m)
     with pytest.raises(ValueError, match="collision_distance=0.5, not the sweep's 0.75: pass --collision-distance 0.5"):
-        cell_commands(cell, tmp_path, collision_distance=0.75)
+        cell_commands(cell, tmp_path, settings=TaskSettings(collision_distance=0.75))
     # ... nor one trained with another reward (a run from before the setting had eq. 13's)
-    with pytest.raises(ValueError, match="proximity_penalty=None, not the sweep's ProximityPenalty\\(weight=0.5, "
-                                         "band=1.0, over_pillars=True\\): pass no --proximity-penalty"):
-        cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0))
+    with pytest.raises(ValueError, match="proximity_penalty=None, not the sweep's \\{'weight': 0.5, 'band': 1.0, "
+                                         "'over_pillars': True\\}: pass no --proximity-penalty"):
+        cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0)))
     progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
     (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "proximity_penalty": {"weight": 0.5, "band": 1.0}}))
     with pytest.raises(ValueError, match="pass --proximity-penalty 0.5 1.0 --proximity-in-plane or another --root"):
         cell_commands(cell, tmp_path)
     # a penalty stored before over_pillars existed was measured in the plane
     with pytest.raises(ValueError, match="pass --proximity-penalty 0.5 1.0 --proximity-in-plane or another --root"):
-        cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0))
-    shaped = cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0, over_pillars=False))
+        cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0)))
+    in_plane = ProximityPenalty(0.5, 1.0, over_pillars=False)
+    shaped = cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=in_plane))
     assert shaped[0][-5:] == ["--proximity-penalty", "0.5", "1.0", "--proximity-in-plane", "--resume"]
     # ... nor one whose critic saw other than this sweep's (a run from before the setting saw the state)
     with pytest.raises(ValueError, match="privileged_critic=False, not the sweep's True: pass no --privileged-critic"):
-        cell_commands(cell, tmp_path, proximity_penalty=ProximityPenalty(0.5, 1.0, over_pillars=False), privileged_critic=True)
+        cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=in_plane, privileged_critic=True))
     progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
     (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "proximity_penalty": None, "privileged_critic": True}))
     with pytest.raises(ValueError, match="pass --privileged-critic or another --root"):
         cell_commands(cell, tmp_path)
-    assert cell_commands(cell, tmp_path, privileged_critic=True)[0][-2:] == ["--privileged-critic", "--resume"]
+    assert cell_commands(cell, tmp_path, settings=TaskSettings(privileged_critic=True))[0][-2:] == ["--privileged-critic", "--resume"]
     # ... nor one whose actor saw other than this sweep's (a run from before the setting had no memory)
     with pytest.raises(ValueError, match="obstacle_memory=False, not the sweep's True: pass no --obstacle-memory"):
-        cell_commands(cell, tmp_path, privileged_critic=True, obstacle_memory=True)
+        cell_commands(cell, tmp_path, settings=TaskSettings(privileged_critic=True, obstacle_memory=True))
     progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
     (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "privileged_critic": False, "obstacle_memory": True}))
     with pytest.raises(ValueError, match="pass --obstacle-memory or another --root"):
         cell_commands(cell, tmp_path)
-    assert cell_commands(cell, tmp_path, obstacle_memory=True)[0][-2:] == ["--obstacle-memory", "--resume"]
+    assert cell_commands(cell, tmp_path, settings=TaskSettings(obstacle_memory=True))[0][-2:] == ["--obstacle-memory", "--resume"]
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     (tmp_path / cell.name / "eval").mkdir()
@@ -223,9 +225,9 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
         "actor_lr=3e-05, envs=4, noise restarted each stage")
     ddpg = agent_config("ddpg").to_dict()
-    assert variant("ddpg", ddpg, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""  # as progress.json stores it
-    assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[]) == "the paper's memoryless state"
-    assert variant("ddpg", ddpg, DEFAULT_ENVS, history=[5, 10]) == "history 5/10 steps"
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record({"history": [10, 20, 40]})) == ""  # as stored
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings(history=())) == "the paper's memoryless state"
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings(history=(5, 10))) == "history 5/10 steps"
     older = {k: v for k, v in config.items() if k != "observation_population"}  # a run from before the field
     assert variant("hddpg", older, DEFAULT_ENVS) == "observation_population=None"
     # ... except a field whose value every run before it had by construction
@@ -233,24 +235,25 @@ def test_variant_names_every_departure_from_the_task_setup():
                   "invert_gradients"):
         assert variant("hddpg", {k: v for k, v in config.items() if k != field}, DEFAULT_ENVS) == ""
     td3 = json.loads((CONFIG_FILE.parent / "td3.json").read_text())
-    assert variant("ddpg", {**ddpg, **td3}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == (
+    assert variant("ddpg", {**ddpg, **td3}, DEFAULT_ENVS) == (
         "policy_delay=2, target_noise_std=0.1, twin_critics=True")
     assert variant("hddpg", {**config, "detach_reset": True}, DEFAULT_ENVS) == "detach_reset=True"
     inverted = json.loads((CONFIG_FILE.parent / "invert-gradients.json").read_text())
     assert variant("hddpg", {**config, **inverted}, DEFAULT_ENVS) == "invert_gradients=True"
-    assert variant("ddpg", {**ddpg, "detach_reset": True}, DEFAULT_ENVS, history=list(DEFAULT_HISTORY)) == ""
+    assert variant("ddpg", {**ddpg, "detach_reset": True}, DEFAULT_ENVS) == ""
     curriculum = [{"world": w, "episodes": e} for w, e in CURRICULUM]
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum) == ""
-    assert variant("hddpg", config, DEFAULT_ENVS, collision_distance=0.5) == ""
-    assert variant("hddpg", config, DEFAULT_ENVS, collision_distance=0.75) == "trained to a 0.75 m collision distance"
-    assert variant("hddpg", config, DEFAULT_ENVS, proximity_penalty=ProximityPenalty(0.5, 1.0)) == (
-        "proximity penalty 0.5 within 1 m")
-    assert variant("hddpg", config, DEFAULT_ENVS, proximity_penalty=ProximityPenalty(0.5, 1.0, over_pillars=False)) == (
+    def departure(**settings) -> str:
+        return variant("hddpg", config, DEFAULT_ENVS, settings=TaskSettings(**settings))
+
+    assert departure(collision_distance=0.5) == ""
+    assert departure(collision_distance=0.75) == "trained to a 0.75 m collision distance"
+    assert departure(proximity_penalty=ProximityPenalty(0.5, 1.0)) == "proximity penalty 0.5 within 1 m"
+    assert departure(proximity_penalty=ProximityPenalty(0.5, 1.0, over_pillars=False)) == (
         "in-plane proximity penalty 0.5 within 1 m")
-    assert variant("hddpg", config, DEFAULT_ENVS, privileged_critic=True) == "privileged critic"
-    assert variant("hddpg", config, DEFAULT_ENVS, obstacle_memory=True) == "obstacle memory"
-    assert variant("hddpg", config, DEFAULT_ENVS, obstacle_memory=True, privileged_critic=True) == (
-        "obstacle memory, privileged critic")
+    assert departure(privileged_critic=True) == "privileged critic"
+    assert departure(obstacle_memory=True) == "obstacle memory"
+    assert departure(obstacle_memory=True, privileged_critic=True) == "obstacle memory, privileged critic"
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum + [{"world": "train-4", "episodes": 400}]) == (
         "curriculum train-1 x100 + train-2 x200 + train-3 x300 + train-4 x400 + train-4 x400")
 

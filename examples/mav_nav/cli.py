@@ -24,25 +24,27 @@ import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
+from mav_nav.env import check_history
 from mav_nav.reward import ProximityPenalty
-from mav_nav.training import (DEFAULT_ENVS, run_collision_distance, run_obstacle_memory, run_privileged_critic,
-                               run_proximity_penalty)
+from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.training import DEFAULT_ENVS
 from mav_nav.worlds import COLLISION_DISTANCE
 
 
 def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
     """The ``train`` flags given with ``--resume`` that disagree with the stored run's
     ``progress.json`` (``stored``): a resumed run keeps the settings it was started with."""
-    config = stored["config"]
+    config, kept = stored["config"], TaskSettings.of_record(stored)
     given = {
         "--agent": (args.agent, stored["agent"]), "--seed": (args.seed, config["seed"]),
         "--backend": (args.backend, config["backend"]), "--time-steps": (args.time_steps, config["time_steps"]),
         "--gradient-steps": (args.gradient_steps, config["gradient_steps"]), "--envs": (args.envs, stored["num_envs"]),
         "--max-steps": (args.max_steps, stored["max_steps"]),
-        "--collision-distance": (args.collision_distance, run_collision_distance(stored)),
-        "--proximity-penalty": (proximity_penalty(args), run_proximity_penalty(stored)),
-        "--privileged-critic": (args.privileged_critic or None, run_privileged_critic(stored)),
-        "--obstacle-memory": (args.obstacle_memory or None, run_obstacle_memory(stored)),
+        "--history": (None if args.history is None else tuple(args.history), kept.history),
+        "--collision-distance": (args.collision_distance, kept.collision_distance),
+        "--proximity-penalty": (proximity_penalty(args), kept.proximity_penalty),
+        "--privileged-critic": (args.privileged_critic or None, kept.privileged_critic),
+        "--obstacle-memory": (args.obstacle_memory or None, kept.obstacle_memory),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }
@@ -70,6 +72,19 @@ def proximity_penalty(args: argparse.Namespace) -> ProximityPenalty | None:
         return ProximityPenalty(weight, band, over_pillars=not args.proximity_in_plane).check(distance)
     except ValueError as error:
         raise SystemExit(f"--proximity-penalty {weight:g} {band:g}: {error}") from None
+
+
+def task_settings(args: argparse.Namespace) -> TaskSettings:
+    """The :class:`TaskSettings` of ``train``'s or ``sweep``'s flags (the task's where a flag is
+    not given); a bad one exits naming its flag."""
+    try:
+        history = check_history(DEFAULT_HISTORY if args.history is None else args.history)
+    except ValueError as error:
+        raise SystemExit(f"--history: {error}") from None
+    return TaskSettings(history=history,
+                        collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance,
+                        proximity_penalty=proximity_penalty(args), privileged_critic=args.privileged_critic,
+                        obstacle_memory=args.obstacle_memory)
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -108,9 +123,9 @@ def _train(args: argparse.Namespace) -> None:
         agent = train(args.out, agent_name, config, stages,
                       num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS,
                       resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
-                      restart_noise=args.restart_noise or None, history=args.history,
-                      collision_distance=args.collision_distance, proximity_penalty=proximity_penalty(args),
-                      privileged_critic=args.privileged_critic or None, obstacle_memory=args.obstacle_memory or None)
+                      restart_noise=args.restart_noise or None,
+                      # a resumed run keeps its own: resume_conflicts refused any other
+                      settings=None if args.resume and progress.exists() else task_settings(args))
     except RunInUseError as error:
         raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -208,16 +223,12 @@ def _energy(args: argparse.Namespace) -> None:
 
 def _sweep(args: argparse.Namespace) -> None:
     from mav_nav.sweep import grid, run_sweep
-    from mav_nav.training import DEFAULT_HISTORY
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
     extra = (["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
              + (["--restart-noise"] if args.restart_noise else []))
     status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
-                       pairs=args.pairs, history=DEFAULT_HISTORY if args.history is None else args.history,
-                       collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance,
-                       proximity_penalty=proximity_penalty(args), privileged_critic=args.privileged_critic,
-                       obstacle_memory=args.obstacle_memory)
+                       pairs=args.pairs, settings=task_settings(args))
     failed = sorted(name for name, code in status.items() if code != 0)
     print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
     if failed:
@@ -227,7 +238,6 @@ def _sweep(args: argparse.Namespace) -> None:
 def _plot(args: argparse.Namespace) -> None:
     from mav_nav.plots import all_figures
     from mav_nav.results import add_to_digest, digest, markdown_table, run_identity, select_variants
-    from spikerl.agents.checkpoint import atomic_write_json
 
     if args.add and not (args.runs and args.results):
         raise SystemExit("--add needs the run directories to add (--runs) and the digest to add them to (--results)")
@@ -283,12 +293,12 @@ def _ship(args: argparse.Namespace) -> None:
     agent.save_policy(out)
     records_path = out.parent / "policies.json"
     records = json.loads(records_path.read_text()) if records_path.is_file() else {}
-    config = progress["config"]
+    config, settings = progress["config"], TaskSettings.of_record(progress)
     records[out.name] = {
         "agent": progress["agent"], "backend": config["backend"] if agent.spiking else None,
         "time_steps": config["time_steps"] if agent.spiking else None, "seed": config["seed"],
-        "command": args.command_line, "num_envs": progress["num_envs"], "history": progress.get("history", []),
-        "obstacle_memory": run_obstacle_memory(progress),
+        "command": args.command_line, "num_envs": progress["num_envs"], "history": list(settings.history),
+        "obstacle_memory": settings.obstacle_memory,
         "training_minutes": round(sum(s["seconds"] for s in progress["completed"]) / 60, 1),
         "episodes": agent.num_episodes, "steps": agent.num_timesteps, "updates": agent.num_updates,
         "stages": [{k: s[k] for k in ("world", "episodes", "seconds")} for s in progress["completed"]],
@@ -299,7 +309,7 @@ def _ship(args: argparse.Namespace) -> None:
 
 def _training_collision_distance(text: str) -> float:
     """argparse type of ``--collision-distance``: :func:`check_collision_distance`'s rule."""
-    from mav_nav.training import check_collision_distance
+    from mav_nav.task_settings import check_collision_distance
 
     try:
         return check_collision_distance(float(text))

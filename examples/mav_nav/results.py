@@ -16,12 +16,9 @@ from typing import Iterable, Optional, Sequence
 import numpy as np
 
 from spikerl import backends
-from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.reward import ProximityPenalty
-from mav_nav.training import (CURRICULUM, DEFAULT_ENVS, DEFAULT_HISTORY, agent_config, curriculum_finished,
-                              run_collision_distance, run_obstacle_memory, run_privileged_critic,
-                              run_proximity_penalty)
+from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.training import CURRICULUM, DEFAULT_ENVS, agent_config, curriculum_finished
 from mav_nav.worlds import COLLISION_DISTANCE
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
@@ -72,16 +69,11 @@ IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "targe
 
 
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
-            history: Sequence[int] = DEFAULT_HISTORY, stages: Optional[Sequence[dict]] = None,
-            collision_distance: float = COLLISION_DISTANCE, proximity_penalty: Optional[ProximityPenalty] = None,
-            privileged_critic: bool = False, obstacle_memory: bool = False) -> str:
+            stages: Optional[Sequence[dict]] = None, settings: TaskSettings = TaskSettings()) -> str:
     """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together.
     ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum;
-    ``collision_distance`` is the one its training episodes ended at, ``proximity_penalty`` the
-    cost its training reward added near obstacles, ``privileged_critic`` whether its critic saw
-    the MAV's surroundings, ``obstacle_memory`` whether its actor saw the obstacles its camera had
-    seen."""
+    ``settings`` are the run's task settings (:class:`~mav_nav.task_settings.TaskSettings`)."""
     reference = agent_config(agent).to_dict()
     config = IMPLIED_BEFORE_THE_FIELD | config
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
@@ -95,16 +87,16 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append(f"envs={num_envs}")
     if restart_noise:
         changed.append("noise restarted each stage")
-    if tuple(history) != DEFAULT_HISTORY:
+    history, penalty = settings.history, settings.proximity_penalty
+    if history != DEFAULT_HISTORY:
         changed.append(f"history {'/'.join(map(str, history))} steps" if history else "the paper's memoryless state")
-    if collision_distance != COLLISION_DISTANCE:
-        changed.append(f"trained to a {collision_distance:g} m collision distance")
-    if proximity_penalty is not None:
-        changed.append(("" if proximity_penalty.over_pillars else "in-plane ")
-                       + f"proximity penalty {proximity_penalty.weight:g} within {proximity_penalty.band:g} m")
-    if obstacle_memory:
+    if settings.collision_distance != COLLISION_DISTANCE:
+        changed.append(f"trained to a {settings.collision_distance:g} m collision distance")
+    if penalty is not None:
+        changed.append(("" if penalty.over_pillars else "in-plane ") + f"proximity penalty {penalty.weight:g} within {penalty.band:g} m")
+    if settings.obstacle_memory:
         changed.append("obstacle memory")
-    if privileged_critic:
+    if settings.privileged_critic:
         changed.append("privileged critic")
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
         changed.append("curriculum " + " + ".join(f"{Path(s['world']).stem} x{s['episodes']}" for s in stages))
@@ -154,9 +146,7 @@ def digest_run(run_dir: str | Path) -> dict:
     return {
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
-                           progress.get("history", []), progress["stages"],
-                           run_collision_distance(progress), run_proximity_penalty(progress),
-                           run_privileged_critic(progress), run_obstacle_memory(progress)),
+                           progress["stages"], TaskSettings.of_record(progress)),
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,

@@ -5,8 +5,8 @@ sweep and a hand-started run are the same thing) and then evaluated into ``<cell
 whose curriculum is complete is not trained again, a stopped one is resumed with ``--resume``, and
 a cell whose evaluation summaries exist is not evaluated again, so rerunning the same sweep
 command after an interruption only does what is left. A cell directory that holds a run with
-other settings than the sweep's (observation history, obstacle memory, training collision
-distance, proximity penalty, privileged critic) is refused rather than taken for one of its cells.
+other task settings than the sweep's (:class:`~mav_nav.task_settings.TaskSettings`) is refused
+rather than taken for one of its cells.
 """
 
 from __future__ import annotations
@@ -16,14 +16,14 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Optional, Sequence
 
 from mav_nav.reward import ProximityPenalty
-from mav_nav.training import (DEFAULT_HISTORY, curriculum_finished, run_collision_distance, run_history,
-                               run_obstacle_memory, run_privileged_critic, run_proximity_penalty)
-from mav_nav.worlds import COLLISION_DISTANCE, load_pairs, load_world
+from mav_nav.task_settings import TaskSettings
+from mav_nav.training import curriculum_finished
+from mav_nav.worlds import load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
 
@@ -88,51 +88,36 @@ def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS
     return True
 
 
-def _flags(flag: str, *values: object) -> list[str]:
-    return [flag, *map(str, values)]
-
-
-def _penalty_flags(penalty: Optional[ProximityPenalty]) -> list[str]:
-    if penalty is None:
+def setting_flags(settings: TaskSettings, name: str) -> list[str]:
+    """The ``train`` flags that give ``settings``' field ``name`` (each flag is the field's name
+    in dashes; none for an off switch or no penalty)."""
+    value, flag = getattr(settings, name), "--" + name.replace("_", "-")
+    if isinstance(value, bool):
+        return [flag] if value else []
+    if isinstance(value, ProximityPenalty):
+        return [flag, str(value.weight), str(value.band)] + ([] if value.over_pillars else ["--proximity-in-plane"])
+    if value is None:
         return []
-    return _flags("--proximity-penalty", penalty.weight, penalty.band) + ([] if penalty.over_pillars else ["--proximity-in-plane"])
-
-
-def _switch(flag: str, on: bool) -> list[str]:
-    return [flag] if on else []
+    return [flag, *map(str, value if isinstance(value, tuple) else (value,))]
 
 
 def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
-                  pairs: Optional[int] = None, history: Sequence[int] = DEFAULT_HISTORY,
-                  collision_distance: float = COLLISION_DISTANCE,
-                  proximity_penalty: Optional[ProximityPenalty] = None, privileged_critic: bool = False,
-                  obstacle_memory: bool = False) -> list[list[str]]:
-    """The commands still needed for ``cell`` trained with ``history``, ``collision_distance``,
-    ``proximity_penalty``, ``privileged_critic`` and ``obstacle_memory``: train (fresh or
+                  pairs: Optional[int] = None, settings: TaskSettings = TaskSettings()) -> list[list[str]]:
+    """The commands still needed for ``cell`` trained with ``settings``: train (fresh or
     ``--resume``), then evaluate. A ValueError if the cell's directory holds a run made with
-    another of them."""
+    other settings, naming the first that differs and the flags that give the run's."""
     run_dir = root / cell.name
     if (run_dir / "progress.json").is_file():
-        progress = json.loads((run_dir / "progress.json").read_text())
-        kept_history, kept_distance = list(run_history(run_dir / "checkpoint.pt")), run_collision_distance(progress)
-        kept_penalty, kept_critic = run_proximity_penalty(progress), run_privileged_critic(progress)
-        kept_memory = run_obstacle_memory(progress)
-        for name, kept, wanted, flags in (
-                ("history", kept_history, list(history), _flags("--history", *kept_history)),
-                ("collision_distance", kept_distance, collision_distance, _flags("--collision-distance", kept_distance)),
-                ("proximity_penalty", kept_penalty, proximity_penalty, _penalty_flags(kept_penalty) or ["no --proximity-penalty"]),
-                ("privileged_critic", kept_critic, privileged_critic, _switch("--privileged-critic", kept_critic) or ["no --privileged-critic"]),
-                ("obstacle_memory", kept_memory, obstacle_memory, _switch("--obstacle-memory", kept_memory) or ["no --obstacle-memory"])):
-            if kept != wanted:
-                raise ValueError(f"{run_dir} holds a run with {name}={kept}, not the sweep's {wanted}: "
-                                 f"pass {' '.join(flags)} or another --root")
+        kept = TaskSettings.of_record(json.loads((run_dir / "progress.json").read_text()))
+        for name in kept.differences(settings)[:1]:
+            flags = " ".join(setting_flags(kept, name)) or f"no --{name.replace('_', '-')}"
+            raise ValueError(f"{run_dir} holds a run with {name}={kept.record()[name]}, not the sweep's "
+                             f"{settings.record()[name]}: pass {flags} or another --root")
     python = [sys.executable, "-m", "mav_nav"]
     commands = []
     if not training_finished(run_dir):
         train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra,
-                          *_flags("--history", *history), *_flags("--collision-distance", collision_distance),
-                          *_penalty_flags(proximity_penalty), *_switch("--privileged-critic", privileged_critic),
-                          *_switch("--obstacle-memory", obstacle_memory)]
+                          *(flag for f in fields(settings) for flag in setting_flags(settings, f.name))]
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
@@ -150,11 +135,7 @@ def run_sweep(
     worlds: Sequence[str] = EVALUATION_WORLDS,
     threads: Optional[int] = None,
     pairs: Optional[int] = None,
-    history: Sequence[int] = DEFAULT_HISTORY,
-    collision_distance: float = COLLISION_DISTANCE,
-    proximity_penalty: Optional[ProximityPenalty] = None,
-    privileged_critic: bool = False,
-    obstacle_memory: bool = False,
+    settings: TaskSettings = TaskSettings(),
     poll_seconds: float = 2.0,
 ) -> dict[str, int]:
     """Run the cells' remaining commands, at most ``workers`` cells at a time.
@@ -163,8 +144,7 @@ def run_sweep(
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
     (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only; ``history``, ``collision_distance``, ``proximity_penalty``, ``privileged_critic`` and
-    ``obstacle_memory`` are every cell's (see :func:`cell_commands`). A cell
+    only; ``settings`` are every cell's (see :func:`cell_commands`). A cell
     that another process is training (a second sweep over the same root) fails at once with
     that process named in its log, and leaves the other's run untouched.
     """
@@ -173,8 +153,7 @@ def run_sweep(
     root = Path(root)
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, history, collision_distance,
-                                           proximity_penalty, privileged_critic, obstacle_memory)) for cell in cells]
+    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, settings)) for cell in cells]
     status = {cell.name: 0 for cell, commands in pending if not commands}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)

@@ -14,7 +14,7 @@ import json
 import os
 import time
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Optional, Sequence
 
@@ -30,18 +30,13 @@ from spikerl.validation import check_int
 
 from mav_nav.batched import EpisodeOutcome, evaluate_pairs, summarize
 from mav_nav.env import DEFAULT_MAX_STEPS, MAVNavEnv, check_history
-from mav_nav.reward import ProximityPenalty
-from mav_nav.worlds import COLLISION_DISTANCE, load_world
+from mav_nav.task_settings import TaskSettings
+from mav_nav.worlds import load_world
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 CONFIG_FILE = Path(__file__).resolve().parent / "configs" / "neuro_planner.json"
 # with configs/'s one update per vector step, an update-to-data ratio of 1/8: the tuned default
 DEFAULT_ENVS = 8
-# Not in the paper, whose state is memoryless: the observations of 1, 2 and 4 s before (at 10 Hz)
-# let a policy remember a pillar its 58° camera has lost sight of while still within collision
-# distance. Scripted reflexes fly 63 % of eval-1 with such memory and 16 % without, and every
-# memoryless RL run stayed near 20 % (the README's Neuro-Planner results, "Why the history").
-DEFAULT_HISTORY: tuple[int, ...] = (10, 20, 40)
 CURRICULUM: tuple[tuple[str, int], ...] = (("train-1", 100), ("train-2", 200), ("train-3", 300), ("train-4", 400))
 
 
@@ -73,51 +68,10 @@ def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history:
         env.close()
 
 
-def _vector_env(world: str, count: int, max_steps: int, history: Sequence[int], collision_distance: float,
-                proximity_penalty: Optional[ProximityPenalty], privileged_critic: bool,
-                obstacle_memory: bool) -> SyncVectorEnv:
+def _vector_env(world: str, count: int, max_steps: int, settings: TaskSettings) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
-    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, history=history, collision_distance=collision_distance,
-                                            proximity_penalty=proximity_penalty, critic_observation=privileged_critic,
-                                            obstacle_memory=obstacle_memory)
-                          for _ in range(count)], autoreset_mode=AutoresetMode.DISABLED)
-
-
-def check_collision_distance(collision_distance: float) -> float:
-    """``collision_distance`` as a float, or a ValueError naming it: the training episodes'
-    threshold must be at least Table I's, or evaluation would end episodes training never did."""
-    number = isinstance(collision_distance, (int, float)) and not isinstance(collision_distance, bool)
-    if not (number and collision_distance >= COLLISION_DISTANCE):
-        raise ValueError(f"collision_distance must be a number of metres >= {COLLISION_DISTANCE} (Table I's "
-                         f"threshold, which evaluation keeps), got {collision_distance!r}")
-    return float(collision_distance)
-
-
-def run_collision_distance(progress: dict) -> float:
-    """The collision distance a run's training episodes ended at, from its ``progress.json`` (as a
-    dict); runs made before the setting existed ended them at Table I's."""
-    return progress.get("collision_distance", COLLISION_DISTANCE)
-
-
-def run_proximity_penalty(progress: dict) -> Optional[ProximityPenalty]:
-    """The proximity penalty of a run's training reward, from its ``progress.json`` (as a dict);
-    ``None`` for eq. 13's reward, which runs made before the setting existed had. A penalty
-    stored without ``over_pillars`` was made before that field, when it was measured in the plane."""
-    stored = progress.get("proximity_penalty")
-    return None if stored is None else ProximityPenalty(**{"over_pillars": False, **stored})
-
-
-def run_privileged_critic(progress: dict) -> bool:
-    """Whether a run's critic saw the MAV's surroundings, from its ``progress.json`` (as a dict);
-    runs made before the setting existed had eq. 9's critic of the state."""
-    return progress.get("privileged_critic", False)
-
-
-def run_obstacle_memory(progress: dict) -> bool:
-    """Whether a run's actor saw the obstacles its camera had seen (:mod:`mav_nav.obstacle_memory`),
-    from its ``progress.json`` or shipped record (as a dict); runs made before the setting
-    existed had none."""
-    return progress.get("obstacle_memory", False)
+    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, **settings.env_kwargs()) for _ in range(count)],
+                         autoreset_mode=AutoresetMode.DISABLED)
 
 
 def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
@@ -170,28 +124,18 @@ def train(
     checkpoint_seconds: float = 300.0,
     progress_bar: bool = True,
     restart_noise: Optional[bool] = None,
-    history: Optional[Sequence[int]] = None,
-    collision_distance: Optional[float] = None,
-    proximity_penalty: Optional[ProximityPenalty] = None,
-    privileged_critic: Optional[bool] = None,
-    obstacle_memory: Optional[bool] = None,
+    settings: Optional[TaskSettings] = None,
 ) -> ActorCriticAgent:
     """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was
     (``stages`` may extend a run's own with more, which a finished run then goes on to train).
 
     ``restart_noise`` starts the exploration noise's schedule over at every stage
-    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`; default off); ``history``
-    gives the agent the observations of that many steps before (:class:`MAVNavEnv`'s
-    ``history``; default :data:`DEFAULT_HISTORY`, ``()`` the paper's memoryless state);
-    ``collision_distance`` ends the training episodes at that xy distance from an obstacle
-    (default Table I's ε_obs,th, 0.5 m; a larger one trains a safety margin, and evaluation keeps
-    0.5 m); ``proximity_penalty`` adds its cost near obstacles to the training reward (default
-    none, eq. 13's reward); ``privileged_critic`` gives the critic the obstacles all round the
-    MAV (:mod:`mav_nav.surroundings`; default off, eq. 9's critic of the state), while the actor
-    still sees the observation alone; ``obstacle_memory`` appends to the observation the nearest
-    obstacle per sector among those the episode's depth images showed (:mod:`mav_nav.obstacle_memory`;
-    default off). A resumed run keeps the settings it was started with. Returns the
-    trained agent; a :class:`RunInUseError` if another process is training in ``run_dir``.
+    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`; default off); ``settings`` are
+    the task's (the observation history, the training collision distance and reward, the critic's
+    and the actor's extra inputs; default :class:`TaskSettings`'s). A resumed run keeps the
+    settings it was started with: ``None`` keeps them, other ones are refused (a ValueError
+    naming each that differs). Returns the trained agent; a :class:`RunInUseError` if another
+    process is training in ``run_dir``.
     The run directory's files are described in the module docstring.
     """
     if not stages:
@@ -211,27 +155,22 @@ def train(
                 load_world(stage.world)  # an added stage's world fails now, not when its stage begins
             progress["stages"] = [vars(s) for s in stages]
             _keep_setting(run_dir, progress, "restart_noise", restart_noise, False)
-            _keep_setting(run_dir, progress, "history", None if history is None else list(check_history(history)), [])
-            _keep_setting(run_dir, progress, "collision_distance",
-                          None if collision_distance is None else check_collision_distance(collision_distance), COLLISION_DISTANCE)
-            _keep_setting(run_dir, progress, "proximity_penalty", None if proximity_penalty is None else asdict(proximity_penalty), None)
-            _keep_setting(run_dir, progress, "privileged_critic", privileged_critic, False)
-            _keep_setting(run_dir, progress, "obstacle_memory", obstacle_memory, False)
+            kept = TaskSettings.of_record(progress)
+            if settings is not None and settings != kept:
+                stored, given = kept.record(), settings.record()  # shown as progress.json holds them
+                raise ValueError(f"{run_dir} was started with " + ", ".join(
+                    f"{name}={stored[name]}, not {given[name]}" for name in kept.differences(settings)))
+            settings = kept
+            progress.update(settings.record())  # a run older than a setting stores the value it had
         else:
-            history = check_history(DEFAULT_HISTORY if history is None else history)
-            collision_distance = check_collision_distance(COLLISION_DISTANCE if collision_distance is None else collision_distance)
-            if proximity_penalty is not None:
-                proximity_penalty.check(collision_distance)
+            settings = TaskSettings() if settings is None else settings
             for stage in stages:
                 load_world(stage.world)  # fail now on a bad world, not after hours
-            learner = make_agent(agent, config or agent_config(agent), stages[0].world, history, bool(privileged_critic),
-                                 bool(obstacle_memory))
+            learner = make_agent(agent, config or agent_config(agent), stages[0].world, settings.history,
+                                 settings.privileged_critic, settings.obstacle_memory)
             progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                         "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
-                        "max_steps": max_steps, "restart_noise": bool(restart_noise),
-                        "history": list(history), "collision_distance": collision_distance,
-                        "proximity_penalty": None if proximity_penalty is None else asdict(proximity_penalty),
-                        "privileged_critic": bool(privileged_critic), "obstacle_memory": bool(obstacle_memory)}
+                        "max_steps": max_steps, "restart_noise": bool(restart_noise), **settings.record()}
 
         def save() -> None:
             learner.save(checkpoint)
@@ -242,9 +181,7 @@ def train(
             target = progress["stage_start_episode"] + stage.episodes
             if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
                 learner.restart_exploration()  # idempotent when a run resumes at a stage's start
-            envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], progress["history"],
-                               progress["collision_distance"], run_proximity_penalty(progress), progress["privileged_critic"],
-                               progress["obstacle_memory"])
+            envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], settings)
             bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                        desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
                        disable=not progress_bar)
@@ -351,8 +288,7 @@ def run_history(checkpoint: str | Path) -> tuple[int, ...]:
 def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
     """The :class:`MAVNavEnv` arguments that make the observation a checkpoint's actor was
     trained on (``history``, ``obstacle_memory``), from :func:`run_record`."""
-    record = run_record(checkpoint)
-    return {"history": tuple(record.get("history", [])), "obstacle_memory": run_obstacle_memory(record)}
+    return TaskSettings.of_record(run_record(checkpoint)).observation_kwargs()
 
 
 def evaluate(
