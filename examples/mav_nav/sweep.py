@@ -109,7 +109,9 @@ def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), world
     run_dir = root / cell.name
     if (run_dir / "progress.json").is_file():
         kept = TaskSettings.of_record(json.loads((run_dir / "progress.json").read_text()))
-        for name in kept.differences(settings)[:1]:
+        differing = kept.differences(settings)
+        if differing:
+            name = differing[0]
             flags = " ".join(setting_flags(kept, name)) or f"no --{name.replace('_', '-')}"
             raise ValueError(f"{run_dir} holds a run with {name}={kept.record()[name]}, not the sweep's "
                              f"{settings.record()[name]}: pass {flags} or another --root")
