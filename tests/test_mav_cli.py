@@ -86,6 +86,8 @@ def test_an_obstacle_memory_run_widens_the_actors_input_and_is_evaluated_and_shi
     main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
     assert json.loads((out / "eval" / "summary-eval-1.json").read_text())["obstacle_memory"] is True
     main(["ship", "--run", str(out), "--out", str(files / "policies" / "m.pt"), "--command-line", "train --obstacle-memory"])
+    shipped = json.loads((files / "policies" / "policies.json").read_text())["m.pt"]
+    assert TaskSettings.of_record(shipped) == TaskSettings.of_record(json.loads((out / "progress.json").read_text()))
     main(["evaluate", "--checkpoint", str(files / "policies" / "m.pt"), "--worlds", "eval-1", "--pairs", "1",
           "--out", str(files / "shipped-eval")])
     assert json.loads((files / "shipped-eval" / "summary-eval-1.json").read_text())["obstacle_memory"] is True

@@ -14,7 +14,7 @@ from mav_nav.cli import main
 from mav_nav.env import MAVNavEnv
 from mav_nav.reward import ProximityPenalty
 from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, agent_config, run_history
+from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, agent_config, observation_settings
 from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
 from mav_nav.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
                              method_label, method_rows, select_variants, variant)
@@ -402,7 +402,7 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
     assert agent.spiking == (record["agent"] == "hddpg") and agent.num_episodes == record["episodes"]
     if agent.spiking:
         assert agent.config.time_steps == record["time_steps"] == 5
-    env = MAVNavEnv("eval-1", history=run_history(POLICY_DIR / name))  # the observations it was trained on
+    env = MAVNavEnv("eval-1", **observation_settings(POLICY_DIR / name))  # the observations it was trained on
     try:
         observation, _ = env.reset(seed=0)
         action, _ = agent.predict(observation, deterministic=True)

@@ -297,8 +297,7 @@ def _ship(args: argparse.Namespace) -> None:
     records[out.name] = {
         "agent": progress["agent"], "backend": config["backend"] if agent.spiking else None,
         "time_steps": config["time_steps"] if agent.spiking else None, "seed": config["seed"],
-        "command": args.command_line, "num_envs": progress["num_envs"], "history": list(settings.history),
-        "obstacle_memory": settings.obstacle_memory,
+        "command": args.command_line, "num_envs": progress["num_envs"], **settings.record(),
         "training_minutes": round(sum(s["seconds"] for s in progress["completed"]) / 60, 1),
         "episodes": agent.num_episodes, "steps": agent.num_timesteps, "updates": agent.num_updates,
         "stages": [{k: s[k] for k in ("world", "episodes", "seconds")} for s in progress["completed"]],
