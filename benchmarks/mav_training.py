@@ -2,7 +2,7 @@
 
     python benchmarks/mav_training.py                      # 1 and 2 torch threads
     python benchmarks/mav_training.py --run runs/hddpg-stbp-T5-s0 --threads 1
-    python benchmarks/mav_training.py --history --run runs/hddpg-stbp-compiled-T5-s0   # the paper's state
+    python benchmarks/mav_training.py --run runs/hddpg-stbp-compiled-T5-s0   # that run's setup (its history, config)
 
 Times the parts of one vector step of ``python -m mav_nav train`` with the task's config
 (paper sizes, batch 256) for DDPG and HDDPG on the stbp and stbp-compiled backends: stepping
@@ -11,8 +11,10 @@ exploring actions for all of them, one gradient update (``gradient_steps`` per v
 and the logging row every ``log_interval`` steps (amortized). All rows of a thread count are
 timed in turns so machine load hits them alike; medians after warm-up. With ``--run``, the
 curriculum's actual step count is read from that run directory and the projected wall time
-(steps / envs × per-vector-step time) is printed beside the time the run really took. With
-``--history``, simulators and agents take :class:`MAVNavEnv`'s observations with that history.
+(steps / envs × per-vector-step time) is printed beside the time the run really took; the rows
+then time that run's setup: its task settings (history, obstacle memory, reward, critic) and its
+config's departures from the task's (TD3's update, say) on every agent. Without ``--run``,
+``--history`` sets :class:`MAVNavEnv`'s observation history (default: training's).
 """
 
 from __future__ import annotations
@@ -22,14 +24,14 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any
 
 import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from mav_nav.env import MAVNavEnv, check_history
-from mav_nav.task_settings import DEFAULT_HISTORY
+from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
 from mav_nav.training import DEFAULT_ENVS, agent_config, make_agent
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -38,9 +40,13 @@ from common import median_time  # noqa: E402
 ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-compiled", "hddpg", "stbp-compiled"))
 
 
-def simulation_ms(envs: int, steps: int, history: Sequence[int], world: str = "train-2") -> float:
-    """Mean wall ms of one vector step of ``envs`` simulators under random actions, resets included."""
-    vector = SyncVectorEnv([lambda: MAVNavEnv(world, history=history) for _ in range(envs)],
+# what a run's config may change without changing which cell of the grid it is
+CELL_KEYS = ("backend", "time_steps", "seed")
+
+
+def simulation_ms(envs: int, steps: int, settings: TaskSettings, world: str = "train-2") -> float:
+    """Mean wall ms of one vector step of ``envs`` training simulators under random actions, resets included."""
+    vector = SyncVectorEnv([lambda: MAVNavEnv(world, **settings.env_kwargs()) for _ in range(envs)],
                            autoreset_mode=AutoresetMode.NEXT_STEP)
     vector.reset(seed=0)
     vector.action_space.seed(0)
@@ -54,31 +60,39 @@ def simulation_ms(envs: int, steps: int, history: Sequence[int], world: str = "t
     return 1e3 * float(np.mean(samples[steps // 10:]))  # mean: resets are rare but part of the cost
 
 
-def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int,
-                   history: Sequence[int]) -> dict[str, float]:
-    """Median ms of acting for ``envs`` observations, one update, and one logging row."""
-    agent = make_agent(agent_name, agent_config(agent_name, backend=backend), history=history)
+def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int, settings: TaskSettings,
+                   departures: dict[str, Any]) -> dict[str, float]:
+    """Median ms of acting for ``envs`` observations, one update (the mean over a cycle of
+    ``policy_delay`` critic updates and its one actor update), and one logging row."""
+    agent = make_agent(agent_name, agent_config(agent_name, backend=backend, **departures), history=settings.history,
+                       privileged_critic=settings.privileged_critic, obstacle_memory=settings.obstacle_memory)
     cfg = agent.config
     space = agent.observation_space
     space.seed(0)
     observations = np.stack([space.sample() for _ in range(cfg.buffer_size // 100)])
     states = agent._states(observations)
     n = len(states)
-    agent.replay.add(states, torch.rand(n, 4), torch.randn(n), states.roll(1, 0), torch.zeros(n, dtype=torch.bool))
+    extras = None
+    if agent.critic_observation_space is not None:
+        agent.critic_observation_space.seed(0)
+        extras = torch.as_tensor(np.stack([agent.critic_observation_space.sample() for _ in range(n)]))
+    agent.replay.add(states, torch.rand(n, 4), torch.randn(n), states.roll(1, 0), torch.zeros(n, dtype=torch.bool),
+                     extras, None if extras is None else extras.roll(1, 0))
     batch = observations[:envs]
 
     def act():
         agent.predict(batch)
 
     def update():
-        agent.train_step()
+        for _ in range(cfg.policy_delay):
+            agent.train_step()
 
     def log_row():
         agent._train_row([], states[:cfg.batch_size], time.perf_counter())
 
     parts = {name: 1e3 * median_time(fn, repeats) for name, fn in (("act", act), ("update", update), ("log", log_row))}
     parts["log"] *= envs / cfg.log_interval  # one row per log_interval env steps
-    parts["update"] *= cfg.gradient_steps
+    parts["update"] *= cfg.gradient_steps / cfg.policy_delay
     return parts
 
 
@@ -89,22 +103,38 @@ def actual_run(run_dir: Path) -> tuple[int, float]:
     return steps, sum(s["seconds"] for s in progress["completed"])
 
 
+def run_setup(run_dir: Path) -> tuple[TaskSettings, dict[str, Any]]:
+    """A run's task settings and its config's departures from the task's (the grid's cell keys
+    aside), which every timed agent then takes."""
+    progress = json.loads((run_dir / "progress.json").read_text())
+    reference = agent_config(progress["agent"]).to_dict()
+    departures = {k: v for k, v in progress["config"].items() if k not in CELL_KEYS and v != reference[k]}
+    return TaskSettings.of_record(progress), departures
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--envs", type=int, default=DEFAULT_ENVS)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--sim-steps", type=int, default=300)
-    parser.add_argument("--history", type=int, nargs="*", default=list(DEFAULT_HISTORY),
-                        help="MAVNavEnv's history offsets (default: training's; none: the paper's state)")
-    parser.add_argument("--run", type=Path, help="a run directory whose step count to project the curriculum from")
+    parser.add_argument("--history", type=int, nargs="*", default=None,
+                        help="MAVNavEnv's history offsets (default: training's; none: the paper's state); not with --run")
+    parser.add_argument("--run", type=Path,
+                        help="a run directory whose setup to time and whose step count to project the curriculum from")
     parser.add_argument("--json", type=Path, help="also write the table as JSON here")
     args = parser.parse_args()
 
-    history = check_history(args.history)
-    sim = simulation_ms(args.envs, args.sim_steps, history)
+    if args.run and args.history is not None:
+        parser.error("--history: a --run's setup names its own history; give one or the other")
+    if args.run:
+        settings, departures = run_setup(args.run)
+    else:
+        settings, departures = TaskSettings(history=check_history(DEFAULT_HISTORY if args.history is None else args.history)), {}
+    sim = simulation_ms(args.envs, args.sim_steps, settings)
     steps, seconds = actual_run(args.run) if args.run else (None, None)
-    print(f"history: {list(history) or 'none'}")
+    history = settings.history
+    print(f"history: {list(history) or 'none'}; settings: {settings.record()}; config departures: {departures or 'none'}")
     print(f"simulation: {sim:.1f} ms per vector step of {args.envs} envs ({sim / args.envs:.2f} ms per env step)")
     if steps:
         print(f"{args.run}: {steps} env steps in {seconds / 60:.1f} min of training")
@@ -114,7 +144,7 @@ def main() -> None:
     for threads in args.threads:
         torch.set_num_threads(threads)
         for label, name, backend in ROWS:
-            parts = agent_parts_ms(name, backend, args.envs, args.repeats, history)
+            parts = agent_parts_ms(name, backend, args.envs, args.repeats, settings, departures)
             total = sim + sum(parts.values())
             row = {"threads": threads, "agent": label, "sim_ms": sim, **{f"{k}_ms": v for k, v in parts.items()},
                    "total_ms": total, "env_steps_per_s": 1e3 * args.envs / total}
@@ -125,7 +155,8 @@ def main() -> None:
                   f"{total:>8.1f} {100 * parts['update'] / total:>7.0f}% {row['env_steps_per_s']:>11.0f}"
                   + (f" {row['projected_minutes']:>13.1f}" if steps else ""), flush=True)
     if args.json:
-        args.json.write_text(json.dumps({"envs": args.envs, "history": list(history), "run": str(args.run) if args.run else None,
+        args.json.write_text(json.dumps({"envs": args.envs, "history": list(history), "settings": settings.record(),
+                                         "config_departures": departures, "run": str(args.run) if args.run else None,
                                          "run_steps": steps, "run_seconds": seconds, "rows": table}, indent=1))
 
 
