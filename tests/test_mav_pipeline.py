@@ -372,6 +372,10 @@ def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it
     result = run_demo(tmp_path / "demo", pairs=2, policy_dir=policies, worlds=["eval-1"])
     out = capsys.readouterr().out
     assert "| HDDPG-STBP T=5 | eval-1 |" in out and f"| {PAPER_SUCCESS['eval-1']['DDPG']:.1f} |" in out
+    # the tiny runs depart from the task's config in their sizes, and the demo says so
+    assert result["runs"][0]["variant"] == variant("hddpg", load_agent(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt").config.to_dict(),
+                                                   record["num_envs"], settings=TaskSettings.of_record(record))
+    assert "actor_hidden=" in result["runs"][0]["variant"] and f"HDDPG-STBP T=5, seed 0: trained with {result['runs'][0]['variant']}" in out
     assert [r["method"] for r in result["runs"]] == ["HDDPG-STBP", "DDPG"]
     assert (tmp_path / "demo" / "trajectories-eval-1.png").read_bytes().startswith(PNG_SIGNATURE)
 

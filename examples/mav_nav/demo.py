@@ -14,8 +14,9 @@ import time
 from pathlib import Path
 from typing import Optional, Sequence
 
-from mav_nav.results import PAPER_SUCCESS, digest_evaluation, method_label
-from mav_nav.training import evaluate
+from mav_nav.results import PAPER_SUCCESS, digest_evaluation, method_label, variant
+from mav_nav.task_settings import TaskSettings
+from mav_nav.training import DEFAULT_ENVS, evaluate, load_for_inference
 
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 SHIPPED_POLICIES: tuple[str, ...] = ("hddpg-stbp-T5.pt", "ddpg.pt")
@@ -36,6 +37,14 @@ def _paper(method: str, world: str) -> str:
         return f"{table[method]:.1f}"
     best = f"{method} (best T)"
     return f"{table[best]:.1f} (best T)" if best in table else "–"
+
+
+def training_setup(checkpoint: Path, record: dict) -> str:
+    """How a shipped policy's training departs from the task's config, in the digest's words
+    (:func:`~mav_nav.results.variant`; ``""`` for none), from its config and its record."""
+    config = load_for_inference(checkpoint).config.to_dict()
+    return variant(record.get("agent", "hddpg"), config, record.get("num_envs", DEFAULT_ENVS),
+                   settings=TaskSettings.of_record(record))
 
 
 def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path = POLICY_DIR,
@@ -61,18 +70,21 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
         evaluation, kept = digest_evaluation(eval_dir)
         runs.append({"run": Path(name).stem, "method": method_label(record.get("agent", "hddpg"), record.get("backend")),
                      "time_steps": record.get("time_steps"), "seed": record.get("seed"), "evaluation": evaluation,
-                     "trajectories": kept})
+                     "trajectories": kept, "variant": training_setup(checkpoint, record)})
     result = {"runs": runs, "paper_success": PAPER_SUCCESS}
     print(f"\nShipped policies over {'the first ' + str(pairs) if pairs else 'all 100'} stored pairs per world "
           f"({time.monotonic() - started:.0f} s)\n")
     print("| policy | world | success % | paper's success % | distance m | speed m/s |\n|---|---|---|---|---|---|")
-    for run in runs:
-        label = run["method"] + (f" T={run['time_steps']}" if run["time_steps"] else "")
+    labels = [run["method"] + (f" T={run['time_steps']}" if run["time_steps"] else "") for run in runs]
+    for run, label in zip(runs, labels):
         for world in worlds:
             e = run["evaluation"][world]
             print(f"| {label} | {world} | {100 * e['success_rate']:.1f} | {_paper(run['method'], world)} | "
                   f"{e['mean_path_length']:.2f} | {e['mean_speed']:.2f} |")
     print("\n(distance and speed are means over the successful episodes; the paper gives no numbers for them)")
+    for run, label in zip(runs, labels):
+        print(f"{label}, seed {run['seed']}: trained with {run['variant'] or 'the task config'} "
+              "(policies/policies.json has the command)")
     for world in worlds:
         print(f"wrote {trajectories(result, world, out_dir / f'trajectories-{world}.png')}")
     return result
