@@ -31,6 +31,7 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from mav_nav.env import MAVNavEnv, check_history
+from mav_nav.results import CELL_FIELDS
 from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
 from mav_nav.training import DEFAULT_ENVS, agent_config, make_agent
 
@@ -38,10 +39,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_time  # noqa: E402
 
 ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-compiled", "hddpg", "stbp-compiled"))
-
-
-# what a run's config may change without changing which cell of the grid it is
-CELL_KEYS = ("backend", "time_steps", "seed")
 
 
 def simulation_ms(envs: int, steps: int, settings: TaskSettings, world: str = "train-2") -> float:
@@ -108,7 +105,7 @@ def run_setup(run_dir: Path) -> tuple[TaskSettings, dict[str, Any]]:
     aside), which every timed agent then takes."""
     progress = json.loads((run_dir / "progress.json").read_text())
     reference = agent_config(progress["agent"]).to_dict()
-    departures = {k: v for k, v in progress["config"].items() if k not in CELL_KEYS and v != reference[k]}
+    departures = {k: v for k, v in progress["config"].items() if k not in CELL_FIELDS and v != reference[k]}
     return TaskSettings.of_record(progress), departures
 
 
