@@ -5,8 +5,11 @@ import pytest
 
 from mav_nav import MAVNavBatch, MAVNavEnv, ScriptedPolicy, StraightLinePolicy, evaluate_pairs, load_pairs, summarize
 from mav_nav.batched import OUTCOMES
+from mav_nav.camera import OLD_SENSOR, sensor_camera
 
 PAIRS = load_pairs("eval-1")[:4]
+# The scripted outcomes these tests count on were found with the all-pixel sensor.
+OLD_CAMERA = {"camera": sensor_camera(OLD_SENSOR)}
 
 
 class CountingPolicy:
@@ -51,7 +54,7 @@ def test_one_call_per_control_step_and_single_env_agreement():
 def test_observe_sees_each_running_episode_once_per_step_and_no_ended_one():
     seen = []
     outcomes = evaluate_pairs(ScriptedPolicy(), "eval-1", [load_pairs("eval-1")[i] for i in (0, 14)], max_steps=120,
-                              observe=seen.append)
+                              observe=seen.append, env_kwargs=OLD_CAMERA)
     assert [o.outcome for o in outcomes] == ["success", "collision"]  # 111 and 42 steps
     assert [len(batch) for batch in seen] == [2] * 42 + [1] * (111 - 42)
     assert sum(map(len, seen)) == sum(o.steps for o in outcomes)
@@ -100,7 +103,7 @@ def test_summary_counts_outcomes_and_averages_only_the_successes():
     # Stored eval-1 pairs whose scripted outcomes are known: 0 and 2 reach the goal (in 111 and
     # 108 steps), 14 collides (step 42), 10 needs 138 steps and so is truncated at 120.
     pairs = [load_pairs("eval-1")[i] for i in (0, 2, 14, 10)]
-    outcomes = evaluate_pairs(ScriptedPolicy(), "eval-1", pairs, max_steps=120)
+    outcomes = evaluate_pairs(ScriptedPolicy(), "eval-1", pairs, max_steps=120, env_kwargs=OLD_CAMERA)
     assert [o.outcome for o in outcomes] == ["success", "success", "collision", "truncated"]
     summary = summarize(outcomes)
     assert summary["episodes"] == 4

@@ -1,17 +1,24 @@
-"""Depth camera against analytic ray–box geometry, and the eq. 1 pooling."""
+"""Depth camera against analytic ray–box geometry, the Kinect's valid range, and the eq. 1 pooling."""
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mav_nav.bullet import p
-from mav_nav.camera import CameraConfig, pixel_rays, pool_depth, projection_matrix, render_depth, zbuffer_to_metres
+from mav_nav.camera import (KINECT_CUTOFF, OLD_SENSOR, SENSORS, CameraConfig, pixel_rays, pool_depth, projection_matrix,
+                            render_depth, sensor_camera, zbuffer_to_metres)
+from mav_nav.env import MAVNavEnv
 from mav_nav.simulator import MAVSimulator, build_scene
 from mav_nav.vehicle import rotation_matrix
 from mav_nav.worlds import load_world
 
-CONFIG = CameraConfig()
+# The renderer against ray casting: every pixel, before a sensor's cutoff leaves some out.
+CONFIG = CameraConfig(cutoff=None)
+KINECT = CameraConfig()
+OLD_FEATURES = Path(__file__).parent / "data" / "old-sensor-features.json"
 FLOOR_HALF = 20.0
 
 
@@ -200,7 +207,7 @@ def test_camera_config_validation():
 
 def test_vehicle_does_not_see_itself():
     """A tilted vehicle over an empty floor: the image is the floor (or sky) only."""
-    sim = MAVSimulator(open_world([]))
+    sim = MAVSimulator(open_world([]), camera=CONFIG)
     try:
         for rpy in [(0, 0, 0), (0, math.radians(25), 0.5), (math.radians(25), 0, -1.0), (0, -math.radians(25), 2.0)]:
             position = (1.0, -2.0, 1.0)
@@ -213,3 +220,77 @@ def test_vehicle_does_not_see_itself():
             assert np.abs(depth - expected)[checked].max() < 0.01
     finally:
         sim.close()
+
+
+def to_zbuffer(depth, config=KINECT):
+    """The window depth a surface at planar ``depth`` writes (the inverse of the conversion)."""
+    near, far = config.near, config.d_max
+    return (1 / near - 1 / np.asarray(depth, dtype=np.float64)) / (1 / near - 1 / far)
+
+
+def test_the_kinect_reports_only_depths_within_its_cutoff():
+    """Gazebo's Kinect: nothing past its 3 m far clip, NaN nearer than the plugin's 0.4 m cutoff."""
+    assert KINECT.cutoff == KINECT_CUTOFF == (0.4, 3.0) and KINECT.far_reading == 3.0
+    depth = zbuffer_to_metres(np.append(to_zbuffer([0.3, 0.45, 0.6, 2.9, 3.5, 9.0]), 1.0), KINECT)  # 1.0: a miss
+    assert np.isnan(depth[[0, 4, 5, 6]]).all()
+    assert depth[1] == KINECT.d_min  # valid, and clipped into eq. 2's range so that d_min/d <= 1
+    assert depth[2:4] == pytest.approx([0.6, 2.9])
+
+
+def test_a_patch_is_the_mean_of_its_effective_pixels_and_an_empty_one_reads_the_far_cutoff():
+    image = np.full((48, 64), 1.0)
+    image[:8, :16] = 5.0  # patch 0: half at 1 m, half beyond the far cutoff
+    image[:16, 16:32] = 20.0  # patch 1: nothing within range
+    image[:4, 32:48], image[4:16, 32:48] = 0.2, 2.0  # patch 2: a quarter nearer than the near cutoff
+    zbuffer = to_zbuffer(image)
+    zbuffer[:16, 48:64] = 1.0  # patch 3: rays that hit nothing
+    features = pool_depth(zbuffer_to_metres(zbuffer, KINECT), KINECT.grid, KINECT.far_reading)
+    assert features[:4] == pytest.approx([1.0, 3.0, 2.0, 3.0])
+    assert features[4:] == pytest.approx([1.0] * 8)
+    # the old sensor averages misses in as 10 m and clips what is too near
+    old = pool_depth(zbuffer_to_metres(zbuffer, CONFIG), CONFIG.grid, CONFIG.far_reading)
+    assert old[:4] == pytest.approx([3.0, 10.0, 0.25 * 0.5 + 0.75 * 2.0, 10.0], abs=1e-4)
+
+
+def test_a_pillar_beside_the_mav_reads_its_own_distance_not_the_walls(client):
+    """A 1 m pillar 0.8 m to the left, its face 1 m ahead, in a 12 m arena: the left patches see the
+    pillar, and the far wall behind it is out of the Kinect's range."""
+    half, h, t = 6.0, 3.0, 0.2
+    pillars = [(1.5, 1.3, 1.0, 1.0, 3.0)]
+    walls = [(half + t / 2, 0.0, t, 2 * half + 2 * t, h), (-half - t / 2, 0.0, t, 2 * half + 2 * t, h),
+             (0.0, half + t / 2, 2 * half, t, h), (0.0, -half - t / 2, 2 * half, t, h)]
+    world = open_world(pillars, half, walls=True)
+    kinect, _, _ = render(client, pillars, (0.0, 0.0, 1.36), (0, 0, 0), config=KINECT, world=world)
+    raw, eye, rotation = render(client, pillars, (0.0, 0.0, 1.36), (0, 0, 0), config=CONFIG, world=world)
+    features = pool_depth(kinect, KINECT.grid, KINECT.far_reading).reshape(3, 4)
+    old = pool_depth(raw, CONFIG.grid, CONFIG.far_reading).reshape(3, 4)
+    expected, surface = cast(eye, rotation, pillars + walls, CONFIG)
+    on_pillar = (surface == 1)[16:32, :16]  # the middle row's left patch
+    assert on_pillar.mean() > 0.3
+    pillar_depth = expected[16:32, :16][on_pillar]
+    assert 1.0 <= features[1, 0] <= 3.0
+    assert features[1, 0] == pytest.approx(pillar_depth.mean(), abs=0.05)  # the patch reads the pillar
+    assert old[1, 0] > 2 * features[1, 0]  # where averaging every pixel read the wall 6 m away into it
+    assert (features[1, 1:] == KINECT.far_reading).all()  # nothing else within 3 m at this height
+
+
+def test_the_old_sensor_reproduces_the_old_features_bit_for_bit():
+    """Depth features of a fixed flight, recorded by the code before the cutoff existed."""
+    recorded = json.loads(OLD_FEATURES.read_text())
+    env = MAVNavEnv(recorded["world"], camera=sensor_camera(OLD_SENSOR))
+    try:
+        env.reset(options={"pair": recorded["pair"]})
+        for row in recorded["depth_features_hex"]:
+            info = env.step(recorded["action"])[-1]
+            assert [float(x).hex() for x in info["state"][6:]] == row
+    finally:
+        env.close()
+
+
+def test_named_sensors_and_a_bad_cutoff_are_refused_by_name():
+    assert SENSORS[OLD_SENSOR].cutoff is None and SENSORS["kinect"] == KINECT
+    assert SENSORS["kinect-far-5"].far_reading == 5.0
+    with pytest.raises(ValueError, match="sensor must be one of .*got 'sonar'"):
+        sensor_camera("sonar")
+    with pytest.raises(ValueError, match=r"camera cutoff \(near, far\) needs .* got \(0.4, 12.0\)"):
+        CameraConfig(cutoff=(0.4, 12.0))

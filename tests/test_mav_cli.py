@@ -100,6 +100,21 @@ def test_an_obstacle_memory_run_widens_the_actors_input_and_is_evaluated_and_shi
               settings=TaskSettings(obstacle_memory=True))
 
 
+def test_a_run_records_its_sensor_is_evaluated_through_it_and_refuses_another_on_resume(files):
+    kinect, old = files / "kinect", files / "old"
+    main(train_args(files, kinect))
+    assert json.loads((kinect / "progress.json").read_text())["sensor"] == "kinect"  # the task's default
+    main(train_args(files, old, "--sensor", "all-pixels"))
+    assert json.loads((old / "progress.json").read_text())["sensor"] == "all-pixels"
+    main(["evaluate", "--checkpoint", str(old / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(old / "eval")])
+    assert json.loads((old / "eval" / "summary-eval-1.json").read_text())["sensor"] == "all-pixels"
+    with pytest.raises(SystemExit, match=r"--sensor kinect \(the run has all-pixels\)"):
+        main(train_args(files, old, "--resume", "--sensor", "kinect"))
+    with pytest.raises(ValueError, match="started with sensor=kinect, not all-pixels"):
+        train(kinect, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
+              settings=TaskSettings(sensor="all-pixels"))
+
+
 def test_history_alone_trains_on_the_papers_memoryless_state(files):
     out = files / "memoryless"
     main(train_args(files, out, "--history"))

@@ -92,8 +92,8 @@ def test_reports_cover_the_collisions_only_and_their_shares_add_up(world):
 
 @settings(max_examples=200, deadline=None)
 @given(x=st.floats(-5, 5), y=st.floats(-5, 5), yaw=st.floats(-math.pi, math.pi),
-       # short of d_max: a point at the range's very end is in or out by the rounding of cos and sin
-       distance=st.floats(CAMERA.near + 0.01, CAMERA.d_max - 1e-6), off_axis=st.floats(-0.99, 0.99))
+       # short of the far cutoff: a point at the range's very end is in or out by the rounding of cos and sin
+       distance=st.floats(CAMERA.near + 0.01, CAMERA.far_reading - 1e-6), off_axis=st.floats(-0.99, 0.99))
 def test_a_point_inside_the_view_wedge_is_in_view_and_its_mirror_behind_is_not(x, y, yaw, distance, off_axis):
     angle = yaw + off_axis * HALF_FOV
     ahead = np.array([[x + distance * math.cos(angle), y + distance * math.sin(angle)]])

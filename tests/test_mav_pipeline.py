@@ -41,10 +41,10 @@ def test_grid_spans_agent_backend_t_and_seed():
     assert [c.name for c in grid(["ddpg", "ddpg"], [], [], [1, 1, 0])] == ["ddpg-s1", "ddpg-s0"]
 
 
-def _progress(run_dir, done: int, stages: int = 2, history=DEFAULT_HISTORY):
+def _progress(run_dir, done: int, stages: int = 2, history=DEFAULT_HISTORY, sensor="kinect"):
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "progress.json").write_text(json.dumps({"stages": [{}] * stages, "completed": [{}] * done,
-                                                       "history": list(history)}))
+                                                       "history": list(history), "sensor": sensor}))
     (run_dir / "checkpoint.pt").write_bytes(b"")
 
 
@@ -53,7 +53,7 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     fresh = cell_commands(cell, tmp_path)
     assert [c[3] for c in fresh] == ["train", "evaluate"] and "--resume" not in fresh[0]
     # explicit, so a resumed cell's own are checked
-    assert fresh[0][-6:] == ["--history", "10", "20", "40", "--collision-distance", "0.5"]
+    assert fresh[0][-8:] == ["--history", "10", "20", "40", "--collision-distance", "0.5", "--sensor", "kinect"]
     _progress(tmp_path / cell.name, done=1)
     stopped = cell_commands(cell, tmp_path, pairs=3)
     assert stopped[0][-1] == "--resume" and stopped[1][-2:] == ["--pairs", "3"]
@@ -63,6 +63,9 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     # ... nor is one trained to another collision distance (a run from before the setting had 0.5 m)
     with pytest.raises(ValueError, match="collision_distance=0.5, not the sweep's 0.75: pass --collision-distance 0.5"):
         cell_commands(cell, tmp_path, settings=TaskSettings(collision_distance=0.75))
+    # ... nor one seen through another sensor
+    with pytest.raises(ValueError, match="sensor=kinect, not the sweep's all-pixels: pass --sensor kinect"):
+        cell_commands(cell, tmp_path, settings=TaskSettings(sensor="all-pixels"))
     # ... nor one trained with another reward (a run from before the setting had eq. 13's)
     with pytest.raises(ValueError, match="proximity_penalty=None, not the sweep's \\{'weight': 0.5, 'band': 1.0, "
                                          "'over_pillars': True\\}: pass no --proximity-penalty"):
@@ -76,7 +79,8 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
         cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0)))
     in_plane = ProximityPenalty(0.5, 1.0, over_pillars=False)
     shaped = cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=in_plane))
-    assert shaped[0][-5:] == ["--proximity-penalty", "0.5", "1.0", "--proximity-in-plane", "--resume"]
+    assert shaped[0][-7:] == ["--proximity-penalty", "0.5", "1.0", "--proximity-in-plane", "--sensor", "kinect",
+                                "--resume"]
     # ... nor one whose critic saw other than this sweep's (a run from before the setting saw the state)
     with pytest.raises(ValueError, match="privileged_critic=False, not the sweep's True: pass no --privileged-critic"):
         cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=in_plane, privileged_critic=True))
@@ -84,7 +88,8 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "proximity_penalty": None, "privileged_critic": True}))
     with pytest.raises(ValueError, match="pass --privileged-critic or another --root"):
         cell_commands(cell, tmp_path)
-    assert cell_commands(cell, tmp_path, settings=TaskSettings(privileged_critic=True))[0][-2:] == ["--privileged-critic", "--resume"]
+    assert cell_commands(cell, tmp_path, settings=TaskSettings(privileged_critic=True))[0][-4:] == [
+        "--privileged-critic", "--sensor", "kinect", "--resume"]
     # ... nor one whose actor saw other than this sweep's (a run from before the setting had no memory)
     with pytest.raises(ValueError, match="obstacle_memory=False, not the sweep's True: pass no --obstacle-memory"):
         cell_commands(cell, tmp_path, settings=TaskSettings(privileged_critic=True, obstacle_memory=True))
@@ -92,7 +97,8 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "privileged_critic": False, "obstacle_memory": True}))
     with pytest.raises(ValueError, match="pass --obstacle-memory or another --root"):
         cell_commands(cell, tmp_path)
-    assert cell_commands(cell, tmp_path, settings=TaskSettings(obstacle_memory=True))[0][-2:] == ["--obstacle-memory", "--resume"]
+    assert cell_commands(cell, tmp_path, settings=TaskSettings(obstacle_memory=True))[0][-4:] == [
+        "--obstacle-memory", "--sensor", "kinect", "--resume"]
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     (tmp_path / cell.name / "eval").mkdir()
@@ -225,7 +231,11 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
         "actor_lr=3e-05, envs=4, noise restarted each stage")
     ddpg = agent_config("ddpg").to_dict()
-    assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record({"history": [10, 20, 40]})) == ""  # as stored
+    stored = {"history": [10, 20, 40], "sensor": "kinect"}
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record(stored)) == ""  # as stored
+    # a run from before the sensor was recorded had the all-pixel one, and says so
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record({"history": [10, 20, 40]})) == (
+        "old sensor: all pixels, misses at 10 m")
     assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings(history=())) == "the paper's memoryless state"
     assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings(history=(5, 10))) == "history 5/10 steps"
     older = {k: v for k, v in config.items() if k != "observation_population"}  # a run from before the field

@@ -5,6 +5,7 @@ import json
 import pytest
 from hypothesis import given, settings as hypothesis_settings, strategies as st
 
+from mav_nav.camera import DEFAULT_SENSOR, OLD_SENSOR, SENSORS
 from mav_nav.cli import build_parser, task_settings
 from mav_nav.reward import ProximityPenalty
 from mav_nav.sweep import setting_flags
@@ -14,12 +15,12 @@ from mav_nav.worlds import COLLISION_DISTANCE
 histories = st.lists(st.integers(1, 80), max_size=4, unique=True).map(lambda h: tuple(sorted(h)))
 distances = st.sampled_from([0.5, 0.6, 0.75, 1.0])
 task_settings_strategy = st.builds(
-    lambda history, distance, penalty, critic, memory: TaskSettings(
+    lambda history, distance, penalty, critic, memory, sensor: TaskSettings(
         history, distance, None if penalty is None else ProximityPenalty(penalty[0], distance + penalty[1], penalty[2]),
-        critic, memory),
+        critic, memory, sensor),
     histories, distances,
     st.none() | st.tuples(st.sampled_from([0.25, 0.5, 1.0]), st.sampled_from([0.25, 0.5]), st.booleans()),
-    st.booleans(), st.booleans())
+    st.booleans(), st.booleans(), st.sampled_from(sorted(SENSORS)))
 
 
 @hypothesis_settings(max_examples=60, deadline=None)
@@ -33,7 +34,7 @@ def test_a_stored_record_reads_back_as_the_same_settings(chosen):
 @given(task_settings_strategy)
 def test_the_flags_a_sweep_passes_give_the_cli_the_same_settings(chosen):
     flags = [flag for name in ("history", "collision_distance", "proximity_penalty", "privileged_critic",
-                               "obstacle_memory") for flag in setting_flags(chosen, name)]
+                               "obstacle_memory", "sensor") for flag in setting_flags(chosen, name)]
     args = build_parser().parse_args(["train", "--out", "unused", *flags])
     assert task_settings(args) == chosen
 
@@ -41,17 +42,19 @@ def test_the_flags_a_sweep_passes_give_the_cli_the_same_settings(chosen):
 def test_the_default_settings_are_the_tasks_and_a_record_without_them_is_a_run_from_before_them():
     task = TaskSettings()
     assert (task.history, task.collision_distance, task.proximity_penalty) == (DEFAULT_HISTORY, COLLISION_DISTANCE, None)
-    assert not task.privileged_critic and not task.obstacle_memory
-    assert TaskSettings.of_record({}) == TaskSettings(history=())  # the paper's memoryless state
+    assert not task.privileged_critic and not task.obstacle_memory and task.sensor == DEFAULT_SENSOR == "kinect"
+    # the paper's memoryless state, seen by the sensor of the runs made before the cutoff existed
+    assert TaskSettings.of_record({}) == TaskSettings(history=(), sensor=OLD_SENSOR)
     # a penalty stored before over_pillars existed was measured in the plane
     older = TaskSettings.of_record({"proximity_penalty": {"weight": 0.5, "band": 1.0}})
     assert older.proximity_penalty == ProximityPenalty(0.5, 1.0, over_pillars=False)
 
 
 def test_the_environment_gets_the_settings_and_the_observation_only_the_actors_part():
-    chosen = TaskSettings((5,), 0.75, ProximityPenalty(0.5, 1.0), True, True)
-    assert chosen.observation_kwargs() == {"history": (5,), "obstacle_memory": True}
-    assert chosen.env_kwargs() == {"history": (5,), "obstacle_memory": True, "collision_distance": 0.75,
+    chosen = TaskSettings((5,), 0.75, ProximityPenalty(0.5, 1.0), True, True, OLD_SENSOR)
+    camera = SENSORS[OLD_SENSOR]
+    assert chosen.observation_kwargs() == {"history": (5,), "obstacle_memory": True, "camera": camera}
+    assert chosen.env_kwargs() == {"history": (5,), "obstacle_memory": True, "camera": camera, "collision_distance": 0.75,
                                    "proximity_penalty": ProximityPenalty(0.5, 1.0), "critic_observation": True}
 
 
@@ -69,6 +72,7 @@ def test_differences_name_the_settings_that_differ_in_field_order():
      "ProximityPenalty band must exceed the collision distance 0.75 m, got 0.6"),
     ({"privileged_critic": 1}, "privileged_critic must be a bool, got 1"),
     ({"obstacle_memory": "yes"}, "obstacle_memory must be a bool, got 'yes'"),
+    ({"sensor": "lidar"}, "sensor must be one of \\['all-pixels', 'kinect', 'kinect-far-10', 'kinect-far-5'\\], got 'lidar'"),
 ])
 def test_bad_settings_are_refused_by_name(fields, message):
     with pytest.raises(ValueError, match=message):

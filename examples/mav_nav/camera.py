@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from spikerl.validation import check_int
@@ -25,14 +26,28 @@ from mav_nav.bullet import p
 MISS_ZBUFFER = 1.0 - 1e-7
 
 
+# The paper's sensor is Gazebo's Kinect (Sec. IV-A). Gazebo's ``kinect`` model (gazebo_models,
+# kinect/model.sdf) renders 640 x 480 px over a 60° (1.047198 rad) horizontal field of view with
+# clip planes at 0.05 and 3 m, so nothing beyond 3 m has a depth; its ROS plugin
+# (gazebo_ros_pkgs, gazebo_ros_openni_kinect.cpp, FillDepthImageHelper) writes NaN into the depth
+# image for every pixel outside (pointCloudCutoff, pointCloudCutoffMax), whose defaults are 0.4 m
+# and 5 m. The effective pixels of eq. 1 are therefore those with a depth in (0.4 m, 3 m).
+KINECT_CUTOFF: tuple[float, float] = (0.4, 3.0)
+
+
 @dataclass(frozen=True)
 class CameraConfig:
-    """Depth camera. Defaults: Kinect-like 64 × 48 px, 45° vertical (≈ 57.8° horizontal) FOV.
+    """Depth camera. Defaults: Kinect-like 64 × 48 px, 45° vertical (≈ 57.8° horizontal) FOV,
+    effective pixels within Gazebo's Kinect range (:data:`KINECT_CUTOFF`).
 
-    ``d_min``/``d_max`` are the sensor's range: depths are clipped into it and misses read
-    ``d_max`` (``d_min`` = 0.5 m matches eq. 2's d_min, so the normalized d̃ = d_min/d stays in
-    (0, 1]). ``grid`` = (rows, columns) of the eq. 1 pooling; the default 3 × 4 gives the
-    paper's 12 patches (16 × 16 px each) with 4 bearings and 3 elevations.
+    ``cutoff`` = (near, far) is the sensor's valid depth range: a pixel outside it (or a ray that
+    hits nothing) is invalid, as the Kinect plugin's NaN, and left out of eq. 1's patch mean; a
+    patch with no valid pixel reads the far cutoff. ``cutoff=None`` is the old sensor, kept to
+    reproduce earlier runs: every pixel is averaged, misses read ``d_max``.
+    ``d_min``/``d_max`` bound the reported depths: they are clipped into [d_min, d_max] (``d_min``
+    = 0.5 m matches eq. 2's d_min, so the normalized d̃ = d_min/d stays in (0, 1]); ``d_max`` is
+    also the render's far plane. ``grid`` = (rows, columns) of the eq. 1 pooling; the default
+    3 × 4 gives the paper's 12 patches (16 × 16 px each) with 4 bearings and 3 elevations.
     """
 
     width: int = 64
@@ -43,6 +58,7 @@ class CameraConfig:
     d_max: float = 10.0
     near: float = 0.05
     grid: tuple[int, int] = (3, 4)
+    cutoff: Optional[tuple[float, float]] = KINECT_CUTOFF
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
@@ -54,6 +70,17 @@ class CameraConfig:
         rows, cols = self.grid
         if rows < 1 or cols < 1 or self.height % rows or self.width % cols:
             raise ValueError(f"camera grid (rows, cols) must divide the image {self.height}x{self.width} into equal patches, got {self.grid}")
+        if self.cutoff is not None:
+            low, high = self.cutoff
+            if not self.near <= low < self.d_min < high <= self.d_max:
+                raise ValueError(f"camera cutoff (near, far) needs near={self.near} <= near cutoff < d_min={self.d_min} "
+                                 f"< far cutoff <= d_max={self.d_max}, got {self.cutoff}")
+            object.__setattr__(self, "cutoff", (float(low), float(high)))
+
+    @property
+    def far_reading(self) -> float:
+        """The farthest depth the sensor reports, and what a patch without a valid pixel reads."""
+        return self.d_max if self.cutoff is None else self.cutoff[1]
 
     @property
     def aspect(self) -> float:
@@ -69,6 +96,26 @@ class CameraConfig:
     def patches(self) -> int:
         """Number of pooled depth features (rows × columns of the grid)."""
         return self.grid[0] * self.grid[1]
+
+
+# Named sensors, as a run records them (``TaskSettings.sensor``). ``"kinect"`` is the task's: eq. 1
+# over the effective pixels of Gazebo's Kinect. The far-cutoff variants serve the sensitivity study;
+# ``"all-pixels"`` is the sensor every run made before the cutoff existed had.
+SENSORS: dict[str, CameraConfig] = {
+    "kinect": CameraConfig(),
+    "kinect-far-5": CameraConfig(cutoff=(KINECT_CUTOFF[0], 5.0)),
+    "kinect-far-10": CameraConfig(cutoff=(KINECT_CUTOFF[0], 10.0)),
+    "all-pixels": CameraConfig(cutoff=None),
+}
+DEFAULT_SENSOR = "kinect"
+OLD_SENSOR = "all-pixels"
+
+
+def sensor_camera(sensor: str) -> CameraConfig:
+    """The :class:`CameraConfig` of a named sensor (:data:`SENSORS`), or a ValueError naming them."""
+    if sensor not in SENSORS:
+        raise ValueError(f"sensor must be one of {sorted(SENSORS)}, got {sensor!r}")
+    return SENSORS[sensor]
 
 
 def projection_matrix(config: CameraConfig) -> tuple[float, ...]:
@@ -112,16 +159,23 @@ def camera_pose(position: tuple[float, float, float], rotation: tuple[float, ...
 
 
 def zbuffer_to_metres(zbuffer: np.ndarray, config: CameraConfig) -> np.ndarray:
-    """Planar depth in metres from pybullet's [0, 1] z-buffer, clipped to [d_min, d_max].
+    """Planar depth in metres from pybullet's [0, 1] z-buffer, as the sensor reports it.
 
     The depth buffer is the OpenGL window depth, z_b = (1/n − 1/d)/(1/n − 1/f) for near n and
     far f, hence d = f·n / (f − (f − n)·z_b). A miss reads the cleared buffer, float32's largest
-    value below 1 (d ≈ f − 0.2 mm), and is set to exactly d_max; geometry reads below
-    ``MISS_ZBUFFER`` unless it lies within 0.2 mm of the far plane.
+    value below 1 (d ≈ f − 0.2 mm); geometry reads below ``MISS_ZBUFFER`` unless it lies within
+    0.2 mm of the far plane. With a ``cutoff``, misses and depths outside it are NaN (invalid, as
+    the Kinect plugin writes them) and the rest is clipped below at d_min; without one (the old
+    sensor), misses read exactly d_max and depths are clipped into [d_min, d_max].
     """
     near, far = config.near, config.d_max
     depth = far * near / (far - (far - near) * zbuffer)
-    return np.where(zbuffer > MISS_ZBUFFER, far, np.clip(depth, config.d_min, far))
+    miss = zbuffer > MISS_ZBUFFER
+    if config.cutoff is None:
+        return np.where(miss, far, np.clip(depth, config.d_min, far))
+    low, high = config.cutoff
+    valid = ~miss & (depth > low) & (depth < high)
+    return np.where(valid, np.maximum(depth, config.d_min), np.nan).astype(depth.dtype)
 
 
 def render_depth(client: int, position: tuple[float, float, float], rotation: tuple[float, ...],
@@ -138,10 +192,8 @@ def render_depth(client: int, position: tuple[float, float, float], rotation: tu
 
 def pool_depth(depth: np.ndarray, grid: tuple[int, int], empty_value: float) -> np.ndarray:
     """Eq. 1: split ``[H, W]`` depth into ``grid`` = (rows, cols) patches, row-major, and return each
-    patch's mean over its valid (finite) pixels; a patch with none reads ``empty_value``.
-
-    The rendered images are always valid (misses read d_max); NaN marks invalid pixels of
-    images from elsewhere, e.g. a real sensor or a noise model.
+    patch's mean over its effective (finite) pixels; a patch with none reads ``empty_value``
+    (:attr:`CameraConfig.far_reading`). NaN marks an invalid pixel, as a Kinect's depth image does.
     """
     rows, cols = grid
     h, w = depth.shape

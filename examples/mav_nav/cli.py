@@ -24,6 +24,7 @@ import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
+from mav_nav.camera import DEFAULT_SENSOR, OLD_SENSOR, SENSORS
 from mav_nav.env import check_history
 from mav_nav.reward import ProximityPenalty
 from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
@@ -45,6 +46,7 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
         "--proximity-penalty": (proximity_penalty(args), kept.proximity_penalty),
         "--privileged-critic": (args.privileged_critic or None, kept.privileged_critic),
         "--obstacle-memory": (args.obstacle_memory or None, kept.obstacle_memory),
+        "--sensor": (args.sensor, kept.sensor),
         "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
         "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
     }
@@ -84,7 +86,7 @@ def task_settings(args: argparse.Namespace) -> TaskSettings:
     return TaskSettings(history=history,
                         collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance,
                         proximity_penalty=proximity_penalty(args), privileged_critic=args.privileged_critic,
-                        obstacle_memory=args.obstacle_memory)
+                        obstacle_memory=args.obstacle_memory, sensor=args.sensor or DEFAULT_SENSOR)
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -371,6 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--obstacle-memory", action="store_true",
                    help="append to the actor's observation the nearest obstacle per 45° sector among those the "
                         "episode's depth images showed (not in the paper; a resumed run keeps its setting)")
+    p.add_argument("--sensor", choices=sorted(SENSORS), default=None,
+                   help=f"the depth camera (default {DEFAULT_SENSOR!r}: eq. 1 over the effective pixels of Gazebo's "
+                        f"Kinect, 0.4-3 m; {OLD_SENSOR!r}: every pixel, misses at 10 m, the sensor of earlier runs; "
+                        "a resumed run keeps its setting)")
     p.add_argument("--out", type=Path, required=True, help="run directory")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
@@ -399,6 +405,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--proximity-in-plane", action="store_true", help="every cell's proximity penalty in the plane (see train)")
     p.add_argument("--privileged-critic", action="store_true", help="every cell's critic sees the MAV's surroundings (see train)")
     p.add_argument("--obstacle-memory", action="store_true", help="every cell's actor sees the obstacles its camera has seen (see train)")
+    p.add_argument("--sensor", choices=sorted(SENSORS), default=None, help="every cell's depth camera (see train)")
     p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

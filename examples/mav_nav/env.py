@@ -226,7 +226,7 @@ class MAVNavEnv(gym.Env):
 
     def _observe(self, meas) -> tuple[np.ndarray, dict[str, Any]]:
         depth = self.sim.depth(meas)
-        features = pool_depth(depth, self.camera.grid, self.camera.d_max)
+        features = pool_depth(depth, self.camera.grid, self.camera.far_reading)
         rotation = rotation_matrix(meas.quaternion)
         yaw = yaw_of(rotation)
         yaw_rate = meas.angular_velocity[2]

@@ -94,7 +94,7 @@ def in_view(outline: np.ndarray, pose: Sequence[float], camera: CameraConfig) ->
     ahead = dx * math.cos(yaw) + dy * math.sin(yaw)  # planar depth along the optical axis
     left = -dx * math.sin(yaw) + dy * math.cos(yaw)
     half_fov = math.radians(camera.horizontal_fov_deg) / 2
-    visible = (ahead > camera.near) & (ahead <= camera.d_max) & (np.abs(left) <= ahead * math.tan(half_fov))
+    visible = (ahead > camera.near) & (ahead <= camera.far_reading) & (np.abs(left) <= ahead * math.tan(half_fov))
     return bool(visible.any())
 
 

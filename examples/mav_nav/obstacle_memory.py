@@ -38,14 +38,14 @@ BORDER = 1.0
 def depth_points(depth: np.ndarray, position: tuple[float, float, float], rotation: tuple[float, ...],
                  camera: CameraConfig, rays: np.ndarray | None = None) -> np.ndarray:
     """``[N, 3]`` world points of the pixels of a ``[H, W]`` planar depth image that hit
-    something (a depth under ``camera.d_max``), seen from a body at ``position`` with the
+    something (a valid depth under ``camera.far_reading``), seen from a body at ``position`` with the
     row-major body → world ``rotation``; ``rays`` is :func:`pixel_rays` of ``camera``, if cached.
 
     A depth the sensor clipped at d_min puts its point behind the true surface, inside the
     obstacle: never nearer to the MAV than the obstacle is.
     """
     rays = pixel_rays(camera) if rays is None else rays
-    hit = np.asarray(depth) < camera.d_max
+    hit = np.asarray(depth) < camera.far_reading  # NaN, an invalid pixel, is no hit
     # with the rays' x = 1, planar depth scales a ray to its point (pixel_rays)
     in_camera = rays[hit] * np.asarray(depth, dtype=np.float64)[hit][:, None] + np.asarray(camera.mount)
     body_to_world = np.asarray(rotation, dtype=np.float64).reshape(3, 3)

@@ -17,6 +17,7 @@ import numpy as np
 
 from spikerl import backends
 
+from mav_nav.camera import DEFAULT_SENSOR, OLD_SENSOR
 from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
 from mav_nav.training import CURRICULUM, DEFAULT_ENVS, agent_config, curriculum_finished
 from mav_nav.worlds import COLLISION_DISTANCE
@@ -60,6 +61,10 @@ def run_label(method: str, setup: str) -> str:
     return method + (f" ({setup})" if setup else "")
 
 
+# How a run's sensor departs from the task's, in the digest's words.
+SENSOR_LABELS = {OLD_SENSOR: "old sensor: all pixels, misses at 10 m", "kinect-far-5": "far cutoff 5 m",
+                 "kinect-far-10": "far cutoff 10 m"}
+
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
 # Fields added after runs were made that those runs had anyway, by construction (before the
@@ -98,6 +103,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append("obstacle memory")
     if settings.privileged_critic:
         changed.append("privileged critic")
+    if settings.sensor != DEFAULT_SENSOR:
+        changed.append(SENSOR_LABELS.get(settings.sensor, f"sensor {settings.sensor}"))
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
         changed.append("curriculum " + " + ".join(f"{Path(s['world']).stem} x{s['episodes']}" for s in stages))
     return ", ".join(changed)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Optional
 
+from mav_nav.camera import DEFAULT_SENSOR, OLD_SENSOR, sensor_camera
 from mav_nav.env import check_history
 from mav_nav.reward import ProximityPenalty
 from mav_nav.worlds import COLLISION_DISTANCE
@@ -47,6 +48,8 @@ class TaskSettings:
             (:mod:`mav_nav.surroundings`); the actor never does.
         obstacle_memory: whether the actor also sees the nearest obstacle per sector among those
             the episode's depth images showed (:mod:`mav_nav.obstacle_memory`).
+        sensor: the depth camera, by name (:data:`mav_nav.camera.SENSORS`): ``"kinect"``, eq. 1
+            over the effective pixels, or ``"all-pixels"``, the old sensor of earlier runs.
 
     A bad value is refused by name (a ValueError) when the settings are made.
     """
@@ -56,6 +59,7 @@ class TaskSettings:
     proximity_penalty: Optional[ProximityPenalty] = None
     privileged_critic: bool = False
     obstacle_memory: bool = False
+    sensor: str = DEFAULT_SENSOR
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "history", check_history(self.history))
@@ -67,29 +71,32 @@ class TaskSettings:
         for name in ("privileged_critic", "obstacle_memory"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        sensor_camera(self.sensor)
 
     def record(self) -> dict[str, Any]:
         """The settings as ``progress.json`` stores them (JSON values)."""
         return {"history": list(self.history), "collision_distance": self.collision_distance,
                 "proximity_penalty": None if self.proximity_penalty is None else asdict(self.proximity_penalty),
-                "privileged_critic": self.privileged_critic, "obstacle_memory": self.obstacle_memory}
+                "privileged_critic": self.privileged_critic, "obstacle_memory": self.obstacle_memory,
+                "sensor": self.sensor}
 
     @classmethod
     def of_record(cls, record: dict) -> "TaskSettings":
         """The settings in a run's ``progress.json`` or a shipped policy's record (as a dict). A
         setting the record lacks is what runs made before it existed had: the paper's memoryless
-        state, Table I's collision distance, eq. 13's reward, eq. 9's critic of the state and no
-        obstacle memory; a penalty stored before ``over_pillars`` existed was measured in the plane."""
+        state, Table I's collision distance, eq. 13's reward, eq. 9's critic of the state, no
+        obstacle memory and the old all-pixel sensor; a penalty stored before ``over_pillars`` existed was measured in the plane."""
         penalty = record.get("proximity_penalty")
         return cls(history=tuple(record.get("history", ())),
                    collision_distance=record.get("collision_distance", COLLISION_DISTANCE),
                    proximity_penalty=None if penalty is None else ProximityPenalty(**{"over_pillars": False, **penalty}),
                    privileged_critic=record.get("privileged_critic", False),
-                   obstacle_memory=record.get("obstacle_memory", False))
+                   obstacle_memory=record.get("obstacle_memory", False),
+                   sensor=record.get("sensor", OLD_SENSOR))
 
     def observation_kwargs(self) -> dict[str, Any]:
         """The :class:`~mav_nav.env.MAVNavEnv` arguments that make the actor's observation."""
-        return {"history": self.history, "obstacle_memory": self.obstacle_memory}
+        return {"history": self.history, "obstacle_memory": self.obstacle_memory, "camera": sensor_camera(self.sensor)}
 
     def env_kwargs(self) -> dict[str, Any]:
         """The :class:`~mav_nav.env.MAVNavEnv` arguments of a training episode."""

@@ -287,7 +287,7 @@ def run_history(checkpoint: str | Path) -> tuple[int, ...]:
 
 def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
     """The :class:`MAVNavEnv` arguments that make the observation a checkpoint's actor was
-    trained on (``history``, ``obstacle_memory``), from :func:`run_record`."""
+    trained on (``history``, ``obstacle_memory``, ``camera``), from :func:`run_record`."""
     return TaskSettings.of_record(run_record(checkpoint)).observation_kwargs()
 
 
@@ -309,7 +309,8 @@ def evaluate(
         check_int("pairs", pairs)
     name = load_world(world).name  # a world given as a file path is stored under its name
     agent = load_for_inference(checkpoint)
-    settings = observation_settings(checkpoint)
+    task = TaskSettings.of_record(run_record(checkpoint))
+    settings = task.observation_kwargs()
     history = check_history(settings["history"] if history is None else history)
     settings["history"] = history
     expected = agent.observation_space.shape[0]
@@ -325,7 +326,7 @@ def evaluate(
     summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": name,
                "backend": agent.config.backend if agent.spiking else None,
                "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(history),
-               "obstacle_memory": settings["obstacle_memory"],
+               "obstacle_memory": settings["obstacle_memory"], "sensor": task.sensor,
                **summarize(outcomes)}
     atomic_write_json(summary, out_dir / f"summary-{name}.json")
     return summary
