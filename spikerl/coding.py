@@ -80,6 +80,8 @@ class BoxNormalizer:
         high_t = torch.as_tensor(np.asarray(high, dtype=np.float64).reshape(-1))
         if low_t.shape != high_t.shape:
             raise ValueError(f"low and high must have the same shape, got {tuple(low_t.shape)} and {tuple(high_t.shape)}")
+        if low_t.numel() == 0:
+            raise ValueError("low and high must bound at least one dimension, got empty bounds")
         unbounded = ~(torch.isfinite(low_t) & torch.isfinite(high_t))
         if bool(unbounded.any()):
             dims = torch.nonzero(unbounded).flatten().tolist()
@@ -90,6 +92,11 @@ class BoxNormalizer:
         if bool((high_t <= low_t).any()):
             dims = torch.nonzero(high_t <= low_t).flatten().tolist()
             raise ValueError(f"high must exceed low in every dim; dims {dims} do not")
+        overflowing = ~torch.isfinite(high_t - low_t)
+        if bool(overflowing.any()):  # (x − low)/inf would map every observation to 0
+            dims = torch.nonzero(overflowing).flatten().tolist()
+            raise ValueError(f"the span high - low must be a finite float64; in dims {dims} it overflows "
+                             f"(low {low_t[overflowing].tolist()}, high {high_t[overflowing].tolist()})")
         if out_of_bounds not in ("raise", "clip"):
             raise ValueError(f"out_of_bounds must be 'raise' or 'clip', got {out_of_bounds!r}")
         self.low, self.high, self.out_of_bounds = low_t, high_t, out_of_bounds
@@ -101,6 +108,10 @@ class BoxNormalizer:
     def from_space(cls, space, out_of_bounds: str = "raise") -> "BoxNormalizer":
         """Build from a gymnasium ``Box`` (any shape; observations are flattened)."""
         return cls(space.low, space.high, out_of_bounds)
+
+    def spec(self) -> dict:
+        """The constructor's arguments as JSON values (:func:`coding_spec`)."""
+        return {"low": self.low.tolist(), "high": self.high.tolist(), "out_of_bounds": self.out_of_bounds}
 
     def checked(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
         """``[B, D]`` float64 observations, validated finite and inside the box (or clipped)."""
@@ -159,6 +170,10 @@ class PopulationNormalizer:
         """Build from a gymnasium ``Box`` (any shape; observations are flattened)."""
         return cls(space.low, space.high, size, width, out_of_bounds)
 
+    def spec(self) -> dict:
+        """The constructor's arguments as JSON values (:func:`coding_spec`)."""
+        return {**self._box.spec(), "size": self.size, "width": self.width}
+
     def __call__(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
         """Return the ``[B, D·size]`` rates for ``[B, *shape]`` observations."""
         obs = self._box.checked(observation)  # [B, D], finite and inside the box (or clipped)
@@ -201,6 +216,10 @@ class NeuroPlannerVelocityMap:
         self.low = np.array([v_min, -a2, -a3], dtype=np.float32)
         self.high = np.array([2 * a1 + v_min, a2, a3], dtype=np.float32)
 
+    def spec(self) -> dict:
+        """The constructor's arguments as JSON values (:func:`coding_spec`)."""
+        return {"alpha": list(self.alpha), "v_min": self.v_min}
+
     def __call__(self, rates: torch.Tensor) -> torch.Tensor:
         """``[B, 4]`` rates in [0, 1] → ``[B, 3]`` setpoints (v_xy, v_yaw, v_z)."""
         check_rates("rates", rates, self.channels)
@@ -242,9 +261,56 @@ class BoxActionMap:
         """Build from a gymnasium ``Box`` action space."""
         return cls(space.low, space.high, population)
 
+    def spec(self) -> dict:
+        """The constructor's arguments as JSON values (:func:`coding_spec`)."""
+        return {"low": self.low.astype(np.float64).tolist(), "high": self.high.astype(np.float64).tolist(),
+                "population": self.population}
+
     def __call__(self, rates: torch.Tensor) -> torch.Tensor:
         """``[B, channels]`` rates in [0, 1] → ``[B, D]`` actions inside the box."""
         check_rates("rates", rates, self.channels)
         groups = rates.view(rates.shape[0], self.low.size, 2, self.population).mean(-1)
         difference = groups[:, :, 0] - groups[:, :, 1]
         return self._centre.to(rates.dtype) + self._half.to(rates.dtype) * difference
+
+
+# Codings that a checkpoint can hold as data, by name: each has ``spec()`` (its constructor's
+# arguments as JSON values) and is rebuilt as ``cls(**spec)``.
+_CODINGS: dict[str, type] = {"box": BoxNormalizer, "population": PopulationNormalizer,
+                             "neuro_planner_velocity": NeuroPlannerVelocityMap, "box_action": BoxActionMap}
+
+
+def register_coding(name: str, cls: type) -> None:
+    """Let checkpoints hold instances of ``cls`` (a normalizer or action map of your own) as data.
+
+    ``cls`` needs a ``spec()`` method returning its constructor's keyword arguments as JSON values,
+    so that ``cls(**obj.spec())`` rebuilds ``obj``. A name may be registered once.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a non-empty str, got {name!r}")
+    if name in _CODINGS and _CODINGS[name] is not cls:
+        raise ValueError(f"coding name {name!r} is taken by {_CODINGS[name].__name__}")
+    if not callable(getattr(cls, "spec", None)):
+        raise TypeError(f"{getattr(cls, '__name__', cls)!r} needs a spec() method to be saved as data")
+    _CODINGS[name] = cls
+
+
+def coding_spec(coding: object) -> dict:
+    """``{"kind": name, **coding.spec()}`` for a registered coding (:func:`register_coding`)."""
+    for name, cls in _CODINGS.items():
+        if type(coding) is cls:
+            return {"kind": name, **coding.spec()}
+    raise TypeError(f"a {type(coding).__name__} cannot be saved as data: give it a spec() method and register it "
+                    f"with spikerl.coding.register_coding (known: {sorted(_CODINGS)})")
+
+
+def coding_from_spec(spec: dict) -> object:
+    """The coding :func:`coding_spec` described; a ValueError naming what is wrong with ``spec``."""
+    if not isinstance(spec, dict) or spec.get("kind") not in _CODINGS:
+        kind = spec.get("kind") if isinstance(spec, dict) else spec
+        raise ValueError(f"coding kind must be one of {sorted(_CODINGS)}, got {kind!r}")
+    arguments = {k: v for k, v in spec.items() if k != "kind"}
+    try:
+        return _CODINGS[spec["kind"]](**arguments)
+    except TypeError as error:
+        raise ValueError(f"coding {spec['kind']!r} does not take {sorted(arguments)}: {error}") from None

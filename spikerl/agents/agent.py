@@ -9,6 +9,8 @@ target smoothing and delayed policy updates are options of the same update (``Ag
 from __future__ import annotations
 
 import copy
+import json
+import math
 import time
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
@@ -19,17 +21,20 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from tqdm.auto import tqdm
 
-from spikerl.agents.checkpoint import atomic_save, check_architecture, load_checkpoint
+from spikerl.agents.checkpoint import CheckpointError, architecture_problems, read_checkpoint, save_checkpoint
 from spikerl.agents.config import AgentConfig
 from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, inverted_gradients, smoothed_rates,
                                   soft_update_, td_target)
 from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
-from spikerl.agents.replay import ReplayBuffer
-from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer
+from spikerl.agents.replay import FIELDS as REPLAY_FIELDS, ReplayBuffer
+from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer, coding_from_spec, coding_spec
 from spikerl.validation import check_int
 
-CHECKPOINT_FORMAT = 1
+# 1: a pickle (refused now; spikerl.convert converts it); 2: safetensors and a JSON record.
+CHECKPOINT_FORMAT = 2
+ADAM_STATE = {"step", "exp_avg", "exp_avg_sq"}
+COUNTERS = ("num_timesteps", "num_updates", "num_episodes", "exploration_start")  # per parameter, as torch.optim.Adam keeps it (no amsgrad)
 # Where an env puts what only an asymmetric critic sees, in the info of every reset and step.
 CRITIC_OBSERVATION_KEY = "critic_observation"
 Callback = Callable[["ActorCriticAgent", dict], Optional[bool]]
@@ -203,6 +208,9 @@ class ActorCriticAgent:
                 f"observation must have shape {self.observation_space.shape} or (B, *{self.observation_space.shape}), got {obs.shape}"
             )
         batch = obs.reshape(1, *obs.shape) if single else obs
+        if len(batch) == 0:  # an empty batch has no actions, rather than no shape to act on
+            return np.zeros((0, *self.action_space.shape), dtype=self.action_space.dtype), None
+        self._check_actor_finite()
         generator = generator if generator is not None else self.predict_generator
         with torch.no_grad():
             rates = self.actor(self._states(batch), generator)
@@ -210,6 +218,12 @@ class ActorCriticAgent:
                 rates = self._with_noise(rates, generator[0] if isinstance(generator, Sequence) else generator)
             actions = self.action_map(rates).numpy().astype(self.action_space.dtype)
         return (actions[0] if single else actions), None
+
+    def _check_actor_finite(self) -> None:
+        # A spike is U > u_th, which is False for NaN: a broken actor would act as a silent one.
+        for name, parameter in self.actor.named_parameters():
+            if not bool(torch.isfinite(parameter).all()):
+                raise FloatingPointError(f"actor parameter {name} is not finite: this policy cannot act")
 
     # ----------------------------------------------------------------- learning
     def train_step(self) -> dict:
@@ -459,84 +473,251 @@ class ActorCriticAgent:
             for key, value in module.state_dict().items():
                 if not torch.isfinite(value).all():
                     raise FloatingPointError(f"refusing to save: {name}.{key} is not finite")
-        data = {
+        tensors = {f"modules/{name}/{key}": value for name, m in modules.items() for key, value in m.state_dict().items()}
+        tensors |= {"generator": self.generator.get_state(), "predict_generator": self.predict_generator.get_state()}
+        optimizers = None
+        if not policy_only:
+            optimizers = {}
+            for name, optimizer in self._optimizers().items():
+                state = optimizer.state_dict()
+                optimizers[name] = state["param_groups"]
+                tensors |= {f"optimizers/{name}/{index}/{key}": value
+                            for index, entries in state["state"].items() for key, value in entries.items()}
+        replay = None
+        if include_replay_buffer:
+            stored = self.replay.state_dict()
+            replay = {k: stored[k] for k in ("capacity", "position", "size")}
+            tensors |= {f"replay/{k}": torch.from_numpy(stored[k]) for k in REPLAY_FIELDS}
+        record = {
             "format": CHECKPOINT_FORMAT,
             "agent_class": type(self).__name__,
             "config": self.config.to_dict(),
             "observation_space": _box_spec(self.observation_space),
             "action_space": _box_spec(self.action_space),
             "critic_observation_space": None if self.critic_observation_space is None else _box_spec(self.critic_observation_space),
-            "normalizer": self.normalizer,
-            "action_map": self.action_map,
-            "modules": {name: m.state_dict() for name, m in modules.items()},
-            "optimizers": None if policy_only else {"actor": self.actor_optimizer.state_dict(),
-                                                    "critic": self.critic_optimizer.state_dict()},
-            "generator": self.generator.get_state(),
-            "predict_generator": self.predict_generator.get_state(),
+            "normalizer": coding_spec(self.normalizer),
+            "action_map": coding_spec(self.action_map),
+            "modules": sorted(modules),
+            "optimizers": optimizers,
             "rng": self.rng.bit_generator.state,
             "counters": {"num_timesteps": self.num_timesteps, "num_updates": self.num_updates, "num_episodes": self.num_episodes,
                          "exploration_start": self.exploration_start},
-            "replay": self.replay.state_dict() if include_replay_buffer else None,
+            "replay": replay,
         }
-        return atomic_save(data, path)
+        return save_checkpoint(path, record, tensors)
+
+    def _optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"actor": self.actor_optimizer, "critic": self.critic_optimizer}
 
     @classmethod
     def load(cls, path: str | Path, **overrides: Any) -> "ActorCriticAgent":
         """Rebuild an agent saved by :meth:`save`; ``overrides`` change config fields (e.g. backend).
 
         Fields that shape the trained policy (``AgentConfig.POLICY_FIELDS``: sizes, T, neuron
-        parameters, codings) cannot be overridden.
+        parameters, codings) cannot be overridden. The file holds only data (safetensors and
+        JSON), so loading it runs no code; a file that is not a whole, valid checkpoint of this
+        class is refused with one :class:`~spikerl.agents.checkpoint.CheckpointError` naming it
+        and everything wrong with it.
         """
-        return cls._from_checkpoint(load_checkpoint(path), path, **overrides)
+        record, tensors = read_checkpoint(path)
+        return cls._from_checkpoint(record, tensors, path, **overrides)
 
     @classmethod
-    def _from_checkpoint(cls, data: dict, path: str | Path, **overrides: Any) -> "ActorCriticAgent":
-        if data.get("format") != CHECKPOINT_FORMAT:
-            raise ValueError(f"{path} is not a spikerl agent checkpoint of format {CHECKPOINT_FORMAT} "
-                             f"(found format {data.get('format')!r})")
-        if data["agent_class"] != cls.__name__:
-            raise ValueError(f"{path} holds a {data['agent_class']} agent, not {cls.__name__}; use {data['agent_class']}.load")
+    def _from_checkpoint(cls, record: dict, tensors: dict[str, torch.Tensor], path: str | Path,
+                         **overrides: Any) -> "ActorCriticAgent":
+        _check_header(record, path)
+        if record["agent_class"] != cls.__name__:
+            raise CheckpointError(f"{path} holds a {record['agent_class']} agent, not {cls.__name__}; "
+                                  f"use {record['agent_class']}.load")
         fixed = sorted(set(overrides) & set(AgentConfig.POLICY_FIELDS))
         if fixed:
             raise ValueError(f"cannot override {fixed} when loading {path}: they shape the trained policy")
-        config = AgentConfig.from_dict(data["config"])
-        critic_space = data.get("critic_observation_space")  # absent from checkpoints before it existed
-        agent = cls(
-            _box_from_spec(data["observation_space"]), _box_from_spec(data["action_space"]), config.replace(**overrides),
-            normalizer=data["normalizer"], action_map=data["action_map"],
-            critic_observation_space=None if critic_space is None else _box_from_spec(critic_space),
-        )
-        agent._restore(data)
+        try:
+            config = AgentConfig.from_dict(record["config"])
+            critic_space = record["critic_observation_space"]
+            agent = cls(
+                _box_from_spec(record["observation_space"]), _box_from_spec(record["action_space"]), config.replace(**overrides),
+                normalizer=coding_from_spec(record["normalizer"]), action_map=coding_from_spec(record["action_map"]),
+                critic_observation_space=None if critic_space is None else _box_from_spec(critic_space),
+            )
+        except (ValueError, TypeError, KeyError, AttributeError, IndexError) as error:
+            raise CheckpointError(f"{path} does not describe a valid {cls.__name__}: {error}") from None
+        agent._restore(record, tensors, path)
         return agent
 
     def load_parameters(self, path: str | Path) -> None:
-        """Load a checkpoint's training state (a policy file: its actor) into this agent; architectures must match."""
-        data = load_checkpoint(path)
-        if data["agent_class"] != type(self).__name__:
-            raise ValueError(f"{path} holds a {data['agent_class']} agent, not {type(self).__name__}")
-        self._restore(data)
+        """Load a checkpoint's training state (a policy file: its actor) into this agent.
 
-    def _restore(self, data: dict) -> None:
-        modules = {name: m for name, m in self._modules().items() if name in data["modules"]}
-        for name, module in modules.items():
-            check_architecture(name, module, data["modules"][name])
-        for name, module in modules.items():
-            module.load_state_dict(data["modules"][name])
-        if data["optimizers"] is None:  # a policy file (save_policy): the target starts as the actor
+        The checkpoint must be of this agent's class, with the same architecture, T, neuron,
+        codings and spaces; it is checked whole first, and on any refusal (one
+        :class:`~spikerl.agents.checkpoint.CheckpointError` naming the file and each problem)
+        this agent is left as it was.
+        """
+        record, tensors = read_checkpoint(path)
+        _check_header(record, path)
+        if record["agent_class"] != type(self).__name__:
+            raise CheckpointError(f"{path} holds a {record['agent_class']} agent, not {type(self).__name__}")
+        mine = self._description()
+        problems = [f"{key} is {record.get(key)!r} in the checkpoint but {value!r} here"
+                    for key, value in mine.items() if key != "config" and record.get(key) != value]
+        config = record["config"] if isinstance(record["config"], dict) else {}
+        problems += [f"config field {name} is {config.get(name)!r} in the checkpoint but {mine['config'][name]!r} here"
+                     for name in AgentConfig.POLICY_FIELDS if config.get(name) != mine["config"][name]]
+        if problems:
+            raise CheckpointError(f"{path} does not fit this {type(self).__name__}: " + "; ".join(problems))
+        self._restore(record, tensors, path)
+
+    def _description(self) -> dict:
+        """The parts of a checkpoint's record that say what agent it is (JSON values)."""
+        return json.loads(json.dumps({
+            "config": self.config.to_dict(), "observation_space": _box_spec(self.observation_space),
+            "action_space": _box_spec(self.action_space),
+            "critic_observation_space": None if self.critic_observation_space is None else _box_spec(self.critic_observation_space),
+            "normalizer": coding_spec(self.normalizer), "action_map": coding_spec(self.action_map)}))
+
+    def _restore(self, record: dict, tensors: dict[str, torch.Tensor], path: str | Path) -> None:
+        """Check everything the checkpoint holds against this agent, then, only if all of it fits,
+        load it: a refused checkpoint changes nothing."""
+        try:
+            plan = self._checked(record, tensors)
+        except (TypeError, KeyError, AttributeError, ValueError, IndexError) as error:  # a record of the wrong shape
+            raise CheckpointError(f"{path} has a malformed record: {type(error).__name__}: {error}") from None
+        problems, names, states, optimizer_states, replay = plan
+        if problems:
+            raise CheckpointError(f"{path} does not fit this {type(self).__name__}: " + "; ".join(problems))
+        # every check passed: from here on nothing can fail half-way
+        own = self._modules()
+        for name in names:
+            own[name].load_state_dict(states[name])
+        if record["optimizers"] is None:  # a policy file (save_policy): the target starts as the actor
             self.actor_target.load_state_dict(self.actor.state_dict())
-        else:
-            self.actor_optimizer.load_state_dict(data["optimizers"]["actor"])
-            self.critic_optimizer.load_state_dict(data["optimizers"]["critic"])
-        self.generator.set_state(data["generator"])
-        self.predict_generator.set_state(data["predict_generator"])
-        self.rng.bit_generator.state = data["rng"]
-        counters = data["counters"]
-        self.num_timesteps, self.num_updates, self.num_episodes = (
-            counters["num_timesteps"], counters["num_updates"], counters["num_episodes"])
-        self.exploration_start = counters.get("exploration_start", 0)  # absent from checkpoints before it existed
+        for name, state in optimizer_states.items():
+            self._optimizers()[name].load_state_dict(state)
+        self.generator.set_state(tensors["generator"])
+        self.predict_generator.set_state(tensors["predict_generator"])
+        self.rng.bit_generator.state = record["rng"]
+        counters = record["counters"]
+        self.num_timesteps, self.num_updates, self.num_episodes, self.exploration_start = (
+            counters[k] for k in COUNTERS)
         # a checkpoint saved without its buffer resumes with an empty one (and refills it)
-        if data["replay"] is not None:
-            self.replay.load_state_dict(data["replay"])
+        if replay is not None:
+            self.replay.load_state_dict(replay)
+
+    def _checked(self, record: dict, tensors: dict[str, torch.Tensor]) -> tuple:
+        """The problems of a checkpoint for this agent, and what to load from it if there are none."""
+        problems: list[str] = []
+        own = self._modules()
+        names = record.get("modules")
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) and n in own for n in names):
+            problems.append(f"modules must be a list of this agent's networks {sorted(own)}, got {names!r}")
+            names = []
+        policy_only = record.get("optimizers") is None
+        if not policy_only and sorted(names) != sorted(own):
+            problems.append(f"a training checkpoint must hold every network {sorted(own)}, it holds {sorted(names)}")
+        if policy_only and names != ["actor"] and names:
+            problems.append(f"a checkpoint without optimizers is a policy file and holds the actor alone, got {names}")
+        states = {name: _prefixed(tensors, f"modules/{name}/") for name in names}
+        for name in names:
+            problems += [f"{name}: {problem}" for problem in architecture_problems(own[name], states[name])]
+            problems += [f"{name}.{key} is not finite" for key, value in states[name].items()
+                         if value.is_floating_point() and not torch.isfinite(value).all()]
+        optimizer_states = {} if policy_only else self._optimizer_states(record["optimizers"], tensors, problems)
+        for key in ("generator", "predict_generator"):
+            value, expected = tensors.get(key), getattr(self, key).get_state()
+            if value is None or value.dtype != expected.dtype or value.shape != expected.shape:
+                problems.append(f"{key} must be a {expected.dtype} state of shape {list(expected.shape)}, got "
+                                f"{None if value is None else (value.dtype, list(value.shape))}")
+                continue
+            try:
+                torch.Generator().set_state(value)  # a throwaway: the agent's own is set only once all fits
+            except RuntimeError as error:
+                problems.append(f"{key} is not a generator state: {error}")
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = record.get("rng")
+        except (TypeError, ValueError, KeyError, OverflowError) as error:
+            problems.append(f"rng is not a {type(self.rng.bit_generator).__name__} state: {error}")
+        counters = record.get("counters")
+        if not isinstance(counters, dict) or any(not _count(counters.get(k)) for k in COUNTERS):
+            problems.append(f"counters must hold {list(COUNTERS)} as ints >= 0, got {counters!r}")
+        replay = None
+        if record.get("replay") is not None:
+            replay = {**record["replay"], **{k: t.numpy() for k, t in _prefixed(tensors, "replay/").items()}}
+            problems += self.replay.state_problems(replay)
+        return problems, names, states, optimizer_states, replay
+
+    def _optimizer_states(self, groups: Any, tensors: dict[str, torch.Tensor], problems: list[str]) -> dict[str, dict]:
+        """The optimizers' ``state_dict``s rebuilt from a checkpoint, each checked against its own."""
+        states = {}
+        for name, optimizer in self._optimizers().items():
+            own = optimizer.state_dict()
+            stored = groups.get(name) if isinstance(groups, dict) else None
+            if not isinstance(stored, list) or [g.get("params") if isinstance(g, dict) else None for g in stored] != [
+                    g["params"] for g in own["param_groups"]]:
+                problems.append(f"optimizer {name} has param groups {stored!r}, not of this agent's networks")
+                continue
+            bad_settings = [f"{key}={group.get(key)!r}" for group, own_group in zip(stored, own["param_groups"])
+                            for key, value in own_group.items() if key != "params" and not _same_kind(group.get(key), value)]
+            if bad_settings or any(set(g) != set(o) for g, o in zip(stored, own["param_groups"])):
+                problems.append(f"optimizer {name} has settings {bad_settings or [sorted(g) for g in stored]} that "
+                                f"{type(optimizer).__name__} does not take")
+                continue
+            entries: dict[int, dict[str, torch.Tensor]] = {}
+            for key, value in _prefixed(tensors, f"optimizers/{name}/").items():
+                index, _, field = key.partition("/")
+                entries.setdefault(int(index) if index.isdigit() else -1, {})[field] = value
+            params = [p for group in optimizer.param_groups for p in group["params"]]
+            if entries and sorted(entries) != list(range(len(params))):  # Adam keeps state for all or none
+                problems.append(f"optimizer {name} has state for parameters {sorted(entries)}, not for all "
+                                f"{len(params)} or none")
+                continue
+            for index, entry in entries.items():
+                if set(entry) != ADAM_STATE:
+                    problems.append(f"optimizer {name} state {index} holds {sorted(entry)}, not Adam's {sorted(ADAM_STATE)}")
+                    continue
+                for field, value in entry.items():
+                    if value.dtype != params[index].dtype or (
+                            value.shape != () if field == "step" else value.shape != params[index].shape):
+                        problems.append(f"optimizer {name} state {index}/{field} is {value.dtype} of shape "
+                                        f"{list(value.shape)}, for a {params[index].dtype} parameter of shape "
+                                        f"{list(params[index].shape)}")
+                    elif not torch.isfinite(value).all():
+                        problems.append(f"optimizer {name} state {index}/{field} is not finite")
+            # JSON made the betas a list; Adam reads them as a pair either way
+            # in parameter order, as the optimizer made it (the tensors come back sorted by name)
+            states[name] = {"state": dict(sorted(entries.items())), "param_groups": [
+                {**g, **({"betas": tuple(g["betas"])} if "betas" in g else {})} for g in stored]}
+        return states
+
+
+def _check_header(record: dict, path: str | Path) -> None:
+    if record.get("format") != CHECKPOINT_FORMAT:
+        raise CheckpointError(f"{path} is not a spikerl agent checkpoint of format {CHECKPOINT_FORMAT} "
+                              f"(found format {record.get('format')!r})")
+    missing = sorted({"agent_class", "config", "observation_space", "action_space", "critic_observation_space",
+                      "normalizer", "action_map", "modules", "optimizers", "rng", "counters", "replay"} - set(record))
+    if missing:
+        raise CheckpointError(f"{path} lacks {missing} in its record")
+
+
+def _prefixed(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:
+    return {name[len(prefix):]: value for name, value in tensors.items() if name.startswith(prefix)}
+
+
+def _same_kind(stored: Any, own: Any) -> bool:
+    """Whether an optimizer setting read back from JSON has the type of the optimizer's own."""
+    if isinstance(own, bool) or own is None:
+        return stored is own or stored == own
+    if isinstance(own, (int, float)):
+        return isinstance(stored, (int, float)) and not isinstance(stored, bool) and math.isfinite(stored)
+    if isinstance(own, (tuple, list)):
+        return isinstance(stored, (tuple, list)) and len(stored) == len(own) and all(
+            _same_kind(a, b) for a, b in zip(stored, own))
+    return type(stored) is type(own)
+
+
+def _count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 class HDDPG(ActorCriticAgent):
@@ -562,8 +743,9 @@ AGENT_CLASSES: dict[str, type[ActorCriticAgent]] = {"HDDPG": HDDPG, "DDPG": DDPG
 
 def load_agent(path: str | Path, **overrides: Any) -> ActorCriticAgent:
     """Load a checkpoint of either agent class (read once), whichever it holds."""
-    data = load_checkpoint(path)
-    kind = data.get("agent_class")
+    record, tensors = read_checkpoint(path)
+    _check_header(record, path)
+    kind = record["agent_class"]
     if kind not in AGENT_CLASSES:
-        raise ValueError(f"{path} holds a {kind!r} agent; expected one of {sorted(AGENT_CLASSES)}")
-    return AGENT_CLASSES[kind]._from_checkpoint(data, path, **overrides)
+        raise CheckpointError(f"{path} holds a {kind!r} agent; expected one of {sorted(AGENT_CLASSES)}")
+    return AGENT_CLASSES[kind]._from_checkpoint(record, tensors, path, **overrides)

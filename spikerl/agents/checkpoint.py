@@ -1,14 +1,17 @@
-"""Atomic checkpoint files and architecture checks."""
+"""Atomic files, data-only checkpoints (safetensors with a JSON record) and architecture checks."""
 
 from __future__ import annotations
 
+import glob
 import json
 import os
 import tempfile
 from pathlib import Path
 from typing import BinaryIO, Callable
 
+import safetensors.torch
 import torch
+from safetensors import SafetensorError
 from torch import nn
 
 
@@ -34,29 +37,93 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
     return path
 
 
-def atomic_save(data: dict, path: str | Path) -> Path:
-    """``torch.save(data)`` to ``path`` atomically (see :func:`atomic_write`)."""
-    return atomic_write(path, lambda f: torch.save(data, f))
-
-
 def atomic_write_json(data: object, path: str | Path) -> Path:
     """Write ``data`` as indented JSON to ``path`` atomically (see :func:`atomic_write`)."""
     return atomic_write(path, lambda f: f.write(json.dumps(data, indent=1).encode()))
 
 
-def load_checkpoint(path: str | Path) -> dict:
-    """Read a checkpoint written by :func:`atomic_save`.
+def stale_temporaries(path: str | Path) -> list[Path]:
+    """The temporary files that interrupted :func:`atomic_write` calls for ``path`` left beside it."""
+    path = Path(path)
+    return sorted(path.parent.glob(f".{glob.escape(path.name)}.*.tmp")) if path.parent.is_dir() else []
 
-    Checkpoints hold pickled normalizers and action maps, so only load files you trust.
+
+def remove_stale_temporaries(path: str | Path) -> list[Path]:
+    """Delete :func:`stale_temporaries` of ``path`` and return them. Only call it while no other
+    process can be writing ``path`` (a training run holds its directory's lock)."""
+    removed = stale_temporaries(path)
+    for tmp in removed:
+        tmp.unlink(missing_ok=True)
+    return removed
+
+
+class CheckpointError(ValueError):
+    """A file that is not a checkpoint this version can load; the message names the file and why."""
+
+
+# Checkpoints are safetensors files: tensors, and one JSON record in the header's metadata under
+# this key. Nothing in them is code, so loading one can never run any.
+RECORD_KEY = "spikerl"
+_HEADER_BYTES = 8  # little-endian u64: the JSON header's length
+CONVERT_COMMAND = "python -m spikerl.convert --trust OLD.pt NEW.pt"
+
+
+def save_checkpoint(path: str | Path, record: dict, tensors: dict[str, torch.Tensor]) -> Path:
+    """Write ``record`` (JSON values only) and ``tensors`` (name → tensor) to ``path`` atomically."""
+    header = json.dumps(record, allow_nan=False)  # strict JSON: a NaN here would not read back
+    payload = safetensors.torch.save({name: t.detach().cpu().contiguous() for name, t in tensors.items()},
+                                     metadata={RECORD_KEY: header})
+    return atomic_write(path, lambda f: f.write(payload))
+
+
+def read_checkpoint(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
+    """The record and tensors of a checkpoint written by :func:`save_checkpoint`.
+
+    Raises ``FileNotFoundError`` for a missing file and :class:`CheckpointError` for anything else
+    that is not such a checkpoint: a truncated, corrupt, empty or foreign file, or a checkpoint
+    of spikerl's old pickle format (refused unread, with the command that converts it).
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
-    return torch.load(path, map_location="cpu", weights_only=False)
+    data = path.read_bytes()
+    if _is_pickle(data):
+        raise CheckpointError(f"{path} is a pickle checkpoint (spikerl's old format), which can run code when loaded; "
+                              f"it was not read. If you trust its source, convert it once: {CONVERT_COMMAND}")
+    try:
+        record = _header_record(data)
+        tensors = safetensors.torch.load(data)
+    except (ValueError, UnicodeDecodeError, SafetensorError, OverflowError, RecursionError) as error:
+        raise CheckpointError(f"{path} is not a spikerl checkpoint: {error}") from None
+    return record, tensors
 
 
-def check_architecture(name: str, module: nn.Module, state: dict) -> None:
-    """Raise ``ValueError`` naming every parameter whose presence or shape differs from ``state``."""
+def _is_pickle(data: bytes) -> bool:
+    """A torch.save zip archive, or a bare pickle stream (PROTO 2-5), spikerl's first format; a
+    safetensors file whose header length happens to start with byte 0x80 has its header's
+    ``{`` at byte 8."""
+    return data.startswith(b"PK\x03\x04") or (len(data) > 1 and data[0] == 0x80 and 2 <= data[1] <= 5
+                                                and data[_HEADER_BYTES:_HEADER_BYTES + 1] != b"{")
+
+
+def _header_record(data: bytes) -> dict:
+    if len(data) < _HEADER_BYTES:
+        raise ValueError(f"{len(data)} bytes is too short for a safetensors header")
+    length = int.from_bytes(data[:_HEADER_BYTES], "little")
+    if length > len(data) - _HEADER_BYTES:
+        raise ValueError(f"its header claims {length} bytes, the file holds {len(data) - _HEADER_BYTES} after it")
+    header = json.loads(data[_HEADER_BYTES:_HEADER_BYTES + length].decode("utf-8"))
+    metadata = header.get("__metadata__") if isinstance(header, dict) else None
+    if not isinstance(metadata, dict) or not isinstance(metadata.get(RECORD_KEY), str):
+        raise ValueError(f"it has no {RECORD_KEY!r} record in its metadata")
+    record = json.loads(metadata[RECORD_KEY])
+    if not isinstance(record, dict):
+        raise ValueError(f"its {RECORD_KEY!r} record is a {type(record).__name__}, not a JSON object")
+    return record
+
+
+def architecture_problems(module: nn.Module, state: dict) -> list[str]:
+    """Each parameter or buffer whose presence or shape differs between ``module`` and ``state``."""
     own = module.state_dict()
     problems = []
     for key in sorted(set(own) | set(state)):
@@ -66,5 +133,4 @@ def check_architecture(name: str, module: nn.Module, state: dict) -> None:
             problems.append(f"{key} in the checkpoint but not in this network")
         elif tuple(own[key].shape) != tuple(state[key].shape):
             problems.append(f"{key} has shape {list(state[key].shape)} in the checkpoint but {list(own[key].shape)} here")
-    if problems:
-        raise ValueError(f"checkpoint does not fit this {name}: " + "; ".join(problems))
+    return problems

@@ -50,3 +50,30 @@ class MetricsLogger:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+def truncate_metrics(path: str | Path, num_timesteps: int) -> int:
+    """Drop the rows of a :class:`MetricsLogger` file logged after step ``num_timesteps`` (those of
+    a run killed after its last checkpoint, which the resumed run logs again); returns how many.
+
+    The file is rewritten atomically; a torn last line (a kill mid-write) is dropped too.
+    """
+    from spikerl.agents.checkpoint import atomic_write
+
+    path = Path(path)
+    if not path.is_file():
+        return 0
+    kept, dropped = [], 0
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            dropped += 1
+            continue
+        if row.get("step", 0) > num_timesteps:
+            dropped += 1
+        else:
+            kept.append(line + "\n")
+    if dropped:
+        atomic_write(path, lambda f: f.write("".join(kept).encode()))
+    return dropped

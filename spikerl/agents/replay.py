@@ -84,16 +84,35 @@ class ReplayBuffer:
             **{k: getattr(self, k)[filled].copy() for k in FIELDS},
         }
 
+    def state_problems(self, data: dict) -> list[str]:
+        """What keeps :meth:`load_state_dict` from taking ``data``: a capacity, cursor, width or
+        length that does not fit this buffer, or a value that is not finite (empty if none)."""
+        problems = []
+        if data.get("capacity") != self.capacity:
+            problems.append(f"replay capacity is {data.get('capacity')!r} in the checkpoint but {self.capacity} here")
+        size, position = data.get("size"), data.get("position")
+        if not (isinstance(size, int) and 0 <= size <= self.capacity and isinstance(position, int)
+                and 0 <= position < max(self.capacity, 1) and (size == self.capacity or position == size)):
+            problems.append(f"replay size {size!r} and position {position!r} are not a fill state of a buffer of "
+                            f"capacity {self.capacity}")
+            return problems
+        for name in FIELDS:
+            value, own = data.get(name), getattr(self, name)
+            expected = (size, *own.shape[1:])
+            if not isinstance(value, np.ndarray) or value.shape != expected or value.dtype != own.dtype:
+                problems.append(f"replay {name} must be a {own.dtype} array of shape {list(expected)}, got "
+                                f"{(value.dtype, list(value.shape)) if isinstance(value, np.ndarray) else type(value).__name__}")
+            elif not np.isfinite(value).all():
+                problems.append(f"replay {name} is not finite")
+        return problems
+
     def load_state_dict(self, data: dict) -> None:
-        """Restore what :meth:`state_dict` returned (same capacity and widths required). A buffer
-        saved before critic extras existed has none."""
+        """Restore what :meth:`state_dict` returned; a ValueError naming every
+        :meth:`state_problems` leaves the buffer as it was."""
+        problems = self.state_problems(data)
+        if problems:
+            raise ValueError("; ".join(problems))
         n = data["size"]
-        data = {"critic_extras": np.zeros((n, 0), np.float32), "next_critic_extras": np.zeros((n, 0), np.float32), **data}
-        widths = {k: tuple(data[k].shape[1:]) for k in ("states", "rates", "critic_extras")}
-        own = {k: tuple(getattr(self, k).shape[1:]) for k in widths}
-        if data["capacity"] != self.capacity or widths != own:
-            raise ValueError(f"replay buffer mismatch: checkpoint has capacity {data['capacity']}, widths {widths}; "
-                             f"this buffer has {self.capacity}, {own}")
         for k in FIELDS:
             getattr(self, k)[:n] = data[k]
         self.position, self.size = data["position"], n
