@@ -30,7 +30,7 @@ from mav_nav.worlds import (
 
 
 def test_shipped_worlds_match_the_paper():
-    assert shipped_worlds() == ["eval-1", "eval-2", "train-1", "train-2", "train-3", "train-4"]
+    assert shipped_worlds() == ["eval-1", "eval-2", "eval-3", "train-1", "train-2", "train-3", "train-4"]
     for name, count in [("train-1", 0), ("train-2", 4), ("train-3", 6), ("train-4", 8)]:
         world = load_world(name)
         assert (world.size, world.height, world.walls, len(world.pillars)) == ((12.0, 12.0), 3.0, True, count)

@@ -20,7 +20,7 @@ from mav_nav.training import DEFAULT_ENVS, evaluate, load_for_inference
 
 POLICY_DIR = Path(__file__).resolve().parent / "policies"
 SHIPPED_POLICIES: tuple[str, ...] = ("hddpg-stbp-T5.pt", "ddpg.pt")
-WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
+WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
 
 
 def shipped_policy_records(policy_dir: Path = POLICY_DIR) -> dict[str, dict]:

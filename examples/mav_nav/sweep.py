@@ -25,7 +25,7 @@ from mav_nav.task_settings import TaskSettings
 from mav_nav.training import curriculum_finished
 from mav_nav.worlds import load_pairs, load_world
 
-EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2")
+EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
 
 
 @dataclass(frozen=True)

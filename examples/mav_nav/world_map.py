@@ -15,7 +15,7 @@ from pathlib import Path
 from mav_nav.worlds import World, load_pairs, load_world, pairs_path, shipped_worlds
 
 FIGURE = Path(__file__).resolve().parent / "figures" / "worlds.png"
-ORDER = ["train-1", "train-2", "train-3", "train-4", "eval-1", "eval-2"]
+ORDER = ["train-1", "train-2", "train-3", "train-4", "eval-1", "eval-2", "eval-3"]
 
 
 def draw(ax: "matplotlib.axes.Axes", world: World, pairs: bool = True) -> None:
