@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -423,3 +424,19 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
         assert env.action_space.contains(action)
     finally:
         env.close()
+
+
+def test_the_committed_digest_labels_every_run_with_its_sensor_so_sensors_never_average_together():
+    from mav_nav.camera import SENSORS
+    from mav_nav.results import SENSOR_LABELS
+
+    digest = json.loads((Path(__file__).resolve().parents[1] / "examples/mav_nav/results/results.json").read_text())
+    assert digest["runs"] and all(run["sensor"] in SENSORS for run in digest["runs"])
+    for run in digest["runs"]:
+        label = SENSOR_LABELS.get(run["sensor"])
+        assert (label in run["variant"]) if label else not any(l in run["variant"] for l in SENSOR_LABELS.values())
+    # the table groups by variant: one group never holds two sensors
+    groups = {}
+    for run in digest["runs"]:
+        groups.setdefault((run["method"], run["variant"], run["time_steps"]), set()).add(run["sensor"])
+    assert all(len(sensors) == 1 for sensors in groups.values())

@@ -150,10 +150,12 @@ def digest_run(run_dir: str | Path) -> dict:
             entry["success_curve"] = _windowed([float(r["success"]) for r in rows], REWARD_WINDOW)
         stages.append(entry)
     evaluation, trajectories = digest_evaluation(run_dir / "eval")
+    settings = TaskSettings.of_record(progress)
     return {
         "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
         "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
-                           progress["stages"], TaskSettings.of_record(progress)),
+                           progress["stages"], settings),
+        "sensor": settings.sensor,
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(progress), "stages": stages,
