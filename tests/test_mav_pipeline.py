@@ -440,3 +440,18 @@ def test_the_committed_digest_labels_every_run_with_its_sensor_so_sensors_never_
     for run in digest["runs"]:
         groups.setdefault((run["method"], run["variant"], run["time_steps"]), set()).add(run["sensor"])
     assert all(len(sensors) == 1 for sensors in groups.values())
+
+
+def test_the_paper_config_is_table_1_with_one_update_per_environment_step():
+    """configs/paper.json against Table I of the paper, field by field."""
+    from mav_nav.training import CONFIG_FILE, DEFAULT_ENVS
+
+    overlay = json.loads((CONFIG_FILE.parent / "paper.json").read_text())
+    table_1 = {"actor_lr": 1e-5, "critic_lr": 1e-4, "buffer_size": 100_000, "tau": 0.01, "batch_size": 256,
+               "actor_hidden": (512, 512, 512), "critic_hidden": (512, 512, 512), "threshold": 0.5,
+               "decay_current": 0.5, "decay_voltage": 0.75}
+    for agent in ("hddpg", "ddpg"):
+        config = agent_config(agent, **overlay)
+        assert {k: getattr(config, k) for k in table_1} == table_1
+        assert config.observation_population == 0  # eq. 2's 21 channels straight into eq. 3
+        assert config.gradient_steps == DEFAULT_ENVS  # one update per environment step
