@@ -1,18 +1,20 @@
 """The actor's memory of what the camera saw: its points, its sectors, and the env's channels."""
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mav_nav.camera import CameraConfig
+from mav_nav.camera import CameraConfig, pixel_rays, sensor_camera
 from mav_nav.env import MAVNavEnv
 from mav_nav.observation import D_MIN, DEPTH_CHANNELS
-from mav_nav.obstacle_memory import CELL, HEIGHT_MARGIN, ObstacleMemory, depth_points, nearness
+from mav_nav.obstacle_memory import BORDER, CELL, FLOOR_HEIGHT, HEIGHT_MARGIN, ObstacleMemory, depth_points, nearness
 from mav_nav.surroundings import REACH, SECTORS
 from mav_nav.vehicle import rotation_matrix
-from mav_nav.worlds import load_world, xy_distance_to_boundary, xy_distance_to_footprint
+from mav_nav.worlds import World, load_world, xy_distance_to_boundary, xy_distance_to_footprint
 
 CAMERA = CameraConfig()
 LEVEL = rotation_matrix((0.0, 0.0, 0.0, 1.0))
@@ -26,6 +28,13 @@ PASS_BY = load_world({
 })
 # half a cell's diagonal: how far a remembered cell's centre may lie from the point seen in it
 CELL_ERROR = CELL / math.sqrt(2) + 1e-3
+# The memory's channels and clearances on fixed flights of the shipped configuration, recorded
+# before the memory was vectorised: (sensor, world, stored pair) for both sensors and both
+# evaluation worlds; eval-1's pair 1 ends in a collision at step 85. A change to the flight itself
+# (physics, controller, camera) changes them too: then rewrite them with
+# `python tests/test_mav_obstacle_memory.py`, once the plain-version test below passes.
+RECORDED_FEATURES = Path(__file__).parent / "data" / "obstacle-memory-features.json"
+RECORDED_FLIGHTS = [("kinect", "eval-1", 0), ("kinect", "eval-2", 1), ("all-pixels", "eval-1", 1), ("all-pixels", "eval-2", 0)]
 
 
 def one_pixel_image(depth: float) -> np.ndarray:
@@ -157,3 +166,99 @@ def test_the_memory_follows_the_history_frames_and_is_off_by_default():
     np.testing.assert_array_equal(env.reset(options=start)[0][:-SECTORS], plain.reset(options=start)[0])
     for e in (env, plain):
         e.close()
+
+
+def weave(step: int) -> np.ndarray:
+    """A fixed action that sweeps the camera left and right and the MAV up and down, so that the
+    obstacles it saw leave the view and the memory is what still tells where they are."""
+    return np.array([0.4, 1.5 * math.sin(step / 5), 0.1 * math.sin(step / 17)])
+
+
+def memory_flight(sensor: str, world: str, pair: int, steps: int = 100) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(the observation's memory channels, :meth:`ObstacleMemory.clearance`) after each step of
+    a :func:`weave` flight in the shipped configuration (history 10/20/40 and the memory) from a
+    stored pair, until it ends or after ``steps``."""
+    env = MAVNavEnv(world, history=(10, 20, 40), obstacle_memory=True, camera=sensor_camera(sensor))
+    try:
+        env.reset(options={"pair": pair})
+        rows = []
+        for step in range(steps):
+            obs, _, terminated, truncated, info = env.step(weave(step))
+            rows.append((obs[-SECTORS:], env.memory.clearance(info["position"], info["yaw"])))
+            if terminated or truncated:
+                break
+        return rows
+    finally:
+        env.close()
+
+
+def bits(values: np.ndarray, dtype: str) -> str:
+    """``values`` as the hex of their little-endian bytes: exact, and shorter than float.hex."""
+    return np.asarray(values, dtype=dtype).tobytes().hex()
+
+
+@pytest.mark.parametrize("sensor, world, pair", RECORDED_FLIGHTS)
+def test_the_memory_gives_the_recorded_features_bit_for_bit(sensor, world, pair):
+    recorded = json.loads(RECORDED_FEATURES.read_text())[f"{sensor} {world} {pair}"]
+    flown = memory_flight(sensor, world, pair)
+    assert len(flown) == len(recorded)
+    for step, ((channels, clearance), (channels_bits, clearance_bits)) in enumerate(zip(flown, recorded)):
+        assert (bits(channels, "<f4"), bits(clearance, "<f8")) == (channels_bits, clearance_bits), f"step {step}"
+
+
+def plain_memory(world: World, camera: CameraConfig, views: list, position: tuple[float, float, float],
+                 yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """The memory's grid and clearances after ``views`` = [(depth, position, rotation)], as its
+    first, plainer version computed them: every hit pixel through 2D index arrays, the read-out
+    over the whole grid rather than a window round the MAV, and a bearing for the near cells only."""
+    hx, hy = world.half_size
+    origin = np.array([-hx - BORDER, -hy - BORDER])
+    top = np.full([int(math.ceil(2 * (h + BORDER) / CELL)) for h in (hx, hy)], -np.inf)
+    for depth, at, rotation in views:
+        hit = depth < camera.far_reading
+        in_camera = pixel_rays(camera)[hit] * np.asarray(depth, dtype=np.float64)[hit][:, None] + np.asarray(camera.mount)
+        points = in_camera @ np.asarray(rotation, dtype=np.float64).reshape(3, 3).T + np.asarray(at, dtype=np.float64)
+        points = points[points[:, 2] > FLOOR_HEIGHT]
+        cells = np.floor((points[:, :2] - origin) / CELL).astype(np.int64)
+        inside = ((cells >= 0) & (cells < top.shape)).all(axis=1)
+        np.maximum.at(top, (cells[inside, 0], cells[inside, 1]), points[inside, 2])
+    ix, iy = np.nonzero(top >= position[2] - HEIGHT_MARGIN)
+    offsets = origin + (np.stack([ix, iy], axis=1) + 0.5) * CELL - np.asarray(position[:2], dtype=np.float64)
+    distance = np.hypot(offsets[:, 0], offsets[:, 1])
+    near = distance < REACH
+    width = 2 * math.pi / SECTORS
+    bearing = np.arctan2(offsets[near, 1], offsets[near, 0]) - yaw
+    sector = (((bearing + width / 2) % (2 * math.pi)) // width).astype(np.int64) % SECTORS
+    clearance = np.full(SECTORS, REACH)
+    np.minimum.at(clearance, sector, distance[near])
+    return top, clearance
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), sensor=st.sampled_from(["kinect", "all-pixels"]), hits=st.sampled_from([0, 1, 2, 40, None]))
+def test_the_memory_matches_its_plain_version_bit_for_bit_for_any_pose_and_image(seed, sensor, hits):
+    # tilted poses, a few hits or all of them (None), the MAV near or off the floor plan
+    camera, world, rng = sensor_camera(sensor), load_world("eval-1"), np.random.default_rng(seed)
+    hx, hy = world.half_size
+    views = []
+    for _ in range(2):
+        depth = rng.uniform(camera.d_min, camera.far_reading + 1.0, (camera.height, camera.width)).astype(np.float32)
+        if hits is not None:
+            depth.reshape(-1)[rng.permutation(depth.size)[hits:]] = camera.far_reading + 1.0
+        depth[depth >= camera.far_reading] = camera.d_max if camera.cutoff is None else np.nan
+        tilt = rng.normal(size=4) * (0.2, 0.2, 1.0, 1.0)
+        at = (rng.uniform(-hx - 1.5, hx + 1.5), rng.uniform(-hy - 1.5, hy + 1.5), rng.uniform(0.1, 2.5))
+        views.append((depth, at, rotation_matrix(tuple(tilt / np.linalg.norm(tilt)))))
+    memory = ObstacleMemory(world, camera)
+    for view in views:
+        memory.see(*view)
+    position, yaw = tuple(np.asarray(views[-1][1]) + rng.normal(0.0, 1.0, 3) * (1.0, 1.0, 0.3)), rng.uniform(-4.0, 4.0)
+    top, clearance = plain_memory(world, camera, views, position, yaw)
+    assert memory.top.tobytes() == top.tobytes()
+    assert memory.clearance(position, yaw).tobytes() == clearance.tobytes()
+
+
+if __name__ == "__main__":
+    RECORDED_FEATURES.write_text(json.dumps({
+        f"{sensor} {world} {pair}": [[bits(c, "<f4"), bits(d, "<f8")] for c, d in memory_flight(sensor, world, pair)]
+        for sensor, world, pair in RECORDED_FLIGHTS}, indent=0) + "\n")

@@ -51,11 +51,19 @@ def sector_clearance(points: np.ndarray, origin: tuple[float, float], yaw: float
     (``[N, 2]`` world xy) in each body-frame sector of a MAV heading ``yaw``, counter-clockwise
     from the one centred ahead; ``reach`` where none is nearer."""
     offsets = np.asarray(points, dtype=np.float64).reshape(-1, 2) - np.asarray(origin, dtype=np.float64)
-    distance = np.hypot(offsets[:, 0], offsets[:, 1])
-    near = distance < reach
+    return offset_clearance(offsets[:, 0], offsets[:, 1], yaw, sectors, reach)
+
+
+def offset_clearance(dx: np.ndarray, dy: np.ndarray, yaw: float, sectors: int = SECTORS,
+                     reach: float = REACH) -> np.ndarray:
+    """:func:`sector_clearance` of the points at world xy offsets (``dx``, ``dy``), in metres,
+    from the MAV."""
+    distance = np.hypot(dx, dy)
     width = 2 * math.pi / sectors
-    bearing = np.arctan2(offsets[near, 1], offsets[near, 0]) - yaw
+    # every point's bearing, the far ones' too: one array pass, where picking the near ones first
+    # takes three (the obstacle memory reads ~60 points at every step)
+    bearing = np.arctan2(dy, dx) - yaw
     sector = (((bearing + width / 2) % (2 * math.pi)) // width).astype(np.int64) % sectors
     clearance = np.full(sectors, float(reach))
-    np.minimum.at(clearance, sector, distance[near])
+    np.minimum.at(clearance, sector, np.where(distance < reach, distance, reach))  # one not nearer leaves the reach
     return clearance
