@@ -14,7 +14,10 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import safetensors.torch
+
 import spikerl.agents.agent as agent_module
+from spikerl.agents.checkpoint import CheckpointError, read_checkpoint
 from spikerl.agents import (CRITIC_OBSERVATION_KEY, DDPG, HDDPG, AgentConfig, actor_loss, clipped_double_q, critic_loss, inverted_gradients,
                            smoothed_rates, soft_update_, td_target)
 
@@ -327,7 +330,7 @@ def test_save_is_atomic(tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(torch, "save", broken)
+    monkeypatch.setattr(safetensors.torch, "save", broken)
     with pytest.raises(OSError, match="disk full"):
         agent.save(path)
     assert path.read_bytes() == saved
@@ -340,7 +343,8 @@ def test_load_refuses_mismatched_architecture_and_class(tmp_path):
     with pytest.raises(ValueError, match="holds a HDDPG agent"):
         DDPG.load(tmp_path / "h.pt")
     wider = make(HDDPG, env, actor_hidden=(32,))
-    with pytest.raises(ValueError, match=r"fit this actor: .*net.layers.0.weight has shape \[16, 6\] in the checkpoint but \[32, 6\]"):
+    with pytest.raises(CheckpointError, match=r"h.pt does not fit this HDDPG: config field actor_hidden is \[16\] in the "
+                                              r"checkpoint but \[32\] here"):
         wider.load_parameters(tmp_path / "h.pt")
     with pytest.raises(FileNotFoundError):
         HDDPG.load(tmp_path / "missing.pt")
@@ -377,6 +381,34 @@ def test_config_validation_and_json(tmp_path):
         AgentConfig.from_json(path, "bad")
     assert AgentConfig().noise_at(0) == 0.5 and AgentConfig().noise_at(10**9) == pytest.approx(0.05)
     assert AgentConfig(noise_decay_steps=100).noise_at(50) == pytest.approx(0.275)
+
+
+@pytest.mark.parametrize("fields, error, message", [
+    ({"buffer_size": 8, "batch_size": 16}, ValueError, "buffer_size must be >= batch_size=16, got 8"),
+    ({"noise_std": float("inf")}, ValueError, "noise_std must be a finite number >= 0, got inf"),
+    ({"noise_std_final": float("nan")}, ValueError, "noise_std_final must be a finite number >= 0, got nan"),
+    ({"target_noise_std": float("inf")}, ValueError, "target_noise_std must be a finite number >= 0, got inf"),
+    ({"target_noise_clip": float("-inf")}, ValueError, "target_noise_clip must be a finite number >= 0, got -inf"),
+    ({"backend": "nope"}, ValueError, r"backend must be one of the registered backends \[.*'stbp'.*\], got 'nope'"),
+    ({"backend": None}, ValueError, "backend must be one of the registered backends .*, got None"),
+    ({"seed": 2**64}, ValueError, r"seed must be an int in \[0, 2\*\*63 - 1\], got 18446744073709551616"),
+    ({"seed": 2**63}, ValueError, r"seed must be an int in \[0, 2\*\*63 - 1\]"),
+    ({"seed": -1}, ValueError, "seed must be an int >= 0, got -1"),
+    ({"check_inputs": "no"}, TypeError, "check_inputs must be a bool, got 'no'"),
+    ({"actor_lr": float("nan")}, ValueError, "actor_lr must be finite and > 0, got nan"),
+    ({"tau": float("inf")}, ValueError, r"tau must lie in \[0, 1\], got inf"),
+    ({"threshold": float("inf")}, ValueError, "threshold"),
+])
+def test_config_refuses_values_that_would_train_wrongly_or_crash_later(fields, error, message):
+    with pytest.raises(error, match=message):
+        AgentConfig(**fields)
+
+
+def test_the_largest_seed_seeds_every_generator_of_an_agent():
+    env = CounterEnv()
+    agent = make(DDPG, env, seed=2**63 - 1)  # seed + 1 seeds the prediction generator
+    assert agent.predict_generator.initial_seed() == 2**63
+    assert AgentConfig(buffer_size=16, batch_size=16).buffer_size == 16  # a buffer of exactly one minibatch is enough
 
 
 def test_restart_exploration_starts_the_noise_schedule_over_and_survives_a_checkpoint(tmp_path):
@@ -419,9 +451,10 @@ def test_policy_file_acts_like_the_agent_and_keeps_no_training_state(cls, tmp_pa
     assert shipped.num_timesteps == agent.num_timesteps == 60 and len(shipped.replay) == 0
     for target, actor in zip(shipped.actor_target.parameters(), shipped.actor.parameters()):
         assert torch.equal(target, actor)
-    data = torch.load(tmp_path / "policy.pt", weights_only=False)
-    assert set(data["modules"]) == {"actor"} and data["optimizers"] is None
-    assert (tmp_path / "policy.pt").stat().st_size < (tmp_path / "full.pt").stat().st_size / 2
+    record, tensors = read_checkpoint(tmp_path / "policy.pt")
+    assert record["modules"] == ["actor"] and record["optimizers"] is None and record["replay"] is None
+    actor = {f"modules/actor/{key}" for key in agent.actor.state_dict()}
+    assert set(tensors) == actor | {"generator", "predict_generator"}  # no critic, optimizer or buffer
 
 
 def test_episode_rows_report_is_success_when_the_env_does(tmp_path):
@@ -550,7 +583,7 @@ def test_an_env_without_the_critic_observation_is_refused_by_key_and_shape():
 
 
 @pytest.mark.parametrize("cls", [DDPG, HDDPG])
-def test_an_asymmetric_critic_resumes_exactly_and_old_checkpoints_load(cls, tmp_path):
+def test_an_asymmetric_critic_resumes_exactly(cls, tmp_path):
     whole = asymmetric(cls, seed=2, **TD3).learn(HiddenSignEnv(3), 90, progress_bar=False)
     asymmetric(cls, seed=2, **TD3).learn(HiddenSignEnv(3), 45, progress_bar=False).save(tmp_path / "ckpt.pt")
     resumed = cls.load(tmp_path / "ckpt.pt").learn(HiddenSignEnv(3), 45, progress_bar=False)
@@ -559,11 +592,3 @@ def test_an_asymmetric_critic_resumes_exactly_and_old_checkpoints_load(cls, tmp_
         for p, q in zip(module.state_dict().values(), resumed._modules()[name].state_dict().values()):
             assert torch.equal(p, q), f"{name} differs after resume"
     np.testing.assert_array_equal(whole.replay.next_critic_extras[:90], resumed.replay.next_critic_extras[:90])
-
-    make(cls, CounterEnv()).learn(CounterEnv(), 40, progress_bar=False).save(tmp_path / "old.pt")
-    data = torch.load(tmp_path / "old.pt", weights_only=False)
-    del data["critic_observation_space"], data["replay"]["critic_extras"], data["replay"]["next_critic_extras"]
-    torch.save(data, tmp_path / "old.pt")
-    old = cls.load(tmp_path / "old.pt")
-    assert old.critic_observation_space is None and len(old.replay) == 40
-    old.learn(CounterEnv(), 10, progress_bar=False)

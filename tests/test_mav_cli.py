@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -40,8 +41,9 @@ def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
     # the task's 10-field population code of the state and of its default history's 3 earlier ones
     assert progress["history"] == list(DEFAULT_HISTORY) == [10, 20, 40]
     assert agent.actor.net.sizes == (4 * 21 * 10, 16, 4) and agent.num_updates > 0
-    with pytest.raises(FileExistsError, match="--resume"):
+    with pytest.raises(SystemExit, match="already holds a run; pass resume=True \\(--resume\\)") as refused:
         main(train_args(files, out))
+    assert refused.value.code == 2
 
 
 def test_a_run_directory_in_training_elsewhere_is_refused_and_released_when_that_ends(files):
@@ -145,7 +147,7 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
     # evaluate finds the history in the run's progress.json, and refuses one the actor was not trained with
     main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
     assert json.loads((out / "eval" / "summary-eval-1.json").read_text())["history"] == [3, 6]
-    with pytest.raises(ValueError, match="takes 63-channel observations; history=\\[\\] gives 21"):
+    with pytest.raises(SystemExit, match="takes 63-channel observations; history=\\[\\] gives 21"):
         main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1",
               "--out", str(out / "eval"), "--history"])
     with pytest.raises(ValueError, match="started with history=\\[3, 6\\], not \\[3\\]"):
@@ -278,13 +280,113 @@ def test_counts_below_one_are_refused_by_flag_name(files, capsys):
         assert f"argument {flag}: must be an int >= 1, got {command[-1]}" in capsys.readouterr().err
 
 
+def refused(capsys, argv: list[str], message: str) -> None:
+    """``main(argv)`` exits with status 2 after one line on stderr, ``python -m mav_nav: error: ...``,
+    that ``message`` (a regex) is found in."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("python -m mav_nav: error: ") and err.count("\n") == 1, err
+    assert re.search(message, err), err
+
+
+def test_a_user_error_prints_one_line_and_exits_2(files, capsys):
+    bad_json, not_an_object = files / "bad.json", files / "list.json"
+    bad_json.write_text("{bad")
+    not_an_object.write_text("[1]")
+    for argv, message in [
+        (["train", "--worlds", "nowhere", "--out", str(files / "r"), "--no-progress"],
+         r"world must be a shipped name \[.*\] or a path to a JSON file; got 'nowhere'"),
+        (["evaluate", "--checkpoint", str(files / "none.pt"), "--worlds", "eval-1", "--out", str(files / "e")],
+         r"checkpoint '.*none.pt' does not exist"),
+        (["train", "--backend", "nope", "--out", str(files / "r")],
+         r"agent config: backend must be one of the registered backends \[.*'stbp'.*\], got 'nope'"),
+        (["train", "--config", str(bad_json), "--out", str(files / "r")], r"--config .*bad.json: not valid JSON \(Expecting"),
+        (["train", "--config", str(not_an_object), "--out", str(files / "r")],
+         r"--config .*list.json must hold a JSON object of AgentConfig fields, got a list"),
+        (["train", "--config", str(files / "missing.json"), "--out", str(files / "r")], r"--config .*missing.json: no such file"),
+        (["train", "--seed", str(2**64), "--out", str(files / "r")], r"agent config: seed must be an int in \[0, 2\*\*63 - 1\]"),
+        (["ship", "--run", str(files / "norun"), "--command-line", "x"], r"No such file or directory: '.*progress.json'"),
+    ]:
+        refused(capsys, argv, message)
+    assert not (files / "r").exists() and not (files / "e").exists()
+
+
+def test_debug_shows_the_traceback_of_a_user_error(files, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--debug", "train", "--worlds", "nowhere", "--out", str(files / "r"), "--no-progress"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback (most recent call last):") and "load_world" in err
+    assert "mav_nav.worlds.WorldError: world must be a shipped name" in err
+
+
+def test_python_m_mav_nav_exits_2_with_one_line_for_a_user_error(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "mav_nav", "evaluate", "--checkpoint", str(tmp_path / "none.pt"),
+                             "--out", str(tmp_path / "e")], capture_output=True, text=True)
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [f"python -m mav_nav: error: checkpoint {str(tmp_path / 'none.pt')!r} does not exist"]
+
+
+def test_a_train_that_fails_to_start_leaves_no_folder_behind(files, capsys, monkeypatch):
+    from mav_nav import training
+
+    nested = files / "new" / "deeper" / "run"
+    refused(capsys, ["train", "--worlds", "nowhere", "--out", str(nested), "--no-progress"], "world must be a shipped name")
+    assert not (files / "new").exists()  # nor the parents made for it
+    with pytest.raises(ValueError, match="world must be a shipped name"):
+        train(files / "api", "hddpg", None, [Stage("nowhere", 1)])
+    assert not (files / "api").exists()
+    with pytest.raises(ValueError, match="max_steps must be an int >= 1, got 0"):
+        train(files / "api", "hddpg", None, [Stage(str(files / "tiny.json"), 1)], max_steps=0)
+    assert not (files / "api").exists()
+
+    def no_simulators(*args, **kwargs):
+        raise RuntimeError("no simulator today")
+
+    monkeypatch.setattr(training, "_vector_env", no_simulators)  # fails once the agent is made, before it trains
+    with pytest.raises(RuntimeError, match="no simulator today"):
+        train(files / "api", "hddpg", agent_config("hddpg", **TINY), [Stage(str(files / "tiny.json"), 1)], num_envs=1,
+              max_steps=25, progress_bar=False)
+    assert not (files / "api").exists()
+    kept = files / "kept"  # a folder that was there before is never removed
+    kept.mkdir()
+    refused(capsys, ["train", "--worlds", "nowhere", "--out", str(kept), "--no-progress"], "world must be a shipped name")
+    assert kept.is_dir()
+
+
+def test_checkpoint_seconds_must_be_a_finite_number_of_seconds(files, capsys):
+    for value in ("nan", "-1", "inf", "soon"):
+        with pytest.raises(SystemExit) as exit_info:
+            main(train_args(files, files / "r", "--checkpoint-seconds", value))
+        assert exit_info.value.code == 2
+        assert f"argument --checkpoint-seconds: must be a finite number of seconds >= 0, got '{value}'" in capsys.readouterr().err
+    for value in (float("nan"), -1.0, True):
+        with pytest.raises(ValueError, match=f"checkpoint_seconds must be a finite number >= 0 \\(0: after every step\\), got {value}"):
+            train(files / "r", "hddpg", None, [Stage(str(files / "tiny.json"), 1)], checkpoint_seconds=value)
+    assert not (files / "r").exists()
+
+
+def test_resume_of_a_folder_without_a_run_is_refused(files, capsys):
+    refused(capsys, ["train", "--out", str(files / "empty"), "--resume"],
+            f"--resume: {files / 'empty'} holds no run to resume \\(no progress.json\\); leave out --resume")
+    assert not (files / "empty").exists()
+    (files / "empty").mkdir()
+    refused(capsys, train_args(files, files / "empty", "--resume"), "holds no run to resume")
+    assert list((files / "empty").iterdir()) == []
+
+
 def test_resume_continues_a_killed_run(files):
     out = files / "killed"
     cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", "0")]
     cmd[cmd.index("--episodes") + 1: cmd.index("--episodes") + 3] = ["6", "2"]
     process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONHASHSEED": "0"})
     deadline = time.monotonic() + 120
-    while not (out / "progress.json").exists() and time.monotonic() < deadline and process.poll() is None:
+    # a run to resume: its progress.json and a checkpoint (--checkpoint-seconds 0 saves after every step)
+    while not ((out / "progress.json").exists() and (out / "checkpoint.pt").exists()) \
+            and time.monotonic() < deadline and process.poll() is None:
         time.sleep(0.2)
     process.kill()
     process.wait()
@@ -322,6 +424,29 @@ def test_evaluate_writes_episodes_and_summary(checkpoints, capsys):
     summary = json.loads((out / "summary-eval-1.json").read_text())
     assert summary["episodes"] == 2 and 0 <= summary["success_rate"] <= 1 and summary["agent"] == "HDDPG"
     assert "hddpg.pt on eval-1: success" in capsys.readouterr().out
+
+
+def test_an_evaluation_without_a_success_writes_strict_json_with_null_means(checkpoints, capsys, monkeypatch):
+    from mav_nav import training
+    from mav_nav.results import digest_evaluation, markdown_table
+
+    flown = training.evaluate_pairs
+    monkeypatch.setattr(training, "evaluate_pairs", lambda *args, **kwargs: flown(*args, max_steps=3, **kwargs))  # all time out
+    out = checkpoints / "eval"
+    main(["evaluate", "--checkpoint", str(checkpoints / "ddpg.pt"), "--worlds", "eval-1", "--pairs", "2", "--out", str(out)])
+    assert "timeout 100.0 %), no mean path or speed (no success) over 2 pairs" in capsys.readouterr().out
+
+    def no_constants(name):
+        raise AssertionError(f"summary holds {name}, which strict JSON does not allow")
+
+    summary = json.loads((out / "summary-eval-1.json").read_text(), parse_constant=no_constants)
+    assert summary["success_rate"] == 0.0 and summary["truncated_rate"] == 1.0
+    assert summary["mean_path_length"] is None and summary["mean_speed"] is None and summary["mean_steps"] is None
+    evaluation = digest_evaluation(out)[0]  # what the results digest and its tables read
+    assert evaluation["eval-1"]["mean_path_length"] is None
+    run = {"run": "r", "method": "DDPG", "time_steps": None, "seed": 0, "variant": "", "finished": True,
+           "training_seconds": 60.0, "evaluation": evaluation}
+    assert "| DDPG | – | 0 | 0.0 | – | – | 1 |" in markdown_table({"runs": [run]})
 
 
 def test_evaluate_keeps_checkpoints_of_the_same_name_apart(checkpoints):
@@ -376,6 +501,11 @@ def test_energy_prints_sops_macs_and_ratio(checkpoints, capsys):
     assert ann["macs"] == 21 * 16 + 16 * 4 and snn["macs"] == 21 * 10 * 16 + 16 * 4  # the SNN sees the population
     assert ann["energy_uj"] == pytest.approx(ann["macs"] * 4.6e-6)
     assert "uJ/inference" in capsys.readouterr().out
+
+
+def test_energy_refuses_more_pairs_than_the_world_stores(checkpoints, capsys):
+    refused(capsys, ["energy", "--checkpoint", str(checkpoints / "ddpg.pt"), "--world", "eval-1", "--pairs", "1000"],
+            "pairs must be at most the 100 stored pairs of world 'eval-1', got 1000")
 
 
 def test_batched_evaluation_of_a_pair_does_not_depend_on_its_batch(checkpoints):

@@ -202,6 +202,71 @@ def test_step_before_reset_and_bad_kwargs():
         MAVNavEnv("train-1", max_steps=True)
 
 
+def test_step_after_the_episode_ended_is_refused_until_reset():
+    e = MAVNavEnv("train-1", max_steps=2)
+    e.reset(seed=0)
+    action = np.array([0.05, 0.0, 0.0], dtype=np.float32)
+    assert e.step(action)[2:4] == (False, False) and e.step(action)[2:4] == (False, True)
+    with pytest.raises(RuntimeError, match=r"step\(\) after the episode ended \(terminated or truncated at step 2\); "
+                                           r"call reset\(\)"):
+        e.step(action)
+    e.reset(seed=1)
+    assert e.step(action)[2:4] == (False, False)  # a reset starts the next episode
+    e.close()
+
+
+def test_step_after_a_termination_is_refused_until_reset():
+    e = MAVNavEnv("train-1")
+    e.reset(seed=0)
+    for _ in range(200):  # descend out of the height band (or into whatever is ahead first)
+        terminated, truncated = e.step(np.array([0.05, 0.0, -0.18], dtype=np.float32))[2:4]
+        if terminated:
+            break
+    assert terminated and not truncated
+    with pytest.raises(RuntimeError, match=r"step\(\) after the episode ended"):
+        e.step(np.array([0.05, 0.0, 0.0], dtype=np.float32))
+    e.close()
+
+
+def test_step_and_reset_after_close_are_refused():
+    e = MAVNavEnv("train-1")
+    e.reset(seed=0)
+    e.close()
+    with pytest.raises(RuntimeError, match=r"step\(\) after close\(\): the env's pybullet client is released"):
+        e.step(np.array([0.05, 0.0, 0.0], dtype=np.float32))
+    with pytest.raises(RuntimeError, match=r"reset\(\) after close\(\)"):
+        e.reset(seed=0)
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"camera": "x"}, TypeError, "camera must be None or a CameraConfig, got str 'x'"),
+    ({"rates": 10}, TypeError, "rates must be None or a Rates, got int 10"),
+    ({"vehicle": {"mass": 1.5}}, TypeError, "vehicle must be None or a VehicleParams, got dict"),
+    ({"gains": "px4"}, TypeError, "gains must be None or a ControllerGains, got str 'px4'"),
+    ({"include_depth_image": "no"}, ValueError, "include_depth_image must be a bool, got 'no'"),
+    ({"profile": 1}, ValueError, "profile must be a bool, got 1"),
+    ({"critic_observation": "yes"}, ValueError, "critic_observation must be a bool, got 'yes'"),
+    ({"obstacle_memory": 0}, ValueError, "obstacle_memory must be a bool, got 0"),
+    ({"collision_distance": float("nan")}, ValueError, "collision_distance must be finite and > 0, got nan"),
+    ({"collision_distance": float("inf")}, ValueError, "collision_distance must be finite and > 0, got inf"),
+    ({"collision_distance": 0}, ValueError, "collision_distance must be finite and > 0, got 0.0"),
+    ({"collision_distance": "0.5"}, TypeError, "collision_distance must be a positive real number, got str '0.5'"),
+    ({"proximity_penalty": 0.5}, ValueError, "proximity_penalty must be None or a ProximityPenalty, got 0.5"),
+    ({"history": (0,)}, ValueError, "history must be strictly increasing step offsets >= 1"),
+    ({"render_mode": "ascii"}, ValueError, "render_mode must be None or one of"),
+    ({"max_steps": 1.5}, TypeError, "max_steps must be an int >= 1, got float 1.5"),
+])
+def test_bad_constructor_arguments_are_refused_by_name_before_the_simulator_connects(kwargs, error, message, monkeypatch):
+    from mav_nav import env as env_module
+
+    def no_simulator(*args, **kw):
+        raise AssertionError("the simulator was made before the arguments were checked")
+
+    monkeypatch.setattr(env_module, "MAVSimulator", no_simulator)
+    with pytest.raises(error, match=message):
+        MAVNavEnv("train-1", **kwargs)
+
+
 def test_the_simulator_is_deterministic_across_instances():
     """Two simulators fed the same setpoints produce bit-identical states."""
     world = load_world("train-1")

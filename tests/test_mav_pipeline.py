@@ -103,12 +103,14 @@ def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
     _progress(tmp_path / cell.name, done=2)
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     (tmp_path / cell.name / "eval").mkdir()
-    for world in ("eval-1", "eval-2"):  # evaluated on the first 2 pairs only
+    for world in ("eval-1", "eval-2", "eval-3"):  # evaluated on the first 2 pairs only
         (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text('{"episodes": 2}')
     assert cell_commands(cell, tmp_path, pairs=2) == []
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]  # all 100 pairs asked for: not done
     for world in ("eval-1", "eval-2"):
         (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text('{"episodes": 100}')
+    assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]  # eval-3 still on 2 pairs
+    (tmp_path / cell.name / "eval" / "summary-eval-3.json").write_text('{"episodes": 100}')
     assert cell_commands(cell, tmp_path) == []
     with pytest.raises(ValueError, match="workers must be >= 1, got 0"):
         run_sweep([cell], tmp_path, workers=0)

@@ -165,7 +165,8 @@ def evaluate_pairs(
 
 
 def summarize(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
-    """Rates of each outcome, and the mean path length, speed and steps of the successes."""
+    """Rates of each outcome, and the mean path length, speed and steps of the successes (NaN
+    where none succeeded: a JSON writer must map them to null, as ``training.evaluate`` does)."""
     n = len(outcomes)
     if n == 0:
         raise ValueError("outcomes must not be empty")

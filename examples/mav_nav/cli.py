@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+import traceback
 from pathlib import Path
 from typing import Sequence
 
@@ -53,10 +55,24 @@ def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
     conflicts = [f"{flag} {value} (the run has {kept})" for flag, (value, kept) in given.items()
                  if value is not None and value != kept]
     if args.config:
-        for key, value in json.loads(args.config.read_text()).items():
+        for key, value in config_fields(args.config).items():
             if json.loads(json.dumps(config.get(key))) != value:  # compare as JSON: tuples are lists there
                 conflicts.append(f"--config's {key}={value!r} (the run has {config.get(key)!r})")
     return conflicts
+
+
+def config_fields(path: Path) -> dict:
+    """The AgentConfig fields of a ``--config`` file; one that is missing or not a JSON object
+    exits naming it."""
+    try:
+        fields = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise SystemExit(f"--config {path}: no such file") from None
+    except json.JSONDecodeError as error:
+        raise SystemExit(f"--config {path}: not valid JSON ({error})") from error
+    if not isinstance(fields, dict):
+        raise SystemExit(f"--config {path} must hold a JSON object of AgentConfig fields, got a {type(fields).__name__}")
+    return fields
 
 
 def proximity_penalty(args: argparse.Namespace) -> ProximityPenalty | None:
@@ -94,7 +110,10 @@ def _train(args: argparse.Namespace) -> None:
     from mav_nav.training import CURRICULUM, RunInUseError, Stage, agent_config, train
 
     progress = args.out / "progress.json"
-    if args.resume and progress.exists():
+    if args.resume and not progress.exists():  # else it would start a fresh run where one was expected
+        raise SystemExit(f"--resume: {args.out} holds no run to resume (no progress.json); "
+                         "leave out --resume to start one there")
+    if args.resume:
         stored = json.loads(progress.read_text())
         conflicts = resume_conflicts(args, stored)
         if conflicts:
@@ -116,18 +135,21 @@ def _train(args: argparse.Namespace) -> None:
         if len(episodes) != len(worlds):
             raise SystemExit(f"--episodes needs one count per world: {len(worlds)} worlds, {len(episodes)} counts")
         stages = [Stage(w, e) for w, e in zip(worlds, episodes)]
-        extra = json.loads(args.config.read_text()) if args.config else {}
+        extra = config_fields(args.config) if args.config else {}
         agent_name = args.agent or "hddpg"
-        config = agent_config(agent_name, **extra).replace(
-            **{k: v for k, v in (("backend", args.backend), ("time_steps", args.time_steps), ("seed", args.seed),
-                                 ("gradient_steps", args.gradient_steps)) if v is not None})
+        try:
+            config = agent_config(agent_name, **extra).replace(
+                **{k: v for k, v in (("backend", args.backend), ("time_steps", args.time_steps), ("seed", args.seed),
+                                     ("gradient_steps", args.gradient_steps)) if v is not None})
+        except (TypeError, ValueError) as error:  # AgentConfig's checks name the field; a TypeError is a JSON value's type
+            raise SystemExit(f"agent config: {error}") from error
     try:
         agent = train(args.out, agent_name, config, stages,
                       num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS,
                       resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
                       restart_noise=args.restart_noise or None,
                       # a resumed run keeps its own: resume_conflicts refused any other
-                      settings=None if args.resume and progress.exists() else task_settings(args))
+                      settings=None if args.resume else task_settings(args))
     except RunInUseError as error:
         raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -148,10 +170,11 @@ def _evaluate(args: argparse.Namespace) -> None:
         out = args.out / name if len(args.checkpoint) > 1 else args.out
         for world in args.worlds:
             s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed, history=args.history)
+            means = ("no mean path or speed (no success)" if s["mean_path_length"] is None else
+                     f"mean path {s['mean_path_length']:.2f} m, mean speed {s['mean_speed']:.3f} m/s")
             print(f"{Path(checkpoint).name} on {world}: success {100 * s['success_rate']:.1f} % "
                   f"(collision {100 * s['collision_rate']:.1f} %, out of bounds {100 * s['out_of_bounds_rate']:.1f} %, "
-                  f"timeout {100 * s['truncated_rate']:.1f} %), mean path {s['mean_path_length']:.2f} m, "
-                  f"mean speed {s['mean_speed']:.3f} m/s over {s['episodes']} pairs")
+                  f"timeout {100 * s['truncated_rate']:.1f} %), {means} over {s['episodes']} pairs")
 
 
 def _export(args: argparse.Namespace) -> None:
@@ -174,8 +197,11 @@ def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: i
     from mav_nav.training import EvaluationPolicy, load_for_inference, observation_settings
     from mav_nav.worlds import load_pairs
 
+    stored = load_pairs(world)
+    if pairs > len(stored):  # a slice would fly fewer and the count reported would be wrong
+        raise ValueError(f"pairs must be at most the {len(stored)} stored pairs of world {world!r}, got {pairs}")
     seen: list[np.ndarray] = []  # only the running episodes': an ended one repeats its last observation
-    evaluate_pairs(EvaluationPolicy(load_for_inference(checkpoint), seed), world, load_pairs(world)[:pairs],
+    evaluate_pairs(EvaluationPolicy(load_for_inference(checkpoint), seed), world, stored[:pairs],
                    env_kwargs=observation_settings(checkpoint), observe=seen.append)
     return np.concatenate(seen)
 
@@ -318,6 +344,17 @@ def _training_collision_distance(text: str) -> float:
         raise argparse.ArgumentTypeError(f"must be a number of metres >= {COLLISION_DISTANCE}, got {text!r}") from None
 
 
+def _seconds(text: str) -> float:
+    """argparse type of a wall time: a finite number of seconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     """argparse type of a count: argparse names the flag in front of the message."""
     try:
@@ -333,6 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m mav_nav``."""
     parser = argparse.ArgumentParser(prog="python -m mav_nav", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of a refused command instead of its one-line error")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="train HDDPG or DDPG through the curriculum (resumable)")
@@ -349,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-steps", type=_positive_int, default=None,
                    help="agent steps before an episode is truncated (default 1200)")
     p.add_argument("--gradient-steps", type=_positive_int, default=None, help="gradient updates per vector step")
-    p.add_argument("--checkpoint-seconds", type=float, default=300.0, help="seconds between periodic checkpoints")
+    p.add_argument("--checkpoint-seconds", type=_seconds, default=300.0,
+                   help="seconds between periodic checkpoints (0: after every step)")
     p.add_argument("--restart-noise", action="store_true",
                    help="start the exploration noise's schedule over at every stage (a resumed run keeps its setting)")
     p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
@@ -406,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--privileged-critic", action="store_true", help="every cell's critic sees the MAV's surroundings (see train)")
     p.add_argument("--obstacle-memory", action="store_true", help="every cell's actor sees the obstacles its camera has seen (see train)")
     p.add_argument("--sensor", choices=sorted(SENSORS), default=None, help="every cell's depth camera (see train)")
-    p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2"], help="evaluate finished cells here (none: skip)")
+    p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2", "eval-3"], help="evaluate finished cells here (none: skip)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
     p.set_defaults(run=_sweep)
@@ -437,7 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="evaluate checkpoints on the stored start/goal pairs")
     p.add_argument("--checkpoint", nargs="+", required=True)
-    p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2"])
+    p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2", "eval-3"], help="evaluation worlds (default: all three)")
     p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the spiking encoder")
     p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
@@ -461,10 +501,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# What a mistake in a command's input raises (a ValueError names the argument, an OSError the
+# path) as opposed to a bug: :func:`main` reports these in one line.
+USER_ERRORS = (ValueError, FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError)
+
+
+class CommandError(SystemExit):
+    """A refused command, already reported on stderr: it exits with status 2 as argparse's
+    usage errors do, and its ``str()`` is the message."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.code = 2
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    """Entry point of ``python -m mav_nav`` and the ``mav-nav`` script."""
-    args = build_parser().parse_args(argv)
-    args.run(args)
+    """Entry point of ``python -m mav_nav`` and the ``mav-nav`` script.
+
+    A refused command (a bad flag value, world, checkpoint, config file, ...) prints one line,
+    ``python -m mav_nav: error: ...``, to stderr and raises :class:`CommandError` (exit status
+    2); ``--debug`` prints the full traceback in its place.
+    """
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        args.run(args)
+    except (SystemExit, *USER_ERRORS) as error:
+        if isinstance(error, SystemExit) and not isinstance(error.code, str):
+            raise  # an exit status alone (a failed sweep's): nothing to report
+        message = " ".join(str(error.code if isinstance(error, SystemExit) else error).splitlines())
+        if args.debug:
+            traceback.print_exc()
+        else:
+            print(f"{parser.prog}: error: {message}", file=sys.stderr)
+        raise CommandError(message) from error
 
 
 if __name__ == "__main__":

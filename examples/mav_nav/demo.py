@@ -80,7 +80,7 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
         for world in worlds:
             e = run["evaluation"][world]
             print(f"| {label} | {world} | {100 * e['success_rate']:.1f} | {_paper(run['method'], world)} | "
-                  f"{e['mean_path_length']:.2f} | {e['mean_speed']:.2f} |")
+                  f"{_mean(e['mean_path_length'])} | {_mean(e['mean_speed'])} |")
     print("\n(distance and speed are means over the successful episodes; the paper gives no numbers for them)")
     for run, label in zip(runs, labels):
         print(f"{label}, seed {run['seed']}: trained with {run['variant'] or 'the task config'} "
@@ -88,3 +88,8 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
     for world in worlds:
         print(f"wrote {trajectories(result, world, out_dir / f'trajectories-{world}.png')}")
     return result
+
+
+def _mean(value: float | None) -> str:
+    """A mean over the successful episodes; "–" where none succeeded (the summary's null)."""
+    return "–" if value is None else f"{value:.2f}"

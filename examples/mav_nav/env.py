@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 from spikerl.agents import CRITIC_OBSERVATION_KEY
 from spikerl.coding import NeuroPlannerVelocityMap
-from spikerl.validation import check_int
+from spikerl.validation import check_int, check_positive
 
 from mav_nav.camera import CameraConfig, pool_depth
 from mav_nav.observation import normalize_state, observation_size, raw_state
@@ -91,38 +91,44 @@ class MAVNavEnv(gym.Env):
                  include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
                  profile: bool = False, history: Sequence[int] = (), proximity_penalty: ProximityPenalty | None = None,
                  critic_observation: bool = False, obstacle_memory: bool = False):
+        # every argument is checked before the simulator connects, so a refused one leaks no pybullet client
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         max_steps = check_int("max_steps", max_steps, minimum=1)
-        if not collision_distance > 0:
-            raise ValueError(f"collision_distance must be > 0 metres, got {collision_distance!r}")
+        for name, value, kind in (("camera", camera, CameraConfig), ("rates", rates, Rates),
+                                  ("vehicle", vehicle, VehicleParams), ("gains", gains, ControllerGains)):
+            if value is not None and not isinstance(value, kind):
+                raise TypeError(f"{name} must be None or a {kind.__name__}, got {type(value).__name__} {value!r}")
+        for name, value in (("include_depth_image", include_depth_image), ("profile", profile),
+                            ("critic_observation", critic_observation), ("obstacle_memory", obstacle_memory)):
+            if not isinstance(value, bool):  # a truthy "no" would switch it on
+                raise ValueError(f"{name} must be a bool, got {value!r}")
+        collision_distance = check_positive("collision_distance", collision_distance)
         self.history = check_history(history)
+        if proximity_penalty is not None and not isinstance(proximity_penalty, ProximityPenalty):
+            raise ValueError(f"proximity_penalty must be None or a ProximityPenalty, got {proximity_penalty!r}")
+        self.proximity_penalty = None if proximity_penalty is None else proximity_penalty.check(collision_distance)
         self.world = load_world(world)
         self.render_mode = render_mode
         self.max_steps = max_steps
         self.include_depth_image = include_depth_image
-        self.collision_distance = float(collision_distance)
-        if proximity_penalty is not None and not isinstance(proximity_penalty, ProximityPenalty):
-            raise ValueError(f"proximity_penalty must be None or a ProximityPenalty, got {proximity_penalty!r}")
-        self.proximity_penalty = None if proximity_penalty is None else proximity_penalty.check(self.collision_distance)
+        self.collision_distance = collision_distance
         self.sim = MAVSimulator(self.world, camera, rates, vehicle, gains, gui=render_mode == "human", profile=profile)
         self.camera = self.sim.camera
         self.control_hz = self.sim.rates.control_hz
         velocity_map = NeuroPlannerVelocityMap()
         self.action_space = gym.spaces.Box(velocity_map.low, velocity_map.high, dtype=np.float32)
         self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
-        if not isinstance(obstacle_memory, bool):
-            raise ValueError(f"obstacle_memory must be a bool, got {obstacle_memory!r}")
         self.memory = ObstacleMemory(self.world, self.camera) if obstacle_memory else None
         channels = self.observation_channels(self.history, self.camera, obstacle_memory)
         self.observation_space = gym.spaces.Box(0.0, 1.0, (channels,), dtype=np.float32)
-        if not isinstance(critic_observation, bool):
-            raise ValueError(f"critic_observation must be a bool, got {critic_observation!r}")
         self.critic_observation_space = surroundings_space() if critic_observation else None
         self._past: deque[np.ndarray] = deque(maxlen=max(self.history, default=1))
         self._pairs: list[Pair] | None = None
         self._goal: tuple[float, float, float] | None = None
         self.pair: Pair | None = None
+        self._episode_over = False  # the last step terminated or truncated the episode
+        self._closed = False
 
     @staticmethod
     def observation_channels(history: Sequence[int] = (), camera: CameraConfig | None = None,
@@ -174,6 +180,8 @@ class MAVNavEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Spawn on the floor at the start, take off to the world's altitude, observe."""
+        if self._closed:
+            raise RuntimeError("reset() after close(): the env's pybullet client is released; make a new MAVNavEnv")
         super().reset(seed=seed)
         pair = self._pair_from_options(options)
         self._check_pair(pair)
@@ -184,6 +192,7 @@ class MAVNavEnv(gym.Env):
         self._position = meas.position
         self._distance = math.dist(meas.position, self._goal)
         self._steps, self._path_length = 0, 0.0
+        self._episode_over = False
         self._past.clear()
         if self.memory is not None:
             self.memory.clear()
@@ -205,9 +214,20 @@ class MAVNavEnv(gym.Env):
         return tuple(checked)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Hold the velocity setpoint for one control period; reward and end as eq. 13 and Fig. 6."""
+        """Hold the velocity setpoint for one control period; reward and end as eq. 13 and Fig. 6.
+
+        A RuntimeError before the first :meth:`reset`, once the episode has ended (until the next
+        :meth:`reset`) and after :meth:`close`.
+        """
+        if self._closed:
+            raise RuntimeError("step() after close(): the env's pybullet client is released; make a new MAVNavEnv")
         if self._goal is None:
             raise RuntimeError("call reset() before step()")
+        if self._episode_over:
+            # gymnasium leaves this undefined (its checker only warns): the MAV would fly on from a
+            # collision or past the goal and earn rewards no episode can have
+            raise RuntimeError(f"step() after the episode ended (terminated or truncated at step {self._steps}); "
+                               "call reset() to start the next one")
         v_xy, v_yaw, v_z = self._check_action(action)
         self.sim.advance(v_xy, v_yaw, v_z)
         meas = self.sim.measure()
@@ -218,6 +238,7 @@ class MAVNavEnv(gym.Env):
         self._distance = math.dist(meas.position, self._goal)
         self._steps += 1
         truncated = not result.terminated and self._steps >= self.max_steps
+        self._episode_over = result.terminated or truncated
         obs, info = self._observe(meas)
         info.update(is_success=result.success, collision=result.collision, out_of_bounds=result.out_of_bounds)
         return obs, float(result.reward), result.terminated, truncated, info
@@ -275,3 +296,4 @@ class MAVNavEnv(gym.Env):
         """Release the pybullet client."""
         if getattr(self, "sim", None) is not None:
             self.sim.close()
+            self._closed = True

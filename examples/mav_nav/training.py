@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import fcntl
 import json
+import math
+import numbers
 import os
+import sys
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -24,7 +27,8 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from tqdm.auto import tqdm
 
 from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig, load_agent
-from spikerl.agents.checkpoint import atomic_write, atomic_write_json
+from spikerl.agents.checkpoint import atomic_write, atomic_write_json, remove_stale_temporaries
+from spikerl.agents.metrics import truncate_metrics
 from spikerl.coding import NeuroPlannerVelocityMap
 from spikerl.validation import check_int
 
@@ -86,15 +90,28 @@ class RunInUseError(RuntimeError):
     """A run directory is held by another live training process."""
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
 @contextmanager
 def hold_run_dir(run_dir: str | Path) -> Iterator[None]:
     """Hold ``run_dir`` for this process while it trains there, or raise :class:`RunInUseError`.
 
     Two processes training one directory (two sweeps over one root, say) would overwrite each
     other's checkpoints. The hold is an OS file lock on ``train.lock``, so a killed process
-    releases it and its run can be resumed at once; the file names the holder's pid.
+    releases it and its run can be resumed at once; the file names the holder's pid. A body that
+    fails while a ``run_dir`` this call made holds only :data:`UNSTARTED_FILES` (nothing trained)
+    removes it again, and the parents made with it: a train that fails to start leaves no run.
     """
     run_dir = Path(run_dir)
+    made = [folder for folder in (run_dir, *run_dir.parents) if not folder.exists()]  # deepest first
     run_dir.mkdir(parents=True, exist_ok=True)
     with open(run_dir / "train.lock", "a+") as lock:
         try:
@@ -104,13 +121,43 @@ def hold_run_dir(run_dir: str | Path) -> Iterator[None]:
             raise RunInUseError(f"{run_dir} is being trained by another process (pid {lock.read().strip() or '?'}); "
                                 "wait for it or stop it before training there") from None
         lock.seek(0)
+        holder = lock.read().strip()
+        if holder.isdigit() and not _alive(int(holder)):  # flock was freed when it died
+            print(f"{run_dir}: train.lock names pid {holder}, which is not running: that training was interrupted",
+                  file=sys.stderr)
+        lock.seek(0)
         lock.truncate()
         lock.write(str(os.getpid()))
         lock.flush()
         try:
             yield
+        except BaseException:
+            if made:
+                _remove_unstarted(run_dir, made)
+            raise
         finally:
+            lock.seek(0)
+            lock.truncate()  # a pid left in the file means its training was interrupted
+            lock.flush()
             fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+# What a run that has not trained yet holds: its lock, and the progress.json written at its start.
+UNSTARTED_FILES = frozenset({"train.lock", "progress.json"})
+
+
+def _remove_unstarted(run_dir: Path, made: Sequence[Path]) -> None:
+    """Remove the folders ``made`` (deepest first) if ``run_dir`` holds nothing but :data:`UNSTARTED_FILES`."""
+    entries = list(run_dir.iterdir())
+    if any(entry.name not in UNSTARTED_FILES for entry in entries):
+        return  # a checkpoint or metrics were written: it is a run's, keep it
+    for entry in entries:
+        entry.unlink()
+    for folder in made:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty: another process has put something there meanwhile
+            return
 
 
 def train(
@@ -135,11 +182,19 @@ def train(
     and the actor's extra inputs; default :class:`TaskSettings`'s). A resumed run keeps the
     settings it was started with: ``None`` keeps them, other ones are refused (a ValueError
     naming each that differs). Returns the trained agent; a :class:`RunInUseError` if another
-    process is training in ``run_dir``.
+    process is training in ``run_dir``. ``checkpoint_seconds`` (finite, >= 0; 0: after every
+    step) is the wall time between periodic checkpoints. A run that fails to start leaves no
+    folder it made behind (:func:`hold_run_dir`).
     The run directory's files are described in the module docstring.
     """
     if not stages:
         raise ValueError("stages must hold at least one Stage(world, episodes)")
+    check_int("num_envs", num_envs)
+    check_int("max_steps", max_steps)
+    if isinstance(checkpoint_seconds, bool) or not isinstance(checkpoint_seconds, numbers.Real) \
+            or not (math.isfinite(checkpoint_seconds) and checkpoint_seconds >= 0):
+        # NaN would never checkpoint (every comparison is false) and a negative one is meaningless
+        raise ValueError(f"checkpoint_seconds must be a finite number >= 0 (0: after every step), got {checkpoint_seconds!r}")
     run_dir = Path(run_dir)
     with hold_run_dir(run_dir):
         checkpoint, progress_path = run_dir / "checkpoint.pt", run_dir / "progress.json"
@@ -147,6 +202,7 @@ def train(
             raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue it")
         if resume and checkpoint.exists():
             learner = load_agent(checkpoint)
+            _forget_after_checkpoint(run_dir, learner)
             progress = json.loads(progress_path.read_text())
             started = [Stage(**s) for s in progress["stages"]]
             if list(stages[:len(started)]) != started:  # stages may be appended to a run, never changed
@@ -171,6 +227,9 @@ def train(
             progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
                         "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
                         "max_steps": max_steps, "restart_noise": bool(restart_noise), **settings.record()}
+            # before the first checkpoint: a kill between a checkpoint and its progress.json then
+            # leaves an older progress.json, which resume brings up to date, never none
+            atomic_write_json(progress, progress_path)
 
         def save() -> None:
             learner.save(checkpoint)
@@ -214,6 +273,16 @@ def train(
             learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt", include_replay_buffer=False)
             save()
         return learner
+
+
+def _forget_after_checkpoint(run_dir: Path, learner: ActorCriticAgent) -> None:
+    """What a killed run left past its last checkpoint: the metric rows of the steps the resumed run
+    takes again, and the temporary files of saves it was killed in (the caller holds the lock)."""
+    dropped = truncate_metrics(run_dir / "metrics.jsonl", learner.num_timesteps)
+    removed = [tmp.name for name in ("checkpoint.pt", "progress.json") for tmp in remove_stale_temporaries(run_dir / name)]
+    if dropped or removed:
+        print(f"{run_dir}: resuming at step {learner.num_timesteps}; dropped {dropped} metric rows logged after it"
+              + (f", removed unfinished saves {removed}" if removed else ""), file=sys.stderr)
 
 
 def curriculum_finished(progress: dict) -> bool:
@@ -301,7 +370,8 @@ def evaluate(
     obstacle memory is the run's (:func:`observation_settings`).
     Writes ``episodes-<world name>.jsonl`` (one row per episode, with its trajectory) and
     ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last, and
-    returns the summary.
+    returns the summary (:func:`~mav_nav.batched.summarize`'s, with ``None``, JSON's null, for
+    the means over the successful episodes when none succeeded).
     """
     from mav_nav.worlds import load_pairs
 
@@ -327,6 +397,9 @@ def evaluate(
                "backend": agent.config.backend if agent.spiking else None,
                "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(history),
                "obstacle_memory": settings["obstacle_memory"], "sensor": task.sensor,
-               **summarize(outcomes)}
-    atomic_write_json(summary, out_dir / f"summary-{name}.json")
+               # JSON has no NaN: a mean over no successful episode is null
+               **{key: None if isinstance(value, float) and not math.isfinite(value) else value
+                  for key, value in summarize(outcomes).items()}}
+    text = json.dumps(summary, indent=1, allow_nan=False).encode()  # strict JSON, readable by any parser
+    atomic_write(out_dir / f"summary-{name}.json", lambda f: f.write(text))
     return summary

@@ -4,12 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from spikerl import backends
 from spikerl.neurons import TSLIF
 from spikerl.validation import check_int, check_positive, check_unit_interval
+
+# The agent seeds torch generators (which take seeds below 2**64) with ``seed`` and ``seed + 1``
+# and numpy's default_rng with ``seed``; the signed 64-bit range leaves room for both and fits
+# the int64 columns that results tables store seeds in.
+MAX_SEED = 2**63 - 1
 
 
 @dataclass(frozen=True)
@@ -74,6 +82,11 @@ class AgentConfig:
             check_int(name, getattr(self, name))
         for name in ("random_steps", "learning_starts", "seed", "observation_population"):
             check_int(name, getattr(self, name), minimum=0)
+        if self.seed > MAX_SEED:
+            raise ValueError(f"seed must be an int in [0, 2**63 - 1], got {self.seed}")
+        if self.buffer_size < self.batch_size:
+            # a buffer that never holds a minibatch would train without a single update
+            raise ValueError(f"buffer_size must be >= batch_size={self.batch_size}, got {self.buffer_size}")
         for i, h in enumerate(self.actor_hidden):
             check_int(f"actor_hidden[{i}]", h)
         for i, h in enumerate(self.critic_hidden):
@@ -82,13 +95,15 @@ class AgentConfig:
             check_positive(name, getattr(self, name))
         check_unit_interval("tau", self.tau, closed_right=True)
         check_unit_interval("gamma", self.gamma, closed_right=True)
-        for name in ("twin_critics", "invert_gradients"):
+        for name in ("twin_critics", "invert_gradients", "check_inputs"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("noise_std", "noise_std_final", "target_noise_std", "target_noise_clip"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not (isinstance(value, (int, float)) and value >= 0):
-                raise ValueError(f"{name} must be a number >= 0, got {value!r}")
+            if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not isinstance(self.backend, str) or self.backend not in backends.available():
+            raise ValueError(f"backend must be one of the registered backends {backends.available()}, got {self.backend!r}")
         if self.observation_population == 1:
             raise ValueError("observation_population must be 0 (eq. 2 channels) or >= 2 (a population), got 1")
         self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate, detach_reset
