@@ -271,7 +271,7 @@ class BoxActionMap:
         check_rates("rates", rates, self.channels)
         groups = rates.view(rates.shape[0], self.low.size, 2, self.population).mean(-1)
         difference = groups[:, :, 0] - groups[:, :, 1]
-        return self._centre.to(rates.dtype) + self._half.to(rates.dtype) * difference
+        return self._centre.to(rates.device, rates.dtype) + self._half.to(rates.device, rates.dtype) * difference
 
 
 # Codings that a checkpoint can hold as data, by name: each has ``spec()`` (its constructor's

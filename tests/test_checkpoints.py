@@ -130,7 +130,7 @@ def test_a_crafted_pickle_runs_nothing_on_any_cli_path(tmp_path):
 
 
 @pytest.mark.parametrize("damage", ["empty", "truncated", "random", "torn-header", "foreign-safetensors",
-                                    "record-list", "record-foreign", "not-json"])
+                                    "record-list", "record-foreign", "not-json", "one-bit-in-a-weight"])
 def test_a_corrupt_or_foreign_file_is_refused_by_name(tmp_path, damage):
     agent = trained()
     good = tmp_path / "good.pt"
@@ -145,6 +145,10 @@ def test_a_corrupt_or_foreign_file_is_refused_by_name(tmp_path, damage):
         path.write_bytes(np.random.default_rng(0).bytes(4096))
     elif damage == "torn-header":
         path.write_bytes(data[:40])
+    elif damage == "one-bit-in-a-weight":  # still a well-formed file: only the checksum tells
+        flipped = bytearray(data)
+        flipped[-7] ^= 1
+        path.write_bytes(bytes(flipped))
     elif damage == "foreign-safetensors":
         path.write_bytes(safetensors.torch.save({"w": torch.zeros(3)}))
     elif damage == "not-json":
@@ -188,7 +192,7 @@ def test_any_damage_to_the_bytes_loads_or_is_the_named_error(good_checkpoint, da
         agent = load_agent(damaged)
     except CheckpointError as error:
         assert "damaged.pt" in str(error)
-    else:  # a flip in a weight's low bits is still a valid checkpoint: it must act finitely
+    else:  # a change the checksum does not cover (the header's padding, say) must still act finitely
         action, _ = agent.predict(np.zeros(3, np.float32))
         assert np.isfinite(action).all()
 

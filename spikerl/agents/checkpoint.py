@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import hashlib
 import json
 import os
 import tempfile
@@ -64,16 +65,28 @@ class CheckpointError(ValueError):
 # Checkpoints are safetensors files: tensors, and one JSON record in the header's metadata under
 # this key. Nothing in them is code, so loading one can never run any.
 RECORD_KEY = "spikerl"
+DIGEST_KEY = "sha256"
 _HEADER_BYTES = 8  # little-endian u64: the JSON header's length
 CONVERT_COMMAND = "python -m spikerl.convert --trust OLD.pt NEW.pt"
 
 
 def save_checkpoint(path: str | Path, record: dict, tensors: dict[str, torch.Tensor]) -> Path:
-    """Write ``record`` (JSON values only) and ``tensors`` (name → tensor) to ``path`` atomically."""
+    """Write ``record`` (JSON values only) and ``tensors`` (name → tensor) to ``path`` atomically,
+    with a SHA-256 of both that :func:`read_checkpoint` checks."""
     header = json.dumps(record, allow_nan=False)  # strict JSON: a NaN here would not read back
-    payload = safetensors.torch.save({name: t.detach().cpu().contiguous() for name, t in tensors.items()},
-                                     metadata={RECORD_KEY: header})
+    tensors = {name: t.detach().cpu().contiguous() for name, t in tensors.items()}
+    payload = safetensors.torch.save(tensors, metadata={RECORD_KEY: header, DIGEST_KEY: _digest(header, tensors)})
     return atomic_write(path, lambda f: f.write(payload))
+
+
+def _digest(header: str, tensors: dict[str, torch.Tensor]) -> str:
+    """SHA-256 of a record and its tensors (names, dtypes, shapes and bytes, in name order)."""
+    digest = hashlib.sha256(header.encode())
+    for name in sorted(tensors):
+        tensor = tensors[name]
+        digest.update(f"\0{name}\0{tensor.dtype}\0{list(tensor.shape)}\0".encode())
+        digest.update(tensor.contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    return digest.hexdigest()
 
 
 def read_checkpoint(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
@@ -91,10 +104,16 @@ def read_checkpoint(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
         raise CheckpointError(f"{path} is a pickle checkpoint (spikerl's old format), which can run code when loaded; "
                               f"it was not read. If you trust its source, convert it once: {CONVERT_COMMAND}")
     try:
-        record = _header_record(data)
+        header, digest = _header_metadata(data)
+        record = json.loads(header)
+        if not isinstance(record, dict):
+            raise ValueError(f"its {RECORD_KEY!r} record is a {type(record).__name__}, not a JSON object")
         tensors = safetensors.torch.load(data)
     except (ValueError, UnicodeDecodeError, SafetensorError, OverflowError, RecursionError) as error:
         raise CheckpointError(f"{path} is not a spikerl checkpoint: {error}") from None
+    # a flipped bit in a weight would still parse: only the checksum tells the file is not as saved
+    if digest is not None and digest != _digest(header, tensors):
+        raise CheckpointError(f"{path} is corrupt: its content does not match the SHA-256 it was saved with")
     return record, tensors
 
 
@@ -106,7 +125,9 @@ def _is_pickle(data: bytes) -> bool:
                                                 and data[_HEADER_BYTES:_HEADER_BYTES + 1] != b"{")
 
 
-def _header_record(data: bytes) -> dict:
+def _header_metadata(data: bytes) -> tuple[str, str | None]:
+    """The record (JSON text) and checksum in a safetensors header's metadata; checkpoints written
+    before the checksum existed have none."""
     if len(data) < _HEADER_BYTES:
         raise ValueError(f"{len(data)} bytes is too short for a safetensors header")
     length = int.from_bytes(data[:_HEADER_BYTES], "little")
@@ -116,10 +137,10 @@ def _header_record(data: bytes) -> dict:
     metadata = header.get("__metadata__") if isinstance(header, dict) else None
     if not isinstance(metadata, dict) or not isinstance(metadata.get(RECORD_KEY), str):
         raise ValueError(f"it has no {RECORD_KEY!r} record in its metadata")
-    record = json.loads(metadata[RECORD_KEY])
-    if not isinstance(record, dict):
-        raise ValueError(f"its {RECORD_KEY!r} record is a {type(record).__name__}, not a JSON object")
-    return record
+    digest = metadata.get(DIGEST_KEY)
+    if digest is not None and not isinstance(digest, str):
+        raise ValueError(f"its {DIGEST_KEY!r} is not a string")
+    return metadata[RECORD_KEY], digest
 
 
 def architecture_problems(module: nn.Module, state: dict) -> list[str]:
