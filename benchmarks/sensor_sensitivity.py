@@ -1,6 +1,7 @@
 """How much do the scripted reflexes depend on the depth sensor? Eq. 1's pooling, far cutoff and FOV.
 
-    python benchmarks/sensor_sensitivity.py --json benchmarks/results/sensor-sensitivity.json
+    python benchmarks/sensor_sensitivity.py --fov --json benchmarks/results/sensor-sensitivity.json
+    python benchmarks/sensor_sensitivity.py --json benchmarks/results/sensor-sensitivity.json --table
 
 The scripted baseline (with its 4 s side memory and without it) and the straight-line policy fly
 every stored pair of eval-1 and eval-2 through each named sensor (``mav_nav.camera.SENSORS``):
@@ -48,6 +49,22 @@ def row_key(row: dict) -> tuple:
     return row["policy"], row["sensor"], row["world"], row["collision_distance"]
 
 
+def markdown_table(rows: list[dict]) -> str:
+    """The rows as one markdown table: success % (collision %) per world and judged distance."""
+    worlds = sorted({r["world"] for r in rows})
+    distances = sorted({r["collision_distance"] for r in rows}, reverse=True)
+    columns = [(w, d) for d in distances for w in worlds]
+    lines = ["| policy | sensor | " + " | ".join(f"{w} at {d:g} m" for w, d in columns) + " |",
+             "|---|---|" + "---|" * len(columns)]
+    for policy, sensor in dict.fromkeys((r["policy"], r["sensor"]) for r in rows):
+        cells = []
+        for world, distance in columns:
+            row = next((r for r in rows if row_key(r) == (policy, sensor, world, distance)), None)
+            cells.append("–" if row is None else f"{100 * row['success_rate']:.0f} ({100 * row['collision_rate']:.0f})")
+        lines.append(f"| {policy} | {sensor} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2"])
@@ -56,7 +73,13 @@ def main() -> None:
     parser.add_argument("--policies", nargs="+", choices=sorted(POLICIES), default=sorted(POLICIES))
     parser.add_argument("--fov", action="store_true", help="also fly the Kinect sensor with Gazebo's 60° horizontal FOV")
     parser.add_argument("--json", type=Path, help="rows so far, read back and extended")
+    parser.add_argument("--table", action="store_true", help="print --json's rows as a markdown table and stop")
     args = parser.parse_args()
+    if args.table:
+        if not (args.json and args.json.is_file()):
+            parser.error("--table reads the rows of an existing --json file")
+        print(markdown_table(json.loads(args.json.read_text())))
+        return
     bad = [d for d in args.distances if not d > 0]
     if bad:
         parser.error(f"--distances must be > 0 metres, got {bad}")

@@ -92,8 +92,9 @@ class BoxNormalizer:
         if bool((high_t <= low_t).any()):
             dims = torch.nonzero(high_t <= low_t).flatten().tolist()
             raise ValueError(f"high must exceed low in every dim; dims {dims} do not")
-        overflowing = ~torch.isfinite(high_t - low_t)
-        if bool(overflowing.any()):  # (x − low)/inf would map every observation to 0
+        # a one-channel dim divides by its span, and (x − low)/inf would map everything to 0
+        overflowing = ~torch.isfinite(high_t - low_t) & (low_t != -high_t)
+        if bool(overflowing.any()):
             dims = torch.nonzero(overflowing).flatten().tolist()
             raise ValueError(f"the span high - low must be a finite float64; in dims {dims} it overflows "
                              f"(low {low_t[overflowing].tolist()}, high {high_t[overflowing].tolist()})")

@@ -3,6 +3,7 @@ decoder (eq. 6) and the action maps (eq. 7 and the generic Box map)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ from gymnasium.spaces import Box
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, bipolar, rate_decode, uniform_encode
+from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, PopulationNormalizer, bipolar, rate_decode, uniform_encode
 
 F64 = torch.float64
 
@@ -535,3 +536,30 @@ def test_encoder_with_one_generator_per_row_makes_rows_independent():
     assert torch.equal(batched[:, 1:2], alone)
     with pytest.raises(ValueError, match="one per row"):
         uniform_encode(state, 4, rows[:2])
+
+
+def test_a_normalizer_needs_a_dimension_and_a_span_that_does_not_overflow():
+    with pytest.raises(ValueError, match="must bound at least one dimension, got empty bounds"):
+        BoxNormalizer([], [])
+    # (x - low) / inf would map every observation to 0, silently
+    with pytest.raises(ValueError, match=r"span high - low must be a finite float64; in dims \[1\] it overflows"):
+        BoxNormalizer([0.0, -1e308], [1.0, 1.5e308])
+    wide = BoxNormalizer([-1e308], [1e308])  # symmetric: two bipolar channels, no span needed
+    assert wide(np.array([[1e308]])).tolist() == [[1.0, 0.0]]
+
+
+def test_codings_round_trip_through_their_json_spec():
+    from spikerl.coding import coding_from_spec, coding_spec
+
+    codings = [BoxNormalizer([-1.0, 0.0], [1.0, 2.0], "clip"), PopulationNormalizer([-2.0], [3.0], 4, 0.7),
+               BoxActionMap([-2.0, 0.0], [2.0, 1.0], 3), NeuroPlannerVelocityMap((0.2, 1.5, 0.1), 0.1)]
+    for coding in codings:
+        spec = json.loads(json.dumps(coding_spec(coding)))
+        rebuilt = coding_from_spec(spec)
+        assert type(rebuilt) is type(coding) and coding_spec(rebuilt) == spec
+    with pytest.raises(TypeError, match="cannot be saved as data: give it a spec"):
+        coding_spec(lambda obs: obs)
+    with pytest.raises(ValueError, match="coding kind must be one of .*got 'nope'"):
+        coding_from_spec({"kind": "nope"})
+    with pytest.raises(ValueError, match="coding 'box' does not take"):
+        coding_from_spec({"kind": "box", "low": [0.0], "high": [1.0], "colour": "red"})
