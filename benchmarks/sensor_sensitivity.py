@@ -24,7 +24,7 @@ from pathlib import Path
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.batched import evaluate_pairs, summarize
+from collision_judgment import judged_at  # this folder: a row flown and judged as that study flies it
 from mav_nav.camera import SENSORS
 from mav_nav.scripted import ScriptedPolicy, StraightLinePolicy
 
@@ -99,12 +99,8 @@ def main() -> None:
                     key = (policy, sensor, world, distance)
                     if key not in done:
                         camera = available[names[0] if sensor == "any" else sensor]
-                        outcomes = evaluate_pairs(POLICIES[policy](), world, env_kwargs={
-                            "camera": camera, "collision_distance": distance})
-                        summary = summarize(outcomes)
-                        rows.append({"policy": policy, "sensor": sensor, "world": world, "collision_distance": distance,
-                                     **{k: summary[k] for k in ("success_rate", "collision_rate", "out_of_bounds_rate",
-                                                                "truncated_rate")}})
+                        rows.append({**judged_at(policy, POLICIES[policy], {"camera": camera}, world, distance),
+                                     "sensor": sensor})
                         if args.json:
                             atomic_write_json(rows, args.json)
                     row = next(r for r in rows if row_key(r) == key)

@@ -491,12 +491,7 @@ class ActorCriticAgent:
         record = {
             "format": CHECKPOINT_FORMAT,
             "agent_class": type(self).__name__,
-            "config": self.config.to_dict(),
-            "observation_space": _box_spec(self.observation_space),
-            "action_space": _box_spec(self.action_space),
-            "critic_observation_space": None if self.critic_observation_space is None else _box_spec(self.critic_observation_space),
-            "normalizer": coding_spec(self.normalizer),
-            "action_map": coding_spec(self.action_map),
+            **self._description(),
             "modules": sorted(modules),
             "optimizers": optimizers,
             "rng": self.rng.bit_generator.state,
