@@ -1,8 +1,8 @@
 """Forward+backward time and memory of the paper's actor under each backend, against the ANN.
 
-    python benchmarks/backends.py                 # T = 5, 10, 15, 20, 25; batch 256
-    python benchmarks/backends.py --steps 5 25 --repeats 10
-    python benchmarks/backends.py --no-compiled       # skip the opt-in torch.compile backends
+    python -m benchmarks.backends                 # T = 5, 10, 15, 20, 25; batch 256
+    python -m benchmarks.backends --steps 5 25 --repeats 10
+    python -m benchmarks.backends --no-compiled       # skip the opt-in torch.compile backends
 
 For each T: the median time (all cells of a T timed in turns, round-robin) of one forward+backward of the spiking actor 21→512→512→512→4
 (uniform-encoded input spikes, rate decoding, a random upstream gradient on the rates) under
@@ -24,11 +24,10 @@ from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import interleaved_median_times, reset_peak_rss, rss_bytes, saved_for_backward_bytes  # noqa: E402
+from benchmarks.common import interleaved_median_times, reset_peak_rss, rss_bytes, saved_for_backward_bytes
 
-from spikerl import TSLIF, SpikingMLP, uniform_encode  # noqa: E402
-from spikerl.agents import AnnActor, SpikingActor  # noqa: E402
+from spikerl import TSLIF, SpikingMLP, uniform_encode
+from spikerl.agents import AnnActor, SpikingActor
 
 SIZES = [21, 512, 512, 512, 4]
 BACKENDS = ["stbp", "bptt", "slayer"]

@@ -1,11 +1,11 @@
 """Agent steps per second of the MAV navigation env, split into physics, control and camera.
 
-    python benchmarks/env_speed.py                 # 1500 timed steps per row
-    python benchmarks/env_speed.py --steps 3000 --pairs 100
+    python -m benchmarks.env_speed                 # 1500 timed steps per row
+    python -m benchmarks.env_speed --steps 3000 --pairs 100
 
 Rows: one ``MAVNavEnv`` (train-4 and eval-2 with the default 120 Hz controller, the plain env;
 train-4 with the controller at every 240 Hz physics step; train-4 with the actor's obstacle
-memory, :mod:`mav_nav.obstacle_memory`; train-4 in the shipped configuration, history 10/20/40
+memory, :mod:`mav_nav.task.obstacle_memory`; train-4 in the shipped configuration, history 10/20/40
 and the memory) stepped with seeded random actions, resetting (take-off included) whenever an
 episode ends; then the batched runner (:func:`mav_nav.evaluate_pairs`, the scripted baseline over
 eval-1's stored pairs, all episodes at once, one policy call per control step).
@@ -35,11 +35,11 @@ from typing import Any, Callable
 import numpy as np
 
 from mav_nav import MAVNavEnv, Rates, ScriptedPolicy, evaluate_pairs, load_pairs
-from mav_nav.bullet import p
-from mav_nav.camera import CameraConfig, camera_pose, projection_matrix
-from mav_nav.simulator import build_scene
-from mav_nav.vehicle import rotation_matrix
-from mav_nav.worlds import load_world
+from mav_nav.sim.bullet import p
+from mav_nav.sim.camera import CameraConfig, camera_pose, projection_matrix
+from mav_nav.sim.simulator import build_scene
+from mav_nav.sim.vehicle import rotation_matrix
+from mav_nav.sim.worlds import load_world
 
 
 class SingleEnvRun:

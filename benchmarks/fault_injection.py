@@ -1,6 +1,6 @@
 """How reliably do checkpoints and resume survive bad files and kills? Counts, not pass/fail.
 
-    python benchmarks/fault_injection.py --mutations 500 --kills 10 --json benchmarks/results/fault-injection.json
+    python -m benchmarks.fault_injection --mutations 500 --kills 10 --json benchmarks/results/fault-injection.json
 
 - Damaged files: a checkpoint of a small trained agent, truncated at a random length, with
   random bits flipped or a random run of bytes overwritten (``--mutations`` of each kind), plus
@@ -36,9 +36,8 @@ import torch
 from spikerl.agents import DDPG, AgentConfig, load_agent
 from spikerl.agents.checkpoint import CheckpointError, atomic_write_json
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))  # the tiny world and config the tests use
-from mav_tiny import train_args, write_tiny_files  # noqa: E402
+from tests.mav_tiny import train_args, write_tiny_files  # the tiny world and config the tests use
+
 
 
 class Payload:
@@ -94,7 +93,7 @@ def file_faults(directory: Path, mutations: int, seed: int) -> dict:
 
 
 def kill_faults(directory: Path, kills: int, seed: int, checkpoint_seconds: float) -> list[dict]:
-    from mav_nav.cli import main
+    from mav_nav.experiment.cli import main
 
     files = write_tiny_files(directory)
     rng = np.random.default_rng(seed)

@@ -10,24 +10,21 @@ the batched throughput at 100 observations (the evaluation case). Median of many
 warm-up, under ``torch.inference_mode`` with one thread (on-board computers are small), ratios
 to the ANN measured in the same process. A script, not a test: it prints a table.
 
-    python benchmarks/inference.py [--time-steps 5 10 25] [--backend stbp] [--threads 1]
+    python -m benchmarks.inference [--time-steps 5 10 25] [--backend stbp] [--threads 1]
 """
 
 from __future__ import annotations
 
 import argparse
 import platform
-import sys
-from pathlib import Path
 from typing import Callable, Sequence
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median_time  # noqa: E402
+from benchmarks.common import median_time
 
-from spikerl import TSLIF, NeuroPlannerVelocityMap, backends  # noqa: E402
-from spikerl.agents import AnnActor, SpikingActor  # noqa: E402
+from spikerl import TSLIF, NeuroPlannerVelocityMap, backends
+from spikerl.agents import AnnActor, SpikingActor
 
 SIZES = (21, 512, 512, 512, 4)
 

@@ -1,8 +1,8 @@
 """Where the MAV curriculum's training time goes: simulation, acting, updates, logging.
 
-    python benchmarks/mav_training.py                      # 1 and 2 torch threads
-    python benchmarks/mav_training.py --run runs/hddpg-stbp-T5-s0 --threads 1
-    python benchmarks/mav_training.py --run runs/hddpg-stbp-compiled-T5-s0   # that run's setup (its history, config)
+    python -m benchmarks.mav_training                      # 1 and 2 torch threads
+    python -m benchmarks.mav_training --run runs/hddpg-stbp-T5-s0 --threads 1
+    python -m benchmarks.mav_training --run runs/hddpg-stbp-compiled-T5-s0   # that run's setup (its history, config)
 
 Times the parts of one vector step of ``python -m mav_nav train`` with the task's config
 (paper sizes, batch 256) for DDPG and HDDPG on the stbp and stbp-compiled backends: stepping
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -30,13 +29,12 @@ import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from mav_nav.env import MAVNavEnv, check_history
-from mav_nav.results import CELL_FIELDS
-from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.training import DEFAULT_ENVS, agent_config, make_agent
+from mav_nav.task.env import MAVNavEnv, check_history
+from mav_nav.experiment.results import CELL_FIELDS
+from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.experiment.training import DEFAULT_ENVS, agent_config, make_agent
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median_time  # noqa: E402
+from benchmarks.common import median_time
 
 ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-compiled", "hddpg", "stbp-compiled"))
 

@@ -1,8 +1,8 @@
 """Pendulum-v1 benchmark: DDPG and HDDPG (stbp, T = 5) for 3 seeds, within 30 000 steps each.
 
-    python benchmarks/pendulum.py                       # all 6 runs, 2 at a time
-    python benchmarks/pendulum.py --agents hddpg --seeds 0 --steps 5000
-    python benchmarks/pendulum.py --table               # print the table from finished results
+    python -m benchmarks.pendulum                       # all 6 runs, 2 at a time
+    python -m benchmarks.pendulum --agents hddpg --seeds 0 --steps 5000
+    python -m benchmarks.pendulum --table               # print the table from finished results
 
 Every run evaluates 10 deterministic episodes (fixed evaluation seeds, a fixed encoder
 generator) every ``--eval-every`` steps, checkpoints at the same points, and resumes from its

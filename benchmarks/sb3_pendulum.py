@@ -1,7 +1,7 @@
 """Pendulum-v1: Stable-Baselines3's TD3 with spikerl's spiking policy against spikerl's own HDDPG with TD3's update.
 
-    python benchmarks/sb3_pendulum.py --json benchmarks/results/sb3-pendulum.json   # 3 seeds × 30 000 steps
-    python benchmarks/sb3_pendulum.py --seeds 0 --steps 2000                         # a smoke run
+    python -m benchmarks.sb3_pendulum --json benchmarks/results/sb3-pendulum.json   # 3 seeds × 30 000 steps
+    python -m benchmarks.sb3_pendulum --seeds 0 --steps 2000                         # a smoke run
 
 Both learners train the same spiking actor, the "hddpg" entry of ``benchmarks/configs/pendulum.json``
 (10 Gaussian receptive fields per observation dimension, 256-256 TS-LIF hidden layers, 5 rate

@@ -1,7 +1,7 @@
 """What subnormal population rates cost an HDDPG update (the MAV task's agent).
 
-    python benchmarks/subnormal_rates.py
-    python benchmarks/subnormal_rates.py --json benchmarks/results/subnormal-rates.json
+    python -m benchmarks.subnormal_rates
+    python -m benchmarks.subnormal_rates --json benchmarks/results/subnormal-rates.json
 
 HDDPG's critic reads the population-coded state (``PopulationNormalizer``, 10 Gaussian fields per
 channel). A field about 7 spacings from the value has a rate in float32's subnormal range, and
@@ -17,18 +17,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import torch
 
-from mav_nav.task_settings import DEFAULT_HISTORY
-from mav_nav.training import agent_config, make_agent
+from mav_nav.task.task_settings import DEFAULT_HISTORY
+from mav_nav.experiment.training import agent_config, make_agent
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import interleaved_median_times  # noqa: E402
+from benchmarks.common import interleaved_median_times
 
 BUFFER = 5000  # the update's cost does not depend on the capacity; this keeps memory small
 

@@ -100,8 +100,8 @@ def test_a_crafted_pickle_runs_nothing_on_any_library_load_path(tmp_path, zipped
 
 
 def test_a_crafted_pickle_runs_nothing_on_any_cli_path(tmp_path):
-    from mav_nav.cli import main
-    from mav_nav.demo import run_demo
+    from mav_nav.experiment.cli import main
+    from mav_nav.experiment.demo import run_demo
 
     marker = tmp_path / "pwned"
     policies = tmp_path / "policies"
@@ -388,7 +388,7 @@ def kill_during(tmp_path: Path, files: Path, when: str) -> tuple[Path, int]:
 
 @pytest.mark.parametrize("when", ["training", "save"])
 def test_kill_9_then_resume_loses_at_most_the_steps_since_the_last_checkpoint(tmp_path, when, capsys):
-    from mav_nav.cli import main
+    from mav_nav.experiment.cli import main
     from mav_tiny import write_tiny_files
 
     files = write_tiny_files(tmp_path)

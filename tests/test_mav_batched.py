@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from mav_nav import MAVNavBatch, MAVNavEnv, ScriptedPolicy, StraightLinePolicy, evaluate_pairs, load_pairs, summarize
-from mav_nav.batched import OUTCOMES
-from mav_nav.camera import OLD_SENSOR, sensor_camera
+from mav_nav.task.batched import OUTCOMES
+from mav_nav.sim.camera import OLD_SENSOR, sensor_camera
 
 PAIRS = load_pairs("eval-1")[:4]
 # The scripted outcomes these tests count on were found with the all-pixel sensor.

@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mav_nav.bullet import p
-from mav_nav.camera import (KINECT_CUTOFF, OLD_SENSOR, SENSORS, CameraConfig, pixel_rays, pool_depth, projection_matrix,
+from mav_nav.sim.bullet import p
+from mav_nav.sim.camera import (KINECT_CUTOFF, OLD_SENSOR, SENSORS, CameraConfig, pixel_rays, pool_depth, projection_matrix,
                             render_depth, sensor_camera, zbuffer_to_metres)
-from mav_nav.env import MAVNavEnv
-from mav_nav.simulator import MAVSimulator, build_scene
-from mav_nav.vehicle import rotation_matrix
-from mav_nav.worlds import load_world
+from mav_nav.task.env import MAVNavEnv
+from mav_nav.sim.simulator import MAVSimulator, build_scene
+from mav_nav.sim.vehicle import rotation_matrix
+from mav_nav.sim.worlds import load_world
 
 # The renderer against ray casting: every pixel, before a sensor's cutoff leaves some out.
 CONFIG = CameraConfig(cutoff=None)

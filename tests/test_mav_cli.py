@@ -15,9 +15,9 @@ import torch
 
 from spikerl.agents import load_agent
 
-from mav_nav.cli import main
-from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.training import EvaluationPolicy, Stage, agent_config, hold_run_dir, make_agent, run_history, train
+from mav_nav.experiment.cli import main
+from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.experiment.training import EvaluationPolicy, Stage, agent_config, hold_run_dir, make_agent, run_history, train
 from mav_tiny import TINY, train_args, write_tiny_files
 
 
@@ -163,7 +163,8 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
 
 def envs_made(monkeypatch, attribute: str) -> list:
     """``attribute`` of every MAVNavEnv that training and evaluation make from now on, in order."""
-    from mav_nav import batched, training
+    from mav_nav.experiment import training
+    from mav_nav.task import batched
 
     made = []
 
@@ -178,8 +179,8 @@ def envs_made(monkeypatch, attribute: str) -> list:
 
 
 def test_a_training_collision_distance_ends_training_episodes_there_and_evaluation_keeps_table_1s(files, monkeypatch):
-    from mav_nav import training
-    from mav_nav.results import digest_run
+    from mav_nav.experiment import training
+    from mav_nav.experiment.results import digest_run
 
     made = envs_made(monkeypatch, "collision_distance")
     out = files / "margin"
@@ -203,9 +204,9 @@ def test_a_training_collision_distance_ends_training_episodes_there_and_evaluati
 
 
 def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(files, monkeypatch):
-    from mav_nav import training
-    from mav_nav.reward import ProximityPenalty
-    from mav_nav.results import digest_run
+    from mav_nav.experiment import training
+    from mav_nav.task.reward import ProximityPenalty
+    from mav_nav.experiment.results import digest_run
 
     made = envs_made(monkeypatch, "proximity_penalty")
     out = files / "penalized"
@@ -250,7 +251,7 @@ def test_resume_refuses_flags_that_disagree_with_the_stored_run(files):
 
 
 def test_add_stage_extends_a_finished_run_and_the_digest_names_the_longer_curriculum(files):
-    from mav_nav.results import digest_run
+    from mav_nav.experiment.results import digest_run
 
     out = files / "extended"
     main(train_args(files, out))
@@ -320,7 +321,7 @@ def test_debug_shows_the_traceback_of_a_user_error(files, capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("Traceback (most recent call last):") and "load_world" in err
-    assert "mav_nav.worlds.WorldError: world must be a shipped name" in err
+    assert "mav_nav.sim.worlds.WorldError: world must be a shipped name" in err
 
 
 def test_python_m_mav_nav_exits_2_with_one_line_for_a_user_error(tmp_path):
@@ -331,7 +332,7 @@ def test_python_m_mav_nav_exits_2_with_one_line_for_a_user_error(tmp_path):
 
 
 def test_a_train_that_fails_to_start_leaves_no_folder_behind(files, capsys, monkeypatch):
-    from mav_nav import training
+    from mav_nav.experiment import training
 
     nested = files / "new" / "deeper" / "run"
     refused(capsys, ["train", "--worlds", "nowhere", "--out", str(nested), "--no-progress"], "world must be a shipped name")
@@ -427,8 +428,8 @@ def test_evaluate_writes_episodes_and_summary(checkpoints, capsys):
 
 
 def test_an_evaluation_without_a_success_writes_strict_json_with_null_means(checkpoints, capsys, monkeypatch):
-    from mav_nav import training
-    from mav_nav.results import digest_evaluation, markdown_table
+    from mav_nav.experiment import training
+    from mav_nav.experiment.results import digest_evaluation, markdown_table
 
     flown = training.evaluate_pairs
     monkeypatch.setattr(training, "evaluate_pairs", lambda *args, **kwargs: flown(*args, max_steps=3, **kwargs))  # all time out
@@ -464,7 +465,7 @@ def test_evaluate_keeps_checkpoints_of_the_same_name_apart(checkpoints):
 
 
 def test_evaluate_on_a_world_file_names_its_files_after_the_world(checkpoints):
-    from mav_nav.worlds import WORLDS_DIR
+    from mav_nav.sim.worlds import WORLDS_DIR
 
     copies = checkpoints / "worlds"
     copies.mkdir()
@@ -509,8 +510,8 @@ def test_energy_refuses_more_pairs_than_the_world_stores(checkpoints, capsys):
 
 
 def test_batched_evaluation_of_a_pair_does_not_depend_on_its_batch(checkpoints):
-    from mav_nav.batched import evaluate_pairs
-    from mav_nav.worlds import load_pairs
+    from mav_nav.task.batched import evaluate_pairs
+    from mav_nav.sim.worlds import load_pairs
 
     agent = load_agent(checkpoints / "hddpg.pt")
     pairs = load_pairs("eval-1")[:3]

@@ -13,10 +13,10 @@ from gymnasium.utils.env_checker import check_env
 
 import mav_nav
 from mav_nav import DEFAULT_MAX_STEPS, MAVNavEnv, NeuroPlannerVelocityMap, load_pairs, load_world, shipped_worlds
-from mav_nav.bullet import p
-from mav_nav.env import ACTION_TOLERANCE
-from mav_nav.observation import normalize_state
-from mav_nav.simulator import MAVSimulator
+from mav_nav.sim.bullet import p
+from mav_nav.task.env import ACTION_TOLERANCE
+from mav_nav.task.observation import normalize_state
+from mav_nav.sim.simulator import MAVSimulator
 
 INFO_KEYS = {"state", "position", "yaw", "velocity", "yaw_rate", "goal", "distance_to_goal", "path_length",
              "mean_speed", "steps", "is_success", "collision", "out_of_bounds"}
@@ -257,7 +257,7 @@ def test_step_and_reset_after_close_are_refused():
     ({"max_steps": 1.5}, TypeError, "max_steps must be an int >= 1, got float 1.5"),
 ])
 def test_bad_constructor_arguments_are_refused_by_name_before_the_simulator_connects(kwargs, error, message, monkeypatch):
-    from mav_nav import env as env_module
+    from mav_nav.task import env as env_module
 
     def no_simulator(*args, **kw):
         raise AssertionError("the simulator was made before the arguments were checked")
@@ -283,7 +283,7 @@ def test_the_simulator_is_deterministic_across_instances():
 
 
 def test_importing_the_simulator_prints_nothing():
-    result = subprocess.run([sys.executable, "-c", "import mav_nav.simulator"], capture_output=True, text=True, check=True)
+    result = subprocess.run([sys.executable, "-c", "import mav_nav.sim.simulator"], capture_output=True, text=True, check=True)
     assert result.stdout == "" and result.stderr == ""
 
 

@@ -7,10 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mav_nav.camera import CameraConfig
-from mav_nav.failures import (CATEGORIES, clearance, collided_obstacle, collision_report, collision_reports,
+from mav_nav.sim.camera import CameraConfig
+from mav_nav.studies.failures import (CATEGORIES, clearance, collided_obstacle, collision_report, collision_reports,
                               course_clearance, in_view, obstacle_outline, summarize_collisions)
-from mav_nav.worlds import load_world, world_to_dict
+from mav_nav.sim.worlds import load_world, world_to_dict
 
 CAMERA = CameraConfig()
 HALF_FOV = math.radians(CAMERA.horizontal_fov_deg) / 2

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from mav_nav import observation
-from mav_nav.observation import (
+from mav_nav.task import observation
+from mav_nav.task.observation import (
     OBSERVATION_SIZE,
     STATE_SIZE,
     denormalize,

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mav_nav.camera import CameraConfig, pixel_rays, sensor_camera
-from mav_nav.env import MAVNavEnv
-from mav_nav.observation import D_MIN, DEPTH_CHANNELS
-from mav_nav.obstacle_memory import BORDER, CELL, FLOOR_HEIGHT, HEIGHT_MARGIN, ObstacleMemory, depth_points, nearness
-from mav_nav.surroundings import REACH, SECTORS
-from mav_nav.vehicle import rotation_matrix
-from mav_nav.worlds import World, load_world, xy_distance_to_boundary, xy_distance_to_footprint
+from mav_nav.sim.camera import CameraConfig, pixel_rays, sensor_camera
+from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.observation import D_MIN, DEPTH_CHANNELS
+from mav_nav.task.obstacle_memory import BORDER, CELL, FLOOR_HEIGHT, HEIGHT_MARGIN, ObstacleMemory, depth_points, nearness
+from mav_nav.task.surroundings import REACH, SECTORS
+from mav_nav.sim.vehicle import rotation_matrix
+from mav_nav.sim.worlds import World, load_world, xy_distance_to_boundary, xy_distance_to_footprint
 
 CAMERA = CameraConfig()
 LEVEL = rotation_matrix((0.0, 0.0, 0.0, 1.0))

@@ -11,16 +11,16 @@ import torch
 
 from spikerl.agents import load_agent
 
-from mav_nav.cli import main
-from mav_nav.env import MAVNavEnv
-from mav_nav.reward import ProximityPenalty
-from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, agent_config, observation_settings
-from mav_nav.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
-from mav_nav.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
+from mav_nav.experiment.cli import main
+from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.reward import ProximityPenalty
+from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.experiment.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, agent_config, observation_settings
+from mav_nav.experiment.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
+from mav_nav.experiment.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
                              method_label, method_rows, select_variants, variant)
-from mav_nav.plots import variant_dashes
-from mav_nav.sweep import Cell, cell_commands, grid, run_sweep
+from mav_nav.experiment.plots import variant_dashes
+from mav_nav.experiment.sweep import Cell, cell_commands, grid, run_sweep
 from mav_tiny import tiny_schedule, write_tiny_files
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -202,14 +202,14 @@ def test_runs_evaluated_on_fewer_pairs_are_not_averaged_with_full_evaluations():
 
 
 def test_success_figure_draws_a_world_the_paper_does_not_report(tmp_path):
-    from mav_nav.plots import success_rates
+    from mav_nav.experiment.plots import success_rates
 
     result = {"runs": [_evaluated(0, 0.2, worlds=("train-4",))], "paper_success": PAPER_SUCCESS}
     assert success_rates(result, tmp_path / "f.png").read_bytes().startswith(PNG_SIGNATURE)
 
 
 def test_reward_figure_has_a_panel_per_stage_and_all_figures_wait_for_a_finished_stage(tmp_path):
-    from mav_nav.plots import all_figures, reward_curves, stage_curves
+    from mav_nav.experiment.plots import all_figures, reward_curves, stage_curves
 
     stage = {"world": "tiny", "reward_curve": [1.0, 2.0]}
     run = {**_evaluated(0, 0.2), "stages": [stage, {**stage, "reward_curve": [5.0]}], "trajectories": {}}
@@ -400,7 +400,7 @@ def test_ship_refuses_an_unfinished_run(tmp_path):
 
 
 def test_load_for_inference_flies_a_compiled_backend_as_its_eager_twin(tmp_path):
-    from mav_nav.training import agent_config, load_for_inference, make_agent
+    from mav_nav.experiment.training import agent_config, load_for_inference, make_agent
     from mav_tiny import TINY
 
     make_agent("hddpg", agent_config("hddpg", backend="stbp-compiled", **TINY)).save(tmp_path / "h.pt")
@@ -412,7 +412,7 @@ def test_load_for_inference_flies_a_compiled_backend_as_its_eager_twin(tmp_path)
 
 @pytest.mark.parametrize("name", SHIPPED_POLICIES)
 def test_shipped_policies_load_into_the_current_code_and_fly(name):
-    from mav_nav.training import load_for_inference
+    from mav_nav.experiment.training import load_for_inference
 
     record = shipped_policy_records()[name]
     agent = load_for_inference(POLICY_DIR / name)  # the eager twin of a compiled backend: no compile in the test
@@ -429,8 +429,8 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
 
 
 def test_the_committed_digest_labels_every_run_with_its_sensor_so_sensors_never_average_together():
-    from mav_nav.camera import SENSORS
-    from mav_nav.results import SENSOR_LABELS
+    from mav_nav.sim.camera import SENSORS
+    from mav_nav.experiment.results import SENSOR_LABELS
 
     digest = json.loads((Path(__file__).resolve().parents[1] / "examples/mav_nav/results/results.json").read_text())
     assert digest["runs"] and all(run["sensor"] in SENSORS for run in digest["runs"])
@@ -446,7 +446,7 @@ def test_the_committed_digest_labels_every_run_with_its_sensor_so_sensors_never_
 
 def test_the_paper_config_is_table_1_with_one_update_per_environment_step():
     """configs/paper.json against Table I of the paper, field by field."""
-    from mav_nav.training import CONFIG_FILE, DEFAULT_ENVS
+    from mav_nav.experiment.training import CONFIG_FILE, DEFAULT_ENVS
 
     overlay = json.loads((CONFIG_FILE.parent / "paper.json").read_text())
     table_1 = {"actor_lr": 1e-5, "critic_lr": 1e-4, "buffer_size": 100_000, "tau": 0.01, "batch_size": 256,

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from mav_nav.env import MAVNavEnv
-from mav_nav.reward import (COLLISION_REWARD, GOAL_DISTANCE, GOAL_REWARD, PROGRESS_GAIN, ProximityPenalty, collides,
+from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.reward import (COLLISION_REWARD, GOAL_DISTANCE, GOAL_REWARD, PROGRESS_GAIN, ProximityPenalty, collides,
                             distance_to_solids, judge_step, nearest_obstacle, out_of_bounds)
-from mav_nav.worlds import load_world
+from mav_nav.sim.worlds import load_world
 
 WORLD = load_world({
     "name": "judge", "arena": {"size": [12.0, 12.0], "height": 3.0, "walls": True},

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mav_nav.env import MAVNavEnv
-from mav_nav.reward import nearest_obstacle
-from mav_nav.surroundings import REACH, SECTORS, surroundings, surroundings_space
-from mav_nav.worlds import load_world
+from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.reward import nearest_obstacle
+from mav_nav.task.surroundings import REACH, SECTORS, surroundings, surroundings_space
+from mav_nav.sim.worlds import load_world
 
 # one low pillar west of the origin, one tall pillar east of it, walls 6 m away
 WORLD = load_world({

@@ -5,12 +5,12 @@ import json
 import pytest
 from hypothesis import given, settings as hypothesis_settings, strategies as st
 
-from mav_nav.camera import DEFAULT_SENSOR, OLD_SENSOR, SENSORS
-from mav_nav.cli import build_parser, task_settings
-from mav_nav.reward import ProximityPenalty
-from mav_nav.sweep import setting_flags
-from mav_nav.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.worlds import COLLISION_DISTANCE
+from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR, SENSORS
+from mav_nav.experiment.cli import build_parser, task_settings
+from mav_nav.task.reward import ProximityPenalty
+from mav_nav.experiment.sweep import setting_flags
+from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.sim.worlds import COLLISION_DISTANCE
 
 histories = st.lists(st.integers(1, 80), max_size=4, unique=True).map(lambda h: tuple(sorted(h)))
 distances = st.sampled_from([0.5, 0.6, 0.75, 1.0])

@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mav_nav.simulator import MAVSimulator
-from mav_nav.step_response import STEPS, empty_world, settling_time, step_response
-from mav_nav.vehicle import GRAVITY, Rates, VehicleParams, mix, rotation_matrix, unmix, yaw_of
+from mav_nav.sim.simulator import MAVSimulator
+from mav_nav.studies.step_response import STEPS, empty_world, settling_time, step_response
+from mav_nav.sim.vehicle import GRAVITY, Rates, VehicleParams, mix, rotation_matrix, unmix, yaw_of
 
 PARAMS = VehicleParams()
 

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mav_nav.worlds import (
+from mav_nav.sim.worlds import (
     COLLISION_DISTANCE,
     EVAL_PAIR_COUNT,
     EVAL_PAIR_SEEDS,

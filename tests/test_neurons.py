@@ -343,7 +343,7 @@ def test_surrogate_in_network_changes_gradient_not_spikes():
 def test_a_layer_pinned_outside_the_rectangular_window_gets_no_gradient(seed, time_steps, side, backend):
     # A trained actor whose output neurons fire at every step (or never) for a state has their
     # voltages outside eq. 28's window: under the rectangular surrogate nothing moves them again
-    # for that state, under the exponential one something still does (benchmarks/surrogate_reach.py).
+    # for that state, under the exponential one something still does (examples/mav_nav/studies/surrogate_reach.py).
     generator = torch.Generator().manual_seed(seed)
     x = (torch.rand(time_steps, 4, 6, generator=generator, dtype=F64) < 0.5).to(F64)
     grads = {}

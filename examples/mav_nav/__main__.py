@@ -1,5 +1,5 @@
-"""``python -m mav_nav``: see :mod:`mav_nav.cli`."""
+"""``python -m mav_nav``: see :mod:`mav_nav.experiment.cli`."""
 
-from mav_nav.cli import main
+from mav_nav.experiment.cli import main
 
 main()

@@ -1,0 +1,1 @@
+"""The simulator layer: pybullet scenes, the quadrotor and its controller, the depth camera, the worlds."""

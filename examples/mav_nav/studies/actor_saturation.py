@@ -1,0 +1,58 @@
+"""Is a trained actor bang-bang? The share of its rate outputs pinned at the ends of [0, 1].
+
+    python -m mav_nav.studies actor_saturation --checkpoints runs/*/checkpoint.pt --json examples/mav_nav/studies/results/actor-saturation.json
+
+For each checkpoint saved with its replay buffer, runs the actor without exploration noise on
+``--states`` states drawn from the buffer (the last 100 000 transitions the run met: the later
+curriculum worlds) and prints, per rate channel, the share of outputs ≥ 0.99 and ≤ 0.01, and
+the mean and spread of the vertical velocity command (eq. 7: v_z = α3 (a4 − a3)). A sigmoid
+output pinned at an end has almost no gradient left; a spiking output neuron that fires at every
+step or never has its membrane mostly far from threshold, where the rectangular surrogate
+(eq. 28) is zero. A share near 1 is an output the actor loss can hardly move any more. One
+thread; the same states per checkpoint.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from mav_nav.studies.common import checkpoint_parser, measure_checkpoints, replay_states
+
+from mav_nav.experiment.training import load_for_inference
+
+PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
+
+
+def saturation(checkpoint: Path, count: int, seed: int) -> dict:
+    """The row of one checkpoint: pinned shares per rate channel and the v_z command's statistics."""
+    agent = load_for_inference(checkpoint)
+    states, _ = replay_states(agent, count, seed, checkpoint)
+    with torch.no_grad():
+        rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
+        v_z = agent.action_map(rates)[:, 2].numpy()
+    rates = rates.numpy()
+    return {"checkpoint": str(checkpoint), "agent": type(agent).__name__,
+            "pinned_high": (rates >= 1 - PINNED).mean(0).tolist(), "pinned_low": (rates <= PINNED).mean(0).tolist(),
+            "pinned": float(((rates >= 1 - PINNED) | (rates <= PINNED)).mean()),
+            "v_z_mean": float(v_z.mean()), "v_z_std": float(v_z.std())}
+
+
+def main() -> None:
+    args = checkpoint_parser(__doc__, 3000, "checkpoints saved with their buffer").parse_args()
+    torch.set_num_threads(1)
+
+    def line(row: dict) -> str:
+        high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))
+        return (f"{row['checkpoint']:>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "
+                f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f}")
+
+    measure_checkpoints(args.checkpoints, lambda c: saturation(c, args.states, args.seed),
+                        f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
+                        f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8}", line, args.json,
+                        states=args.states, seed=args.seed, pinned_within=PINNED)
+
+
+if __name__ == "__main__":
+    main()

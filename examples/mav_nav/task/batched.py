@@ -1,0 +1,181 @@
+"""Many episodes at once: a vector of pybullet DIRECT clients and a batched evaluation loop.
+
+:func:`evaluate_pairs` runs a policy over start/goal pairs (a world's 100 stored evaluation pairs
+by default) with exactly one policy call per control step for all episodes still flying, so a
+spiking actor evaluates a whole batch per call. The simulators step one after another in this
+process: on a shared machine that is the honest use of one core, and the aggregate rate is that
+of a single env (``benchmarks/env_speed.py`` measures both).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+from spikerl.validation import check_int
+
+from mav_nav.task.env import DEFAULT_MAX_STEPS, MAVNavEnv
+from mav_nav.sim.worlds import Pair, World, load_pairs, load_world, pair_from
+
+OUTCOMES = ("success", "collision", "out_of_bounds", "truncated")
+Policy = Callable[[np.ndarray], Any]  # obs [B, 21] float32 → actions [B, 3] (array-like)
+
+
+@dataclass
+class EpisodeOutcome:
+    """One finished episode.
+
+    ``outcome`` is one of ``OUTCOMES``; ``trajectory`` is ``[steps + 1, 4]`` (x, y, z, yaw) from
+    the end of take-off to the last step; ``mean_speed`` = path length / flight time.
+    """
+
+    index: int
+    pair: Pair
+    outcome: str
+    steps: int
+    total_reward: float
+    path_length: float
+    mean_speed: float
+    final_distance: float
+    trajectory: np.ndarray
+
+    @property
+    def success(self) -> bool:
+        """Whether the episode reached its goal."""
+        return self.outcome == "success"
+
+
+def _outcome(info: Mapping[str, Any], truncated: bool) -> str | None:
+    if info["is_success"]:
+        return "success"
+    if info["collision"]:
+        return "collision"
+    if info["out_of_bounds"]:
+        return "out_of_bounds"
+    return "truncated" if truncated else None
+
+
+class MAVNavBatch:
+    """``size`` independent :class:`MAVNavEnv` (one pybullet DIRECT client each) on one world."""
+
+    def __init__(self, world: str | dict | World, size: int, **env_kwargs: Any):
+        size = check_int("size", size, minimum=1)
+        if env_kwargs.get("render_mode") is not None:
+            raise ValueError(f"the batched runner is headless; render_mode must be None, got {env_kwargs['render_mode']!r}")
+        self.world = load_world(world)
+        self.envs = [MAVNavEnv(self.world, **env_kwargs) for _ in range(size)]
+
+    def __len__(self) -> int:
+        return len(self.envs)
+
+    def reset(self, pairs: Sequence[Pair]) -> tuple[np.ndarray, list[dict]]:
+        """Reset the first ``len(pairs)`` envs onto the pairs; ``[n, 21]`` observations and infos."""
+        if len(pairs) > len(self.envs):
+            raise ValueError(f"pairs must number at most the batch size {len(self.envs)}, got {len(pairs)}")
+        results = [env.reset(options={"pair": pair}) for env, pair in zip(self.envs, pairs)]
+        return np.stack([r[0] for r in results]), [r[1] for r in results]
+
+    def step(self, actions: np.ndarray, indices: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """Step envs ``indices`` with ``actions[k]`` for ``indices[k]``; stacked results."""
+        results = [self.envs[i].step(a) for i, a in zip(indices, actions)]
+        obs, rewards, terminated, truncated, infos = zip(*results)
+        return np.stack(obs), np.array(rewards), np.array(terminated), np.array(truncated), list(infos)
+
+    def close(self) -> None:
+        """Release every env's pybullet client."""
+        for env in self.envs:
+            env.close()
+
+
+def _check_actions(actions: Any, observations: np.ndarray) -> np.ndarray:
+    actions = np.asarray(actions, dtype=np.float64)
+    rows = len(observations)
+    if actions.shape != (rows, 3):
+        raise ValueError(f"policy must return actions of shape [{rows}, 3] for observations of shape "
+                         f"{list(observations.shape)}, got {list(actions.shape)}")
+    return actions
+
+
+def evaluate_pairs(
+    policy: Policy,
+    world: str | dict | World,
+    pairs: Sequence[Pair | Mapping[str, Any]] | None = None,
+    *,
+    batch_size: int | None = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    env_kwargs: Mapping[str, Any] | None = None,
+    observe: Callable[[np.ndarray], None] | None = None,
+) -> list[EpisodeOutcome]:
+    """Fly ``policy`` from every pair's start to its goal; one policy call per control step.
+
+    ``policy(obs)`` gets the ``[B, 21]`` float32 observations of a batch of B episodes and returns
+    ``[B, 3]`` actions (numpy, a CPU tensor, anything ``np.asarray`` takes). Row k is the same
+    episode for the whole batch (so a policy may keep per-row memory); rows of episodes that
+    have ended repeat their last observation and their actions are ignored. A policy with a
+    ``reset(batch_size)`` method has it called before each batch. ``pairs`` defaults to the
+    world's stored evaluation pairs. ``batch_size`` (default: all pairs) caps the number of
+    simultaneous simulators; more pairs are run in consecutive batches. ``observe``, if given,
+    is called at every control step with a copy of the observations of the episodes still
+    running (the ones whose actions count). Returns one :class:`EpisodeOutcome` per pair, in
+    the pairs' order.
+    """
+    world = load_world(world)
+    pairs = load_pairs(world) if pairs is None else [pair_from(p, f"pairs[{i}]") for i, p in enumerate(pairs)]
+    if not pairs:
+        raise ValueError("pairs must not be empty")
+    size = len(pairs) if batch_size is None else check_int("batch_size", batch_size, minimum=1)
+    size = min(size, len(pairs))
+    batch = MAVNavBatch(world, size, max_steps=max_steps, **dict(env_kwargs or {}))
+    outcomes: list[EpisodeOutcome] = []
+    try:
+        for first in range(0, len(pairs), size):
+            chunk = pairs[first:first + size]
+            obs, infos = batch.reset(chunk)
+            if hasattr(policy, "reset"):
+                policy.reset(len(chunk))
+            active = list(range(len(chunk)))
+            trajectories = [[(*info["position"], info["yaw"])] for info in infos]
+            rewards = [0.0] * len(chunk)
+            finished: dict[int, EpisodeOutcome] = {}
+            while active:
+                if observe is not None:
+                    observe(obs[active])  # fancy indexing copies: later steps do not change it
+                actions = _check_actions(policy(obs), obs)
+                step_obs, step_rewards, _, truncated, step_infos = batch.step(actions[active], active)
+                still = []
+                for row, k in enumerate(active):
+                    info = step_infos[row]
+                    obs[k] = step_obs[row]
+                    rewards[k] += float(step_rewards[row])
+                    trajectories[k].append((*info["position"], info["yaw"]))
+                    outcome = _outcome(info, bool(truncated[row]))
+                    if outcome is None:
+                        still.append(k)
+                        continue
+                    finished[k] = EpisodeOutcome(
+                        index=first + k, pair=chunk[k], outcome=outcome, steps=info["steps"],
+                        total_reward=rewards[k], path_length=info["path_length"], mean_speed=info["mean_speed"],
+                        final_distance=info["distance_to_goal"], trajectory=np.array(trajectories[k]))
+                active = still
+            outcomes += [finished[k] for k in range(len(chunk))]
+    finally:
+        batch.close()
+    return outcomes
+
+
+def summarize(outcomes: Sequence[EpisodeOutcome]) -> dict[str, float]:
+    """Rates of each outcome, and the mean path length, speed and steps of the successes (NaN
+    where none succeeded: a JSON writer must map them to null, as ``training.evaluate`` does)."""
+    n = len(outcomes)
+    if n == 0:
+        raise ValueError("outcomes must not be empty")
+    summary: dict[str, float] = {"episodes": n}
+    for name in OUTCOMES:
+        summary[f"{name}_rate"] = sum(o.outcome == name for o in outcomes) / n
+    wins = [o for o in outcomes if o.success]
+    nan = float("nan")
+    summary["mean_path_length"] = float(np.mean([o.path_length for o in wins])) if wins else nan
+    summary["mean_speed"] = float(np.mean([o.mean_speed for o in wins])) if wins else nan
+    summary["mean_steps"] = float(np.mean([o.steps for o in wins])) if wins else nan
+    return summary

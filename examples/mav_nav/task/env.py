@@ -1,0 +1,299 @@
+"""``MAVNavEnv``: the gymnasium environment of the paper's point-to-point 3D navigation task.
+
+Observation: ``Box(0, 1, (21,), float32)``, the normalized state of eq. 2 (:mod:`mav_nav.task.observation`);
+with ``history=(k₁, k₂, …)`` it is followed by the observations of k₁, k₂, … steps before
+(``Box(0, 1, (21 · (1 + len(history)),))``), a departure from the paper's memoryless state; with
+``obstacle_memory`` 8 more channels follow, the nearest obstacle the camera has seen per
+body-frame sector (:mod:`mav_nav.task.obstacle_memory`), another departure.
+Action: ``Box`` (v_xy ∈ [0.05, 0.5] m/s forward, v_yaw ∈ [−1.8, 1.8] rad/s, v_z ∈ [−0.18, 0.18]
+m/s), the range of the paper's eq. 7 map (:class:`spikerl.coding.NeuroPlannerVelocityMap`).
+Each step holds the setpoint for 1/control_hz seconds (0.1 s by default).
+
+Reset options (``env.reset(seed=..., options=...)``):
+
+- ``{"pair": i}``: the i-th stored evaluation pair of the world (``worlds/<name>.pairs.json``),
+- ``{"pair": {"start": [x, y, yaw], "goal": [x, y, z]}}`` or a :class:`mav_nav.sim.worlds.Pair`,
+- ``{"start": [x, y, yaw], "goal": [x, y, z]}``: the same, given separately,
+- nothing: a start and goal drawn from the world's sampling rules with ``self.np_random``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+from spikerl.agents import CRITIC_OBSERVATION_KEY
+from spikerl.coding import NeuroPlannerVelocityMap
+from spikerl.validation import check_int, check_positive
+
+from mav_nav.sim.camera import CameraConfig, pool_depth
+from mav_nav.task.observation import normalize_state, observation_size, raw_state
+from mav_nav.task.obstacle_memory import ObstacleMemory
+from mav_nav.task.reward import ProximityPenalty, collides, judge_step
+from mav_nav.sim.simulator import MAVSimulator
+from mav_nav.task.surroundings import SECTORS, surroundings, surroundings_space
+from mav_nav.sim.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
+from mav_nav.sim.worlds import COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair
+
+# The largest shipped world (eval-2, 20 × 20 m) has a 28.3 m floor diagonal; at half the top
+# speed (0.25 m/s) and 10 Hz that is 1132 steps. 1200 steps = 120 s of flight.
+DEFAULT_MAX_STEPS = 1200
+ACTION_TOLERANCE = 1e-5  # float32 rounding of eq. 7's output may overshoot the bounds slightly
+
+
+def check_history(history: Sequence[int]) -> tuple[int, ...]:
+    """``history`` as a tuple, or a ValueError unless it is strictly increasing integers ≥ 1."""
+    offsets = tuple(history)
+    if any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1 for k in offsets) \
+            or list(offsets) != sorted(set(offsets)):
+        raise ValueError(f"history must be strictly increasing step offsets >= 1, e.g. (10, 20, 40), got {list(offsets)}")
+    return tuple(int(k) for k in offsets)
+
+
+class MAVNavEnv(gym.Env):
+    """A quadrotor with a forward depth camera flying from a start to a goal among pillars.
+
+    Args:
+        world: a shipped world name (``"train-1"`` … ``"train-4"``, ``"eval-1"``, ``"eval-2"``), a
+            path to a world JSON file, a dict in the world schema, or a :class:`World`.
+        render_mode: ``None``, ``"rgb_array"`` (a chase-camera image from :meth:`render`) or
+            ``"human"`` (the pybullet GUI, where a display exists).
+        max_steps: agent steps before the episode is truncated.
+        camera: depth camera and pooling grid (:class:`CameraConfig`).
+        rates: physics, controller and agent rates (:class:`Rates`).
+        vehicle, gains: quadrotor parameters and controller gains.
+        include_depth_image: put the ``[H, W]`` metric depth image in ``info["depth_image"]``.
+        collision_distance: the Fig. 6 threshold ε_obs,th in metres.
+        proximity_penalty: a cost per step flown near an obstacle (:class:`ProximityPenalty`; not in
+            the paper's eq. 13, so ``None`` by default).
+        profile: accumulate physics/control/camera seconds in ``self.sim.timings``.
+        history: strictly increasing step offsets k ≥ 1; the observation appends the normalized
+            observations of k steps before (the first observation stands in before the episode
+            began). The forward camera sees 58°: a pillar beside the MAV is out of view while
+            still within the collision distance, and a memoryless policy cannot know it is there.
+        critic_observation: put :func:`mav_nav.task.surroundings.surroundings` (the obstacles all
+            round the MAV) in ``info["critic_observation"]`` at every reset and step, for an
+            agent with an asymmetric critic; its space is ``self.critic_observation_space``
+            (``None`` without).
+        obstacle_memory: append :class:`mav_nav.task.obstacle_memory.ObstacleMemory`'s sectors to the
+            observation: per 45° body-frame sector, how near the nearest obstacle point any of the
+            episode's depth images showed is (eq. 2's d_min/d, 0 where none is within 3 m).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(self, world: str | dict | World = "train-1", render_mode: str | None = None,
+                 max_steps: int = DEFAULT_MAX_STEPS, camera: CameraConfig | None = None, rates: Rates | None = None,
+                 vehicle: VehicleParams | None = None, gains: ControllerGains | None = None,
+                 include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
+                 profile: bool = False, history: Sequence[int] = (), proximity_penalty: ProximityPenalty | None = None,
+                 critic_observation: bool = False, obstacle_memory: bool = False):
+        # every argument is checked before the simulator connects, so a refused one leaks no pybullet client
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        max_steps = check_int("max_steps", max_steps, minimum=1)
+        for name, value, kind in (("camera", camera, CameraConfig), ("rates", rates, Rates),
+                                  ("vehicle", vehicle, VehicleParams), ("gains", gains, ControllerGains)):
+            if value is not None and not isinstance(value, kind):
+                raise TypeError(f"{name} must be None or a {kind.__name__}, got {type(value).__name__} {value!r}")
+        for name, value in (("include_depth_image", include_depth_image), ("profile", profile),
+                            ("critic_observation", critic_observation), ("obstacle_memory", obstacle_memory)):
+            if not isinstance(value, bool):  # a truthy "no" would switch it on
+                raise ValueError(f"{name} must be a bool, got {value!r}")
+        collision_distance = check_positive("collision_distance", collision_distance)
+        self.history = check_history(history)
+        if proximity_penalty is not None and not isinstance(proximity_penalty, ProximityPenalty):
+            raise ValueError(f"proximity_penalty must be None or a ProximityPenalty, got {proximity_penalty!r}")
+        self.proximity_penalty = None if proximity_penalty is None else proximity_penalty.check(collision_distance)
+        self.world = load_world(world)
+        self.render_mode = render_mode
+        self.max_steps = max_steps
+        self.include_depth_image = include_depth_image
+        self.collision_distance = collision_distance
+        self.sim = MAVSimulator(self.world, camera, rates, vehicle, gains, gui=render_mode == "human", profile=profile)
+        self.camera = self.sim.camera
+        self.control_hz = self.sim.rates.control_hz
+        velocity_map = NeuroPlannerVelocityMap()
+        self.action_space = gym.spaces.Box(velocity_map.low, velocity_map.high, dtype=np.float32)
+        self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
+        self.memory = ObstacleMemory(self.world, self.camera) if obstacle_memory else None
+        channels = self.observation_channels(self.history, self.camera, obstacle_memory)
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (channels,), dtype=np.float32)
+        self.critic_observation_space = surroundings_space() if critic_observation else None
+        self._past: deque[np.ndarray] = deque(maxlen=max(self.history, default=1))
+        self._pairs: list[Pair] | None = None
+        self._goal: tuple[float, float, float] | None = None
+        self.pair: Pair | None = None
+        self._episode_over = False  # the last step terminated or truncated the episode
+        self._closed = False
+
+    @staticmethod
+    def observation_channels(history: Sequence[int] = (), camera: CameraConfig | None = None,
+                             obstacle_memory: bool = False) -> int:
+        """Length of the observation with ``history``, ``camera`` and ``obstacle_memory`` (default:
+        21 for the defaults)."""
+        frames = (1 + len(check_history(history))) * observation_size((camera or CameraConfig()).patches)
+        return frames + (SECTORS if obstacle_memory else 0)
+
+    # -- episode ----------------------------------------------------------------------------------
+
+    @property
+    def stored_pairs(self) -> list[Pair]:
+        """The world's stored evaluation pairs (loaded on first use)."""
+        if self._pairs is None:
+            self._pairs = load_pairs(self.world)
+        return self._pairs
+
+    def _pair_from_options(self, options: dict[str, Any] | None) -> Pair:
+        options = dict(options or {})
+        unknown = sorted(set(options) - {"pair", "start", "goal"})
+        if unknown:
+            raise ValueError(f"reset options may hold 'pair' or 'start' and 'goal', got unknown keys {unknown}")
+        if "pair" in options:
+            if "start" in options or "goal" in options:
+                raise ValueError("reset options take either 'pair' or 'start' and 'goal', not both")
+            chosen = options["pair"]
+            if isinstance(chosen, (int, np.integer)) and not isinstance(chosen, bool):
+                pairs = self.stored_pairs
+                if not 0 <= chosen < len(pairs):
+                    raise ValueError(f"options['pair'] must be an index in [0, {len(pairs)}) of world {self.world.name!r}'s stored pairs, got {chosen}")
+                return pairs[int(chosen)]
+            return pair_from(chosen, "options['pair']")
+        if "start" in options or "goal" in options:
+            if not ("start" in options and "goal" in options):
+                raise ValueError("reset options need both 'start' [x, y, yaw] and 'goal' [x, y, z]")
+            return pair_from({"start": options["start"], "goal": options["goal"]}, "options start/goal")
+        return sample_pair(self.world, self.np_random)
+
+    def _check_pair(self, pair: Pair) -> None:
+        (sx, sy, _), goal = pair.start, pair.goal
+        low, high = self.world.height_band
+        if collides(self.world, (sx, sy, self.world.takeoff_altitude), self.collision_distance):
+            raise ValueError(f"start {list(pair.start)} is within {self.collision_distance} m of an obstacle at take-off altitude")
+        if not low < goal[2] < high:
+            raise ValueError(f"goal height must lie inside the height band {list(self.world.height_band)}, got {goal[2]}")
+        if collides(self.world, goal, self.collision_distance):
+            raise ValueError(f"goal {list(goal)} is within {self.collision_distance} m of an obstacle")
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Spawn on the floor at the start, take off to the world's altitude, observe."""
+        if self._closed:
+            raise RuntimeError("reset() after close(): the env's pybullet client is released; make a new MAVNavEnv")
+        super().reset(seed=seed)
+        pair = self._pair_from_options(options)
+        self._check_pair(pair)
+        self.pair, self._goal = pair, pair.goal
+        self.sim.spawn(*pair.start)
+        self.takeoff_time = self.sim.take_off(self.world.takeoff_altitude)
+        meas = self.sim.measure()
+        self._position = meas.position
+        self._distance = math.dist(meas.position, self._goal)
+        self._steps, self._path_length = 0, 0.0
+        self._episode_over = False
+        self._past.clear()
+        if self.memory is not None:
+            self.memory.clear()
+        obs, info = self._observe(meas)
+        info.update(is_success=False, collision=False, out_of_bounds=False, takeoff_time=self.takeoff_time)
+        return obs, info
+
+    def _check_action(self, action: Any) -> tuple[float, float, float]:
+        values = np.asarray(action, dtype=np.float64)
+        if values.shape != (3,):
+            raise ValueError(f"action must have shape (3,) = (v_xy, v_yaw, v_z), got shape {values.shape}")
+        checked = []
+        for value, low, high in zip(values.tolist(), self._low, self._high):
+            if not math.isfinite(value):
+                raise ValueError(f"action must be finite, got {values.tolist()}")
+            if not low - ACTION_TOLERANCE <= value <= high + ACTION_TOLERANCE:
+                raise ValueError(f"action must lie in the action space [{list(self._low)}, {list(self._high)}], got {values.tolist()}")
+            checked.append(min(max(value, low), high))  # only float rounding within ACTION_TOLERANCE
+        return tuple(checked)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold the velocity setpoint for one control period; reward and end as eq. 13 and Fig. 6.
+
+        A RuntimeError before the first :meth:`reset`, once the episode has ended (until the next
+        :meth:`reset`) and after :meth:`close`.
+        """
+        if self._closed:
+            raise RuntimeError("step() after close(): the env's pybullet client is released; make a new MAVNavEnv")
+        if self._goal is None:
+            raise RuntimeError("call reset() before step()")
+        if self._episode_over:
+            # gymnasium leaves this undefined (its checker only warns): the MAV would fly on from a
+            # collision or past the goal and earn rewards no episode can have
+            raise RuntimeError(f"step() after the episode ended (terminated or truncated at step {self._steps}); "
+                               "call reset() to start the next one")
+        v_xy, v_yaw, v_z = self._check_action(action)
+        self.sim.advance(v_xy, v_yaw, v_z)
+        meas = self.sim.measure()
+        self._path_length += math.dist(self._position, meas.position)
+        self._position = meas.position
+        result = judge_step(self.world, meas.position, self._goal, self._distance, self.collision_distance,
+                            self.proximity_penalty)
+        self._distance = math.dist(meas.position, self._goal)
+        self._steps += 1
+        truncated = not result.terminated and self._steps >= self.max_steps
+        self._episode_over = result.terminated or truncated
+        obs, info = self._observe(meas)
+        info.update(is_success=result.success, collision=result.collision, out_of_bounds=result.out_of_bounds)
+        return obs, float(result.reward), result.terminated, truncated, info
+
+    # -- observation ------------------------------------------------------------------------------
+
+    def _observe(self, meas) -> tuple[np.ndarray, dict[str, Any]]:
+        depth = self.sim.depth(meas)
+        features = pool_depth(depth, self.camera.grid, self.camera.far_reading)
+        rotation = rotation_matrix(meas.quaternion)
+        yaw = yaw_of(rotation)
+        yaw_rate = meas.angular_velocity[2]
+        state = raw_state(meas.position, yaw, meas.velocity, yaw_rate, self._goal, features)
+        elapsed = self._steps / self.control_hz
+        info = {
+            "state": state,
+            "position": np.array(meas.position),
+            "yaw": yaw,
+            "velocity": np.array(meas.velocity),
+            "yaw_rate": yaw_rate,
+            "goal": np.array(self._goal),
+            "distance_to_goal": self._distance,
+            "path_length": self._path_length,
+            "mean_speed": self._path_length / elapsed if elapsed > 0 else 0.0,
+            "steps": self._steps,
+        }
+        if self.include_depth_image:
+            info["depth_image"] = depth
+        if self.critic_observation_space is not None:
+            info[CRITIC_OBSERVATION_KEY] = surroundings(self.world, meas.position, yaw)
+        obs = self._with_history(normalize_state(state))
+        if self.memory is not None:
+            self.memory.see(depth, meas.position, rotation)
+            obs = np.concatenate([obs, self.memory.sectors_seen(meas.position, yaw)])
+        return obs, info
+
+    def _with_history(self, current: np.ndarray) -> np.ndarray:
+        if not self.history:
+            return current
+        if not self._past:  # the episode's first observation stands in for the steps before it
+            self._past.extend([current] * self._past.maxlen)
+        stacked = np.concatenate([current, *(self._past[-k] for k in self.history)])
+        self._past.append(current)
+        return stacked
+
+    # -- gymnasium plumbing -----------------------------------------------------------------------
+
+    def render(self) -> np.ndarray | None:
+        """``rgb_array``: a ``[240, 320, 3]`` uint8 chase-camera image; ``human``: the GUI is live."""
+        if self.render_mode == "rgb_array":
+            return self.sim.chase_image()
+        return None
+
+    def close(self) -> None:
+        """Release the pybullet client."""
+        if getattr(self, "sim", None) is not None:
+            self.sim.close()
+            self._closed = True

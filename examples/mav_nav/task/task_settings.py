@@ -1,0 +1,108 @@
+"""What a training run's task is beyond its curriculum: the actor's observation, the critic's, and
+how the training episodes end and are rewarded.
+
+A run stores its :class:`TaskSettings` in ``progress.json`` (``ship`` copies the observation's
+into a shipped policy's record) and keeps them when it resumes; a sweep refuses a cell directory
+made with others; evaluation reads the observation's back, so that a checkpoint is flown on the
+observation it was trained on and judged at Table I's 0.5 m whatever it trained to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Optional
+
+from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR, sensor_camera
+from mav_nav.task.env import check_history
+from mav_nav.task.reward import ProximityPenalty
+from mav_nav.sim.worlds import COLLISION_DISTANCE
+
+# Not in the paper, whose state is memoryless: the observations of 1, 2 and 4 s before (at 10 Hz)
+# let a policy remember a pillar its 58° camera has lost sight of while still within collision
+# distance. Scripted reflexes fly 63 % of eval-1 with such memory and 16 % without, and every
+# memoryless RL run stayed near 20 % (the README's Neuro-Planner results, "Why the history").
+DEFAULT_HISTORY: tuple[int, ...] = (10, 20, 40)
+
+
+def check_collision_distance(collision_distance: float) -> float:
+    """``collision_distance`` as a float, or a ValueError naming it: the training episodes'
+    threshold must be at least Table I's, or evaluation would end episodes training never did."""
+    number = isinstance(collision_distance, (int, float)) and not isinstance(collision_distance, bool)
+    if not (number and collision_distance >= COLLISION_DISTANCE):
+        raise ValueError(f"collision_distance must be a number of metres >= {COLLISION_DISTANCE} (Table I's "
+                         f"threshold, which evaluation keeps), got {collision_distance!r}")
+    return float(collision_distance)
+
+
+@dataclass(frozen=True)
+class TaskSettings:
+    """A training run's task settings; the defaults are the task's.
+
+    Attributes:
+        history: step offsets of the earlier observations the actor also sees
+            (:class:`~mav_nav.task.env.MAVNavEnv`'s ``history``; ``()`` is the paper's memoryless state).
+        collision_distance: the xy distance from an obstacle that ends a training episode (Table
+            I's ε_obs,th, 0.5 m, or more to train a margin; evaluation keeps 0.5 m).
+        proximity_penalty: a cost near obstacles added to eq. 13's training reward, or ``None``.
+        privileged_critic: whether the critic also sees the obstacles all round the MAV
+            (:mod:`mav_nav.task.surroundings`); the actor never does.
+        obstacle_memory: whether the actor also sees the nearest obstacle per sector among those
+            the episode's depth images showed (:mod:`mav_nav.task.obstacle_memory`).
+        sensor: the depth camera, by name (:data:`mav_nav.sim.camera.SENSORS`): ``"kinect"``, eq. 1
+            over the effective pixels, or ``"all-pixels"``, the old sensor of earlier runs.
+
+    A bad value is refused by name (a ValueError) when the settings are made.
+    """
+
+    history: tuple[int, ...] = DEFAULT_HISTORY
+    collision_distance: float = COLLISION_DISTANCE
+    proximity_penalty: Optional[ProximityPenalty] = None
+    privileged_critic: bool = False
+    obstacle_memory: bool = False
+    sensor: str = DEFAULT_SENSOR
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "history", check_history(self.history))
+        object.__setattr__(self, "collision_distance", check_collision_distance(self.collision_distance))
+        if self.proximity_penalty is not None:
+            if not isinstance(self.proximity_penalty, ProximityPenalty):
+                raise ValueError(f"proximity_penalty must be a ProximityPenalty or None, got {self.proximity_penalty!r}")
+            self.proximity_penalty.check(self.collision_distance)
+        for name in ("privileged_critic", "obstacle_memory"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        sensor_camera(self.sensor)
+
+    def record(self) -> dict[str, Any]:
+        """The settings as ``progress.json`` stores them (JSON values)."""
+        return {"history": list(self.history), "collision_distance": self.collision_distance,
+                "proximity_penalty": None if self.proximity_penalty is None else asdict(self.proximity_penalty),
+                "privileged_critic": self.privileged_critic, "obstacle_memory": self.obstacle_memory,
+                "sensor": self.sensor}
+
+    @classmethod
+    def of_record(cls, record: dict) -> "TaskSettings":
+        """The settings in a run's ``progress.json`` or a shipped policy's record (as a dict). A
+        setting the record lacks is what runs made before it existed had: the paper's memoryless
+        state, Table I's collision distance, eq. 13's reward, eq. 9's critic of the state, no
+        obstacle memory and the old all-pixel sensor; a penalty stored before ``over_pillars`` existed was measured in the plane."""
+        penalty = record.get("proximity_penalty")
+        return cls(history=tuple(record.get("history", ())),
+                   collision_distance=record.get("collision_distance", COLLISION_DISTANCE),
+                   proximity_penalty=None if penalty is None else ProximityPenalty(**{"over_pillars": False, **penalty}),
+                   privileged_critic=record.get("privileged_critic", False),
+                   obstacle_memory=record.get("obstacle_memory", False),
+                   sensor=record.get("sensor", OLD_SENSOR))
+
+    def observation_kwargs(self) -> dict[str, Any]:
+        """The :class:`~mav_nav.task.env.MAVNavEnv` arguments that make the actor's observation."""
+        return {"history": self.history, "obstacle_memory": self.obstacle_memory, "camera": sensor_camera(self.sensor)}
+
+    def env_kwargs(self) -> dict[str, Any]:
+        """The :class:`~mav_nav.task.env.MAVNavEnv` arguments of a training episode."""
+        return {**self.observation_kwargs(), "collision_distance": self.collision_distance,
+                "proximity_penalty": self.proximity_penalty, "critic_observation": self.privileged_critic}
+
+    def differences(self, other: "TaskSettings") -> list[str]:
+        """The names of the settings in which ``other`` differs, in field order."""
+        return [f.name for f in fields(self) if getattr(self, f.name) != getattr(other, f.name)]
