@@ -23,7 +23,9 @@ import torch
 
 from benchmarks.common import median_time
 
-from spikerl import TSLIF, NeuroPlannerVelocityMap, backends
+from spikerl import TSLIF, backends
+
+from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from spikerl.agents import AnnActor, SpikingActor
 
 SIZES = (21, 512, 512, 512, 4)

@@ -8,7 +8,6 @@ from spikerl import backends, coding, neurons
 from spikerl.coding import (
     BoxActionMap,
     BoxNormalizer,
-    NeuroPlannerVelocityMap,
     PopulationNormalizer,
     bipolar,
     rate_decode,
@@ -22,7 +21,6 @@ __version__ = "0.1.0"
 __all__ = [
     "BoxActionMap",
     "BoxNormalizer",
-    "NeuroPlannerVelocityMap",
     "PopulationNormalizer",
     "SpikingMLP",
     "TSLIF",

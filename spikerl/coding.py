@@ -6,7 +6,6 @@ normalized states are ``[B, N]`` in [0, 1].
 
 from __future__ import annotations
 
-import math
 from typing import Optional, Protocol, Sequence
 
 import numpy as np
@@ -197,41 +196,6 @@ class ActionMap(Protocol):
     def __call__(self, rates: torch.Tensor) -> torch.Tensor: ...
 
 
-class NeuroPlannerVelocityMap:
-    """The paper's eq. 7: 4 rate channels → (v_xy, v_yaw, v_z) velocity setpoints.
-
-    v_xy = α₁(a₁ + a₂) + v_min, v_yaw = α₂(a₂ − a₁), v_z = α₃(a₄ − a₃), with α = (0.225, 1.8,
-    0.18) and v_min = 0.05, so v_xy ∈ [0.05, 0.5], v_yaw ∈ [−1.8, 1.8], v_z ∈ [−0.18, 0.18].
-    """
-
-    channels = 4
-
-    def __init__(self, alpha: tuple[float, float, float] = (0.225, 1.8, 0.18), v_min: float = 0.05):
-        if len(alpha) != 3:
-            raise ValueError(f"alpha must hold 3 gains (α₁, α₂, α₃), got {alpha!r}")
-        self.alpha = tuple(check_positive(f"alpha[{i}]", a) for i, a in enumerate(alpha))
-        if not (isinstance(v_min, (int, float)) and math.isfinite(v_min) and v_min >= 0):
-            raise ValueError(f"v_min must be a finite number >= 0, got {v_min!r}")
-        self.v_min = float(v_min)
-        a1, a2, a3 = self.alpha
-        self.low = np.array([v_min, -a2, -a3], dtype=np.float32)
-        self.high = np.array([2 * a1 + v_min, a2, a3], dtype=np.float32)
-
-    def spec(self) -> dict:
-        """The constructor's arguments as JSON values (:func:`coding_spec`)."""
-        return {"alpha": list(self.alpha), "v_min": self.v_min}
-
-    def __call__(self, rates: torch.Tensor) -> torch.Tensor:
-        """``[B, 4]`` rates in [0, 1] → ``[B, 3]`` setpoints (v_xy, v_yaw, v_z)."""
-        check_rates("rates", rates, self.channels)
-        a1, a2, a3 = self.alpha
-        # eq. 7
-        v_xy = a1 * (rates[:, 0] + rates[:, 1]) + self.v_min
-        v_yaw = a2 * (rates[:, 1] - rates[:, 0])
-        v_z = a3 * (rates[:, 3] - rates[:, 2])
-        return torch.stack((v_xy, v_yaw, v_z), dim=1)
-
-
 class BoxActionMap:
     """A generic map onto a bounded ``Box``: two groups of rate channels (r⁺, r⁻) per dimension.
 
@@ -277,8 +241,7 @@ class BoxActionMap:
 
 # Codings that a checkpoint can hold as data, by name: each has ``spec()`` (its constructor's
 # arguments as JSON values) and is rebuilt as ``cls(**spec)``.
-_CODINGS: dict[str, type] = {"box": BoxNormalizer, "population": PopulationNormalizer,
-                             "neuro_planner_velocity": NeuroPlannerVelocityMap, "box_action": BoxActionMap}
+_CODINGS: dict[str, type] = {"box": BoxNormalizer, "population": PopulationNormalizer, "box_action": BoxActionMap}
 
 
 def register_coding(name: str, cls: type) -> None:

@@ -13,7 +13,7 @@ from gymnasium.spaces import Box
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, PopulationNormalizer, bipolar, rate_decode, uniform_encode
+from spikerl import BoxActionMap, BoxNormalizer, PopulationNormalizer, bipolar, rate_decode, uniform_encode
 
 F64 = torch.float64
 
@@ -356,60 +356,6 @@ def test_rate_decode_refuses_non_spikes():
 
 
 # --------------------------------------------------------------------------------------------
-# NeuroPlannerVelocityMap (eq. 7)
-# --------------------------------------------------------------------------------------------
-
-
-def velocity(*a):
-    return NeuroPlannerVelocityMap()(torch.tensor([a], dtype=F64))[0].tolist()
-
-
-@pytest.mark.parametrize(
-    "rates, expected",
-    [
-        ((0, 0, 0, 0), (0.05, 0.0, 0.0)),
-        ((1, 1, 0, 0), (0.5, 0.0, 0.0)),
-        ((0, 1, 0, 0), (0.275, 1.8, 0.0)),
-        ((1, 0, 0, 0), (0.275, -1.8, 0.0)),
-        ((0, 0, 0, 1), (0.05, 0.0, 0.18)),
-        ((0, 0, 1, 0), (0.05, 0.0, -0.18)),
-        ((0, 0, 1, 1), (0.05, 0.0, 0.0)),
-        ((1, 1, 1, 1), (0.5, 0.0, 0.0)),
-        ((0.5, 0.25, 0.75, 0.5), (0.225 * 0.75 + 0.05, 1.8 * -0.25, 0.18 * -0.25)),
-    ],
-)
-def test_velocity_map_corners(rates, expected):
-    assert velocity(*rates) == pytest.approx(expected, abs=1e-12)
-
-
-def test_velocity_map_batch_and_bounds():
-    vmap = NeuroPlannerVelocityMap()
-    assert vmap.channels == 4
-    np.testing.assert_allclose(vmap.low, [0.05, -1.8, -0.18], rtol=1e-6)
-    np.testing.assert_allclose(vmap.high, [0.5, 1.8, 0.18], rtol=1e-6)
-    rates = torch.rand(100, 4, generator=torch.Generator().manual_seed(0))
-    v = vmap(rates)
-    assert v.shape == (100, 3) and v.dtype == rates.dtype
-    assert bool((v >= torch.as_tensor(vmap.low) - 1e-6).all() and (v <= torch.as_tensor(vmap.high) + 1e-6).all())
-
-
-@pytest.mark.parametrize(
-    "rates, error",
-    [
-        (torch.tensor([[1.5, 0.0, 0.0, 0.0]]), ValueError),
-        (torch.tensor([[0.0, -0.1, 0.0, 0.0]]), ValueError),
-        (torch.tensor([[0.0, float("nan"), 0.0, 0.0]]), ValueError),
-        (torch.zeros(1, 3), ValueError),
-        (torch.zeros(4), ValueError),
-        (torch.zeros(1, 4, dtype=torch.int32), TypeError),
-    ],
-)
-def test_velocity_map_refuses_bad_rates(rates, error):
-    with pytest.raises(error, match="rates"):
-        NeuroPlannerVelocityMap()(rates)
-
-
-# --------------------------------------------------------------------------------------------
 # BoxActionMap
 # --------------------------------------------------------------------------------------------
 
@@ -552,7 +498,7 @@ def test_codings_round_trip_through_their_json_spec():
     from spikerl.coding import coding_from_spec, coding_spec
 
     codings = [BoxNormalizer([-1.0, 0.0], [1.0, 2.0], "clip"), PopulationNormalizer([-2.0], [3.0], 4, 0.7),
-               BoxActionMap([-2.0, 0.0], [2.0, 1.0], 3), NeuroPlannerVelocityMap((0.2, 1.5, 0.1), 0.1)]
+               BoxActionMap([-2.0, 0.0], [2.0, 1.0], 3)]
     for coding in codings:
         spec = json.loads(json.dumps(coding_spec(coding)))
         rebuilt = coding_from_spec(spec)

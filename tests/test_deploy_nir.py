@@ -12,7 +12,7 @@ import torch
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from spikerl import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, PopulationNormalizer, SpikingMLP, TSLIF
+from spikerl import BoxActionMap, BoxNormalizer, PopulationNormalizer, SpikingMLP, TSLIF
 from spikerl.deploy import (
     UnsupportedGraphError,
     check_metadata,
@@ -224,10 +224,17 @@ def test_independent_simulation_agrees_with_a_float32_network_on_a_policy_sized_
 # metadata
 
 
+class ScaledMap:
+    """An action map of a user's own: it describes itself through ``metadata()``."""
+
+    channels = 2
+
+    def metadata(self) -> dict:
+        return {"name": "scaled", "gain": 2.0, "channels": self.channels}
+
+
 def test_deployment_metadata_survives_write_and_read(tmp_path):
-    metadata = deployment_metadata(
-        10, normalizer=BoxNormalizer([-1.0, 0.0], [1.0, 2.0]), action_map=NeuroPlannerVelocityMap()
-    )
+    metadata = deployment_metadata(10, normalizer=BoxNormalizer([-1.0, 0.0], [1.0, 2.0]), action_map=ScaledMap())
     metadata["world"] = {"name": "eval-1", "seeds": [1, 2, 3], "tags": ["a", "b"], "flying": True, "scale": [1, 2.5]}
     net = random_net([3, 4, 4], TSLIF(), seed=0)
     graph = save_nir(net, tmp_path / "actor.nir", dt=2e-3, metadata=metadata)
@@ -236,7 +243,7 @@ def test_deployment_metadata_survives_write_and_read(tmp_path):
     assert stored["dt"] == 2e-3 and stored["time_steps"] == 10
     assert stored["encoding"]["name"] == "uniform" and stored["decoding"]["name"] == "rate"
     assert stored["encoding"]["normalizer"]["low"] == [-1.0, 0.0]
-    assert stored["action_map"] == {**stored["action_map"], "name": "neuro_planner_velocity", "alpha": [0.225, 1.8, 0.18], "v_min": 0.05}
+    assert stored["action_map"] == {"name": "scaled", "gain": 2.0, "channels": 2}
     assert stored["world"]["flying"] is True and stored["world"]["tags"] == ["a", "b"]
     assert stored["world"]["scale"] == [1.0, 2.5]  # a mixed list is stored as floats, as HDF5 would
     # dt is taken from the metadata
@@ -245,7 +252,7 @@ def test_deployment_metadata_survives_write_and_read(tmp_path):
 
 def test_population_coding_metadata_survives_write_and_read_and_recomputes_the_code(tmp_path):
     normalizer = PopulationNormalizer([-1.0, 0.0, 2.0], [1.0, 4.0, 3.0], size=5)
-    metadata = deployment_metadata(5, normalizer=normalizer, action_map=NeuroPlannerVelocityMap())
+    metadata = deployment_metadata(5, normalizer=normalizer, action_map=ScaledMap())
     save_nir(random_net([15, 4], TSLIF(), seed=0), tmp_path / "actor.nir", metadata=metadata)
     stored = nir_metadata(tmp_path / "actor.nir")["encoding"]["normalizer"]
     assert stored["name"] == "population" and stored["channels"] == 15 and stored["fields_per_dim"] == 5

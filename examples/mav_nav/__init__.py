@@ -7,12 +7,12 @@ Worlds are JSON data (:mod:`mav_nav.sim.worlds`); the vehicle and its PX4-style 
 are in :mod:`mav_nav.sim.vehicle`, the depth camera in :mod:`mav_nav.sim.camera`, the state and its
 eq. 2 normalization in :mod:`mav_nav.task.observation`, eq. 13 and the Fig. 6 judgment in
 :mod:`mav_nav.task.reward`, many episodes at once in :mod:`mav_nav.task.batched`, and the scripted
-baseline in :mod:`mav_nav.task.scripted`. The eq. 7 rate map is the library's
-:class:`~spikerl.coding.NeuroPlannerVelocityMap`, re-exported here.
+baseline in :mod:`mav_nav.task.scripted`. The eq. 7 rate map is
+:class:`~mav_nav.task.action_map.NeuroPlannerVelocityMap`.
 """
 
 import gymnasium
-from spikerl.coding import NeuroPlannerVelocityMap
+from mav_nav.task.action_map import NeuroPlannerVelocityMap
 
 from mav_nav.task.batched import EpisodeOutcome, MAVNavBatch, evaluate_pairs, summarize
 from mav_nav.sim.camera import CameraConfig

@@ -20,7 +20,7 @@ from typing import Any, Mapping, Optional, Union
 
 import numpy as np
 
-from spikerl.coding import BoxActionMap, BoxNormalizer, NeuroPlannerVelocityMap, PopulationNormalizer
+from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer
 from spikerl.validation import check_int
 
 MetadataValue = Union[str, bool, int, float, list, dict]
@@ -129,17 +129,9 @@ def normalizer_metadata(normalizer: Union[BoxNormalizer, PopulationNormalizer]) 
     }
 
 
-def action_map_metadata(action_map: Union[NeuroPlannerVelocityMap, BoxActionMap]) -> dict[str, MetadataValue]:
-    """The record of one of spikerl's action maps (eq. 7 or the generic Box map)."""
-    if isinstance(action_map, NeuroPlannerVelocityMap):
-        return {
-            "name": "neuro_planner_velocity",
-            "alpha": list(action_map.alpha),
-            "v_min": action_map.v_min,
-            "channels": action_map.channels,
-            "equation": "v_xy = alpha[0]*(a[0] + a[1]) + v_min, v_yaw = alpha[1]*(a[1] - a[0]), "
-            "v_z = alpha[2]*(a[3] - a[2]) (eq. 7)",
-        }
+def action_map_metadata(action_map: ActionMap) -> dict[str, MetadataValue]:
+    """The record of an action map: the generic Box map's, or what a map of your own returns from
+    its ``metadata()`` method (a dict of JSON values with at least ``"name"``)."""
     if isinstance(action_map, BoxActionMap):
         return {
             "name": "box",
@@ -150,8 +142,10 @@ def action_map_metadata(action_map: Union[NeuroPlannerVelocityMap, BoxActionMap]
             "equation": "action[k] = (high[k] + low[k])/2 + (high[k] - low[k])/2 * (mean(a[k, +]) - mean(a[k, -])), "
             "channels ordered [dim k][+ then -][population]",
         }
+    if callable(getattr(action_map, "metadata", None)):
+        return dict(action_map.metadata())
     raise TypeError(
-        "action_map must be a NeuroPlannerVelocityMap, a BoxActionMap or a dict describing your own map, "
+        "action_map must be a BoxActionMap, a map with a metadata() method or a dict describing your own map, "
         f"got {type(action_map).__name__}"
     )
 
@@ -159,7 +153,7 @@ def action_map_metadata(action_map: Union[NeuroPlannerVelocityMap, BoxActionMap]
 def deployment_metadata(
     time_steps: int,
     normalizer: Optional[Union[BoxNormalizer, Mapping[str, Any]]] = None,
-    action_map: Optional[Union[NeuroPlannerVelocityMap, BoxActionMap, Mapping[str, Any]]] = None,
+    action_map: Optional[Union[ActionMap, Mapping[str, Any]]] = None,
 ) -> dict[str, MetadataValue]:
     """The metadata a deployment needs to feed a spiking actor and read its action.
 
@@ -168,8 +162,8 @@ def deployment_metadata(
         normalizer: how an observation becomes the [0, 1] state the encoder takes: a
             :class:`~spikerl.coding.BoxNormalizer` or a dict describing your own (omitted if None).
         action_map: how decoded rates become actions: a
-            :class:`~spikerl.coding.NeuroPlannerVelocityMap`, a :class:`~spikerl.coding.BoxActionMap`
-            or a dict describing your own (omitted if None).
+            :class:`~spikerl.coding.BoxActionMap`, a map with a ``metadata()`` method (e.g. the MAV task's
+            eq. 7 map) or a dict describing your own (omitted if None).
 
     Returns ``{"time_steps", "encoding", "decoding"[, "action_map"]}``, ready for
     ``to_nir(net, dt, metadata=...)``; the normalizer sits inside ``"encoding"``.

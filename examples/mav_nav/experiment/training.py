@@ -29,7 +29,7 @@ from tqdm.auto import tqdm
 from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig, load_agent
 from spikerl.agents.checkpoint import atomic_write, atomic_write_json, remove_stale_temporaries
 from spikerl.agents.metrics import truncate_metrics
-from spikerl.coding import NeuroPlannerVelocityMap
+from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from spikerl.validation import check_int
 
 from mav_nav.task.batched import EpisodeOutcome, evaluate_pairs, summarize

@@ -6,7 +6,7 @@ with ``history=(k₁, k₂, …)`` it is followed by the observations of k₁, k
 ``obstacle_memory`` 8 more channels follow, the nearest obstacle the camera has seen per
 body-frame sector (:mod:`mav_nav.task.obstacle_memory`), another departure.
 Action: ``Box`` (v_xy ∈ [0.05, 0.5] m/s forward, v_yaw ∈ [−1.8, 1.8] rad/s, v_z ∈ [−0.18, 0.18]
-m/s), the range of the paper's eq. 7 map (:class:`spikerl.coding.NeuroPlannerVelocityMap`).
+m/s), the range of the paper's eq. 7 map (:class:`mav_nav.task.action_map.NeuroPlannerVelocityMap`).
 Each step holds the setpoint for 1/control_hz seconds (0.1 s by default).
 
 Reset options (``env.reset(seed=..., options=...)``):
@@ -26,7 +26,7 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 from spikerl.agents import CRITIC_OBSERVATION_KEY
-from spikerl.coding import NeuroPlannerVelocityMap
+from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from spikerl.validation import check_int, check_positive
 
 from mav_nav.sim.camera import CameraConfig, pool_depth

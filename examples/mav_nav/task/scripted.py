@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from spikerl.coding import NeuroPlannerVelocityMap
+from mav_nav.task.action_map import NeuroPlannerVelocityMap
 
 from mav_nav.task.observation import denormalize, observation_size
 
