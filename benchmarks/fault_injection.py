@@ -100,8 +100,8 @@ def kill_faults(directory: Path, kills: int, seed: int, checkpoint_seconds: floa
     rows = []
     for k in range(kills):
         out = directory / f"kill-{k}"
-        cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", str(checkpoint_seconds))]
-        cmd[cmd.index("--episodes") + 1: cmd.index("--episodes") + 3] = ["30", "10"]
+        cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", str(checkpoint_seconds),
+                                                            episodes=(30, 10))]
         process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         while not (out / "checkpoint.pt").exists() and process.poll() is None:
             time.sleep(0.01)

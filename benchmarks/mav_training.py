@@ -32,7 +32,8 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from mav_nav.task.env import MAVNavEnv, check_history
 from mav_nav.experiment.results import CELL_FIELDS
 from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.experiment.training import DEFAULT_ENVS, agent_config, make_agent
+from mav_nav.experiment.spec import resolve
+from mav_nav.experiment.training import make_agent, run_progress, run_spec
 
 from benchmarks.common import median_time
 
@@ -59,8 +60,8 @@ def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int
                    departures: dict[str, Any]) -> dict[str, float]:
     """Median ms of acting for ``envs`` observations, one update (the mean over a cycle of
     ``policy_delay`` critic updates and its one actor update), and one logging row."""
-    agent = make_agent(agent_name, agent_config(agent_name, backend=backend, **departures), history=settings.history,
-                       privileged_critic=settings.privileged_critic, obstacle_memory=settings.obstacle_memory)
+    agent = make_agent(resolve(overrides={"agent": agent_name, "config": {**departures, **({"backend": backend} if backend else {})},
+                                          "task": settings.record()}))
     cfg = agent.config
     space = agent.observation_space
     space.seed(0)
@@ -93,7 +94,7 @@ def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int
 
 def actual_run(run_dir: Path) -> tuple[int, float]:
     """(env steps, wall seconds) of a finished or stopped run directory."""
-    progress = json.loads((run_dir / "progress.json").read_text())
+    progress = run_progress(run_dir)
     steps = progress["completed"][-1]["steps_at_end"] if progress["completed"] else 0
     return steps, sum(s["seconds"] for s in progress["completed"])
 
@@ -101,16 +102,16 @@ def actual_run(run_dir: Path) -> tuple[int, float]:
 def run_setup(run_dir: Path) -> tuple[TaskSettings, dict[str, Any]]:
     """A run's task settings and its config's departures from the task's (the grid's cell keys
     aside), which every timed agent then takes."""
-    progress = json.loads((run_dir / "progress.json").read_text())
-    reference = agent_config(progress["agent"]).to_dict()
-    departures = {k: v for k, v in progress["config"].items() if k not in CELL_FIELDS and v != reference[k]}
-    return TaskSettings.of_record(progress), departures
+    spec = run_spec(run_dir)
+    reference = resolve(overrides={"agent": spec.agent}).config.to_dict()
+    departures = {k: v for k, v in spec.config.to_dict().items() if k not in CELL_FIELDS and v != reference[k]}
+    return spec.task, departures
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    parser.add_argument("--envs", type=int, default=DEFAULT_ENVS)
+    parser.add_argument("--envs", type=int, default=resolve().num_envs)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--sim-steps", type=int, default=300)
     parser.add_argument("--history", type=int, nargs="*", default=None,

@@ -24,7 +24,8 @@ import numpy as np
 import torch
 
 from mav_nav.task.task_settings import DEFAULT_HISTORY
-from mav_nav.experiment.training import agent_config, make_agent
+from mav_nav.experiment.spec import resolve
+from mav_nav.experiment.training import make_agent
 
 from benchmarks.common import interleaved_median_times
 
@@ -33,7 +34,8 @@ BUFFER = 5000  # the update's cost does not depend on the capacity; this keeps m
 
 def agent_with_buffer(history: Sequence[int], subnormal: bool, seed: int = 0):
     """An HDDPG (stbp-compiled, T = 5) whose replay holds rates of the same random observations."""
-    agent = make_agent("hddpg", agent_config("hddpg", backend="stbp-compiled", buffer_size=BUFFER), history=history)
+    agent = make_agent(resolve(overrides={"agent": "hddpg", "config.backend": "stbp-compiled", "config.buffer_size": BUFFER,
+                                          "task.history": list(history)}))
     space = agent.observation_space
     space.seed(seed)
     observations = np.stack([space.sample() for _ in range(BUFFER)])

@@ -22,12 +22,26 @@ def write_tiny_files(directory: Path) -> Path:
     return directory
 
 
-def tiny_schedule(files: Path) -> list[str]:
-    """``train`` arguments for two 2-episode stages on the tiny world with 2 envs and tiny nets."""
-    return ["--worlds", str(files / "tiny.json"), str(files / "tiny.json"), "--episodes", "2", "2", "--envs", "2",
+def tiny_schedule(files: Path, episodes: tuple[int, ...] = (2, 2)) -> list[str]:
+    """``train`` arguments for stages of ``episodes`` episodes on the tiny world with 2 envs and tiny nets."""
+    return ["--curriculum", *(f"{files / 'tiny.json'}:{count}" for count in episodes), "--envs", "2",
             "--max-steps", "25", "--config", str(files / "tiny-config.json")]
 
 
-def train_args(files: Path, out: Path, *extra: str) -> list[str]:
+def tiny_overrides(files: Path) -> dict:
+    """The spec overrides of :func:`tiny_schedule`: two 2-episode stages on the tiny world, 2 envs, tiny nets."""
+    world = str(files / "tiny.json")
+    return {"config": TINY, "num_envs": 2, "max_steps": 25, "curriculum": [{"world": world, "episodes": 2}] * 2}
+
+
+def tiny_spec(files: Path, agent: str = "hddpg", **overrides):
+    """The run spec that :func:`train_args` makes (the task preset with the tiny schedule and nets),
+    with ``overrides`` (dotted spec field names)."""
+    from mav_nav.experiment.spec import resolve
+
+    return resolve(overrides={"agent": agent, **tiny_overrides(files), **overrides})
+
+
+def train_args(files: Path, out: Path, *extra: str, episodes: tuple[int, ...] = (2, 2)) -> list[str]:
     """The whole ``train`` command line of a tiny HDDPG run into ``out``."""
-    return ["train", "--agent", "hddpg", *tiny_schedule(files), "--out", str(out), "--no-progress", *extra]
+    return ["train", "--agent", "hddpg", *tiny_schedule(files, episodes), "--out", str(out), "--no-progress", *extra]

@@ -371,8 +371,7 @@ def kill_during(tmp_path: Path, files: Path, when: str) -> tuple[Path, int]:
     from mav_tiny import train_args
 
     out = tmp_path / when
-    cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", "0.01")]
-    cmd[cmd.index("--episodes") + 1: cmd.index("--episodes") + 3] = ["8", "2"]
+    cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", "0.01", episodes=(8, 2))]
     process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     def ready() -> bool:  # a checkpoint exists, and for "save" the next one is being written

@@ -17,8 +17,14 @@ from spikerl.agents import load_agent
 
 from mav_nav.experiment.cli import main
 from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.experiment.training import EvaluationPolicy, Stage, agent_config, hold_run_dir, make_agent, run_history, train
-from mav_tiny import TINY, train_args, write_tiny_files
+from mav_nav.experiment.spec import Stage, resolve
+from mav_nav.experiment.training import SPEC_KEY, EvaluationPolicy, checkpoint_spec, hold_run_dir, make_agent, run_spec, train
+from mav_tiny import TINY, tiny_spec, train_args, write_tiny_files
+
+
+def stored(run_dir, field: str):
+    """The JSON value of ``field`` (a dotted spec field name) in the spec of the run in ``run_dir``."""
+    return run_spec(run_dir).flat()[field]
 
 
 @pytest.fixture
@@ -39,7 +45,7 @@ def test_train_runs_the_curriculum_and_refuses_to_overwrite(files):
     assert len(episodes) >= 4
     agent = load_agent(out / "checkpoint.pt")
     # the task's 10-field population code of the state and of its default history's 3 earlier ones
-    assert progress["history"] == list(DEFAULT_HISTORY) == [10, 20, 40]
+    assert stored(out, "task.history") == list(DEFAULT_HISTORY) == [10, 20, 40]
     assert agent.actor.net.sizes == (4 * 21 * 10, 16, 4) and agent.num_updates > 0
     with pytest.raises(SystemExit, match="already holds a run; pass resume=True \\(--resume\\)") as refused:
         main(train_args(files, out))
@@ -61,7 +67,7 @@ def test_a_run_directory_in_training_elsewhere_is_refused_and_released_when_that
 def test_a_privileged_critic_sees_the_surroundings_the_actor_does_not_and_a_resume_keeps_it(files):
     out, plain = files / "privileged", files / "plain"
     main(train_args(files, out, "--privileged-critic"))
-    assert json.loads((out / "progress.json").read_text())["privileged_critic"] is True
+    assert stored(out, "task.privileged_critic") is True
     agent = load_agent(out / "checkpoint.pt")
     assert agent.actor.net.sizes[0] == 4 * 21 * 10  # the observation alone
     assert agent.critic.net[0].in_features == 4 * 21 * 10 + 8 + agent.action_map.channels
@@ -70,57 +76,54 @@ def test_a_privileged_critic_sees_the_surroundings_the_actor_does_not_and_a_resu
     main(["train", "--out", str(out), "--resume", "--add-stage", str(files / "tiny.json"), "1", "--no-progress"])  # no flag: kept
     assert load_agent(out / "checkpoint.pt").critic_observation_space is not None
     main(train_args(files, plain))
-    assert json.loads((plain / "progress.json").read_text())["privileged_critic"] is False
-    with pytest.raises(SystemExit, match=r"--privileged-critic True \(the run has False\)"):
+    assert stored(plain, "task.privileged_critic") is False
+    with pytest.raises(SystemExit, match=r"these differ: task.privileged_critic: false → true"):
         main(train_args(files, plain, "--resume", "--privileged-critic"))
 
 
 def test_an_obstacle_memory_run_widens_the_actors_input_and_is_evaluated_and_shipped_with_it(files):
     out, plain = files / "memory", files / "plain"
     main(train_args(files, out, "--obstacle-memory"))
-    assert json.loads((out / "progress.json").read_text())["obstacle_memory"] is True
+    assert stored(out, "task.obstacle_memory") is True
     agent = load_agent(out / "checkpoint.pt")
     assert agent.actor.net.sizes[0] == (4 * 21 + 8) * 10  # the frames and the 8 remembered sectors
     assert agent.replay.states[:len(agent.replay), -8:].max() > 0  # the tiny world's pillar was seen
     main(["train", "--out", str(out), "--resume", "--add-stage", str(files / "tiny.json"), "1", "--no-progress"])  # no flag: kept
-    assert json.loads((out / "progress.json").read_text())["obstacle_memory"] is True
-    # evaluate finds it in the run's progress.json, a shipped copy in its record
+    assert stored(out, "task.obstacle_memory") is True
+    # evaluate finds it in the checkpoint's embedded spec, and so in a shipped copy
     main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
     assert json.loads((out / "eval" / "summary-eval-1.json").read_text())["obstacle_memory"] is True
     main(["ship", "--run", str(out), "--out", str(files / "policies" / "m.pt"), "--command-line", "train --obstacle-memory"])
-    shipped = json.loads((files / "policies" / "policies.json").read_text())["m.pt"]
-    assert TaskSettings.of_record(shipped) == TaskSettings.of_record(json.loads((out / "progress.json").read_text()))
+    assert checkpoint_spec(files / "policies" / "m.pt") == run_spec(out)  # the shipped file carries its spec
     main(["evaluate", "--checkpoint", str(files / "policies" / "m.pt"), "--worlds", "eval-1", "--pairs", "1",
           "--out", str(files / "shipped-eval")])
     assert json.loads((files / "shipped-eval" / "summary-eval-1.json").read_text())["obstacle_memory"] is True
     main(train_args(files, plain))
-    assert json.loads((plain / "progress.json").read_text())["obstacle_memory"] is False
-    with pytest.raises(SystemExit, match=r"--obstacle-memory True \(the run has False\)"):
+    assert stored(plain, "task.obstacle_memory") is False
+    with pytest.raises(SystemExit, match=r"these differ: task.obstacle_memory: false → true"):
         main(train_args(files, plain, "--resume", "--obstacle-memory"))
-    with pytest.raises(ValueError, match="started with obstacle_memory=False, not True"):
-        train(plain, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              settings=TaskSettings(obstacle_memory=True))
+    with pytest.raises(ValueError, match="these differ: task.obstacle_memory: false → true"):
+        train(plain, tiny_spec(files).replace(task=TaskSettings(obstacle_memory=True)), resume=True)
 
 
 def test_a_run_records_its_sensor_is_evaluated_through_it_and_refuses_another_on_resume(files):
     kinect, old = files / "kinect", files / "old"
     main(train_args(files, kinect))
-    assert json.loads((kinect / "progress.json").read_text())["sensor"] == "kinect"  # the task's default
+    assert stored(kinect, "task.sensor") == "kinect"  # the task's default
     main(train_args(files, old, "--sensor", "all-pixels"))
-    assert json.loads((old / "progress.json").read_text())["sensor"] == "all-pixels"
+    assert stored(old, "task.sensor") == "all-pixels"
     main(["evaluate", "--checkpoint", str(old / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(old / "eval")])
     assert json.loads((old / "eval" / "summary-eval-1.json").read_text())["sensor"] == "all-pixels"
-    with pytest.raises(SystemExit, match=r"--sensor kinect \(the run has all-pixels\)"):
+    with pytest.raises(SystemExit, match='these differ: task.sensor: "all-pixels" → "kinect"'):
         main(train_args(files, old, "--resume", "--sensor", "kinect"))
-    with pytest.raises(ValueError, match="started with sensor=kinect, not all-pixels"):
-        train(kinect, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              settings=TaskSettings(sensor="all-pixels"))
+    with pytest.raises(ValueError, match='these differ: task.sensor: "kinect" → "all-pixels"'):
+        train(kinect, tiny_spec(files).replace(task=TaskSettings(sensor="all-pixels")), resume=True)
 
 
 def test_history_alone_trains_on_the_papers_memoryless_state(files):
     out = files / "memoryless"
     main(train_args(files, out, "--history"))
-    assert json.loads((out / "progress.json").read_text())["history"] == []
+    assert stored(out, "task.history") == []
     assert load_agent(out / "checkpoint.pt").actor.net.sizes == (21 * 10, 16, 4)
 
 
@@ -128,34 +131,28 @@ def test_restart_noise_starts_each_stage_at_the_initial_noise(files):
     out = files / "restarted"
     main(train_args(files, out, "--restart-noise"))
     progress = json.loads((out / "progress.json").read_text())
-    assert progress["restart_noise"] is True
+    assert stored(out, "restart_noise") is True
     agent = load_agent(out / "checkpoint.pt")
     assert agent.exploration_start == progress["completed"][0]["steps_at_end"] > 0
     noise = [r["noise_std"] for r in map(json.loads, open(out / "metrics.jsonl")) if r["kind"] == "train"]
     assert any(later > earlier for earlier, later in zip(noise, noise[1:]))  # σ rose again at the second stage
-    with pytest.raises(ValueError, match="restart_noise=True"):
-        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              restart_noise=False)
+    with pytest.raises(ValueError, match="these differ: restart_noise: true → false"):
+        train(out, tiny_spec(files, restart_noise=False), resume=True)
 
 
 def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(files, capsys):
     out = files / "history"
     main(train_args(files, out, "--history", "3", "6"))
-    progress = json.loads((out / "progress.json").read_text())
-    assert progress["history"] == [3, 6]
+    assert stored(out, "task.history") == [3, 6]
     assert load_agent(out / "checkpoint.pt").actor.net.sizes == (3 * 21 * 10, 16, 4)
-    # evaluate finds the history in the run's progress.json, and refuses one the actor was not trained with
+    # evaluate flies it on the history its embedded spec names
     main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
     assert json.loads((out / "eval" / "summary-eval-1.json").read_text())["history"] == [3, 6]
-    with pytest.raises(SystemExit, match="takes 63-channel observations; history=\\[\\] gives 21"):
-        main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1",
-              "--out", str(out / "eval"), "--history"])
-    with pytest.raises(ValueError, match="started with history=\\[3, 6\\], not \\[3\\]"):
-        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              settings=TaskSettings(history=(3,)))
+    with pytest.raises(ValueError, match="these differ: task.history: \\[3, 6\\] → \\[3\\]"):
+        train(out, tiny_spec(files).replace(task=TaskSettings(history=(3,))), resume=True)
     # a shipped copy keeps the history in its record, and is flown with it
     main(["ship", "--run", str(out), "--out", str(files / "policies" / "h.pt"), "--command-line", "train --history 3 6"])
-    assert run_history(files / "policies" / "h.pt") == (3, 6)
+    assert checkpoint_spec(files / "policies" / "h.pt").task.history == (3, 6)
     main(["evaluate", "--checkpoint", str(files / "policies" / "h.pt"), "--worlds", "eval-1", "--pairs", "1",
           "--out", str(files / "shipped-eval")])
     assert json.loads((files / "shipped-eval" / "summary-eval-1.json").read_text())["history"] == [3, 6]
@@ -185,16 +182,15 @@ def test_a_training_collision_distance_ends_training_episodes_there_and_evaluati
     made = envs_made(monkeypatch, "collision_distance")
     out = files / "margin"
     main(train_args(files, out, "--collision-distance", "0.75"))
-    assert json.loads((out / "progress.json").read_text())["collision_distance"] == 0.75
+    assert stored(out, "task.collision_distance") == 0.75
     assert made.count(0.75) == 2 * 2  # both stages' two training envs
     assert ", trained to a 0.75 m collision distance," in digest_run(out)["variant"]  # beside the tiny setup
     made.clear()
     training.evaluate(out / "checkpoint.pt", "eval-1", out / "eval", pairs=1)
     assert made and set(made) == {0.5}
-    with pytest.raises(ValueError, match="started with collision_distance=0.75, not 0.5"):
-        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              settings=TaskSettings(collision_distance=0.5))
-    with pytest.raises(SystemExit, match="--collision-distance 0.6 \\(the run has 0.75\\)"):
+    with pytest.raises(ValueError, match="these differ: task.collision_distance: 0.75 → 0.5"):
+        train(out, tiny_spec(files).replace(task=TaskSettings(collision_distance=0.5)), resume=True)
+    with pytest.raises(SystemExit, match="these differ: task.collision_distance: 0.75 → 0.6"):
         main(["train", "--out", str(out), "--resume", "--collision-distance", "0.6"])
     with pytest.raises(ValueError, match="collision_distance must be a number of metres >= 0.5 .* got 0.4"):
         TaskSettings(collision_distance=0.4)
@@ -211,24 +207,21 @@ def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(f
     made = envs_made(monkeypatch, "proximity_penalty")
     out = files / "penalized"
     main(train_args(files, out, "--proximity-penalty", "0.5", "1.0", "--proximity-in-plane"))
-    assert json.loads((out / "progress.json").read_text())["proximity_penalty"] == {"weight": 0.5, "band": 1.0,
+    assert stored(out, "task.proximity_penalty") == {"weight": 0.5, "band": 1.0,
                                                                                     "over_pillars": False}
     assert made.count(ProximityPenalty(0.5, 1.0, over_pillars=False)) == 2 * 2  # both stages' two training envs
     assert ", in-plane proximity penalty 0.5 within 1 m" in digest_run(out)["variant"]
     made.clear()
     training.evaluate(out / "checkpoint.pt", "eval-1", out / "eval", pairs=1)
     assert made and set(made) == {None}
-    with pytest.raises(ValueError, match="started with proximity_penalty=\\{'weight': 0.5, 'band': 1.0, 'over_pillars': "
-                                         "False\\}, not \\{'weight': 0.5, 'band': 1.0, 'over_pillars': True\\}"):
-        train(out, "hddpg", None, [Stage(str(files / "tiny.json"), 2)] * 2, num_envs=2, max_steps=25, resume=True,
-              settings=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0)))
-    with pytest.raises(SystemExit, match="--proximity-penalty ProximityPenalty\\(weight=0.5, band=1.0, over_pillars=True\\) "
-                                         "\\(the run has"):
+    changed = 'these differ: task.proximity_penalty: {"weight": 0.5, "band": 1.0, "over_pillars": false} → '
+    with pytest.raises(ValueError, match=changed):
+        train(out, tiny_spec(files).replace(task=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0))), resume=True)
+    with pytest.raises(SystemExit, match=changed):
         main(["train", "--out", str(out), "--resume", "--proximity-penalty", "0.5", "1"])
-    with pytest.raises(SystemExit, match="--proximity-in-plane measures a --proximity-penalty WEIGHT BAND: give one"):
+    with pytest.raises(SystemExit, match="task.proximity_penalty is null, which has no 'over_pillars' to set"):
         main(train_args(files, files / "narrow", "--proximity-in-plane"))
-    with pytest.raises(SystemExit, match="--proximity-penalty 1 0.6: ProximityPenalty band must exceed the collision "
-                                         "distance 0.75 m, got 0.6"):
+    with pytest.raises(SystemExit, match="ProximityPenalty band must exceed the collision distance 0.75 m, got 0.6"):
         main(train_args(files, files / "narrow", "--collision-distance", "0.75", "--proximity-penalty", "1", "0.6"))
     with pytest.raises(ValueError, match="band must exceed the collision distance 0.5 m, got 0.5"):
         TaskSettings(proximity_penalty=ProximityPenalty(1, 0.5))
@@ -239,13 +232,13 @@ def test_resume_refuses_flags_that_disagree_with_the_stored_run(files):
     out = files / "stored"
     main(train_args(files, out))
     main(train_args(files, out, "--resume"))  # the same flags again (as a sweep passes them): fine
-    for extra, named in ((["--seed", "3"], "--seed 3 \\(the run has 0\\)"), (["--agent", "ddpg"], "--agent ddpg"),
-                         (["--time-steps", "7"], "--time-steps 7 \\(the run has 5\\)")):
-        with pytest.raises(SystemExit, match=f"resumes with the settings it was started with; drop or correct {named}"):
+    for extra, named in ((["--seed", "3"], "config.seed: 0 → 3"), (["--agent", "ddpg"], 'agent: "hddpg" → "ddpg"'),
+                         (["--time-steps", "7"], "config.time_steps: 5 → 7")):
+        with pytest.raises(SystemExit, match=f"resumes with the spec it was started with; these differ: {named}"):
             main(["train", "--out", str(out), "--resume", *extra])
     changed = files / "changed.json"
     changed.write_text(json.dumps({**TINY, "batch_size": 8}))
-    with pytest.raises(SystemExit, match="--config's batch_size=8 \\(the run has 16\\)"):
+    with pytest.raises(SystemExit, match="config.batch_size: 16 → 8"):
         main(["train", "--out", str(out), "--resume", "--config", str(changed)])
     main(["train", "--out", str(out), "--resume", "--config", str(files / "tiny-config.json")])
 
@@ -259,13 +252,13 @@ def test_add_stage_extends_a_finished_run_and_the_digest_names_the_longer_curric
     world = str(files / "tiny.json")
     main(["train", "--out", str(out), "--resume", "--add-stage", world, "3", "--no-progress"])
     progress = json.loads((out / "progress.json").read_text())
-    assert [s["episodes"] for s in progress["completed"]] == [2, 2, 3] and len(progress["stages"]) == 3
+    assert [s["episodes"] for s in progress["completed"]] == [2, 2, 3] and len(run_spec(out).curriculum) == 3
     after = load_agent(out / "checkpoint.pt")
     assert after.num_episodes >= before.num_episodes + 3 and after.num_updates > before.num_updates
     assert (out / "stage-3-tiny.pt").exists()
     assert "curriculum tiny x2 + tiny x2 + tiny x3" in digest_run(out)["variant"]
-    with pytest.raises(ValueError, match="was started with stages"):  # appending only, never changing
-        train(out, "hddpg", None, [Stage(world, 2), Stage(world, 5)], num_envs=2, max_steps=25, resume=True)
+    with pytest.raises(ValueError, match="these differ: curriculum: "):  # appending only, never changing
+        train(out, run_spec(out).replace(curriculum=(Stage(world, 2), Stage(world, 5))), resume=True)
     with pytest.raises(SystemExit, match="--add-stage train-4 0: EPISODES must be an int >= 1, got 0"):
         main(["train", "--out", str(out), "--resume", "--add-stage", "train-4", "0"])
     with pytest.raises(SystemExit, match="use it with --resume"):
@@ -298,18 +291,18 @@ def test_a_user_error_prints_one_line_and_exits_2(files, capsys):
     bad_json.write_text("{bad")
     not_an_object.write_text("[1]")
     for argv, message in [
-        (["train", "--worlds", "nowhere", "--out", str(files / "r"), "--no-progress"],
+        (["train", "--curriculum", "nowhere:1", "--out", str(files / "r"), "--no-progress"],
          r"world must be a shipped name \[.*\] or a path to a JSON file; got 'nowhere'"),
         (["evaluate", "--checkpoint", str(files / "none.pt"), "--worlds", "eval-1", "--out", str(files / "e")],
          r"checkpoint '.*none.pt' does not exist"),
         (["train", "--backend", "nope", "--out", str(files / "r")],
-         r"agent config: backend must be one of the registered backends \[.*'stbp'.*\], got 'nope'"),
+         r"backend must be one of the registered backends \[.*'stbp'.*\], got 'nope'"),
         (["train", "--config", str(bad_json), "--out", str(files / "r")], r"--config .*bad.json: not valid JSON \(Expecting"),
         (["train", "--config", str(not_an_object), "--out", str(files / "r")],
          r"--config .*list.json must hold a JSON object of AgentConfig fields, got a list"),
         (["train", "--config", str(files / "missing.json"), "--out", str(files / "r")], r"--config .*missing.json: no such file"),
-        (["train", "--seed", str(2**64), "--out", str(files / "r")], r"agent config: seed must be an int in \[0, 2\*\*63 - 1\]"),
-        (["ship", "--run", str(files / "norun"), "--command-line", "x"], r"No such file or directory: '.*progress.json'"),
+        (["train", "--seed", str(2**64), "--out", str(files / "r")], r"seed must be an int in \[0, 2\*\*63 - 1\]"),
+        (["ship", "--run", str(files / "norun"), "--command-line", "x"], r"norun is not a training run directory: it has no spec.json"),
     ]:
         refused(capsys, argv, message)
     assert not (files / "r").exists() and not (files / "e").exists()
@@ -317,7 +310,7 @@ def test_a_user_error_prints_one_line_and_exits_2(files, capsys):
 
 def test_debug_shows_the_traceback_of_a_user_error(files, capsys):
     with pytest.raises(SystemExit) as exit_info:
-        main(["--debug", "train", "--worlds", "nowhere", "--out", str(files / "r"), "--no-progress"])
+        main(["--debug", "train", "--curriculum", "nowhere:1", "--out", str(files / "r"), "--no-progress"])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert err.startswith("Traceback (most recent call last):") and "load_world" in err
@@ -335,13 +328,10 @@ def test_a_train_that_fails_to_start_leaves_no_folder_behind(files, capsys, monk
     from mav_nav.experiment import training
 
     nested = files / "new" / "deeper" / "run"
-    refused(capsys, ["train", "--worlds", "nowhere", "--out", str(nested), "--no-progress"], "world must be a shipped name")
+    refused(capsys, ["train", "--curriculum", "nowhere:1", "--out", str(nested), "--no-progress"], "world must be a shipped name")
     assert not (files / "new").exists()  # nor the parents made for it
     with pytest.raises(ValueError, match="world must be a shipped name"):
-        train(files / "api", "hddpg", None, [Stage("nowhere", 1)])
-    assert not (files / "api").exists()
-    with pytest.raises(ValueError, match="max_steps must be an int >= 1, got 0"):
-        train(files / "api", "hddpg", None, [Stage(str(files / "tiny.json"), 1)], max_steps=0)
+        train(files / "api", tiny_spec(files).replace(curriculum=(Stage("nowhere", 1),)))
     assert not (files / "api").exists()
 
     def no_simulators(*args, **kwargs):
@@ -349,12 +339,11 @@ def test_a_train_that_fails_to_start_leaves_no_folder_behind(files, capsys, monk
 
     monkeypatch.setattr(training, "_vector_env", no_simulators)  # fails once the agent is made, before it trains
     with pytest.raises(RuntimeError, match="no simulator today"):
-        train(files / "api", "hddpg", agent_config("hddpg", **TINY), [Stage(str(files / "tiny.json"), 1)], num_envs=1,
-              max_steps=25, progress_bar=False)
+        train(files / "api", tiny_spec(files, num_envs=1), progress_bar=False)
     assert not (files / "api").exists()
     kept = files / "kept"  # a folder that was there before is never removed
     kept.mkdir()
-    refused(capsys, ["train", "--worlds", "nowhere", "--out", str(kept), "--no-progress"], "world must be a shipped name")
+    refused(capsys, ["train", "--curriculum", "nowhere:1", "--out", str(kept), "--no-progress"], "world must be a shipped name")
     assert kept.is_dir()
 
 
@@ -366,7 +355,7 @@ def test_checkpoint_seconds_must_be_a_finite_number_of_seconds(files, capsys):
         assert f"argument --checkpoint-seconds: must be a finite number of seconds >= 0, got '{value}'" in capsys.readouterr().err
     for value in (float("nan"), -1.0, True):
         with pytest.raises(ValueError, match=f"checkpoint_seconds must be a finite number >= 0 \\(0: after every step\\), got {value}"):
-            train(files / "r", "hddpg", None, [Stage(str(files / "tiny.json"), 1)], checkpoint_seconds=value)
+            train(files / "r", tiny_spec(files), checkpoint_seconds=value)
     assert not (files / "r").exists()
 
 
@@ -381,8 +370,7 @@ def test_resume_of_a_folder_without_a_run_is_refused(files, capsys):
 
 def test_resume_continues_a_killed_run(files):
     out = files / "killed"
-    cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", "0")]
-    cmd[cmd.index("--episodes") + 1: cmd.index("--episodes") + 3] = ["6", "2"]
+    cmd = [sys.executable, "-m", "mav_nav", *train_args(files, out, "--checkpoint-seconds", "0", episodes=(6, 2))]
     process = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONHASHSEED": "0"})
     deadline = time.monotonic() + 120
     # a run to resume: its progress.json and a checkpoint (--checkpoint-seconds 0 saves after every step)
@@ -406,13 +394,14 @@ def test_resume_continues_a_killed_run(files):
 
 @pytest.fixture
 def checkpoints(tmp_path):
-    config = agent_config("hddpg", **TINY)
-    hddpg = make_agent("hddpg", config)
+    spec = resolve(overrides={"agent": "hddpg", "config": TINY, "task.history": []})  # the paper's 21 channels
+    hddpg = make_agent(spec)
     with torch.no_grad():
         for layer in hddpg.actor.net.layers:
             layer.weight.mul_(4.0)  # an untrained actor that spikes
-    hddpg.save(tmp_path / "hddpg.pt")
-    make_agent("ddpg", agent_config("ddpg", **TINY)).save(tmp_path / "ddpg.pt")
+    hddpg.save(tmp_path / "hddpg.pt", metadata={SPEC_KEY: spec.to_json()})
+    ddpg = resolve(overrides={"agent": "ddpg", "config": TINY, "task.history": []})
+    make_agent(ddpg).save(tmp_path / "ddpg.pt", metadata={SPEC_KEY: ddpg.to_json()})
     return tmp_path
 
 

@@ -14,14 +14,18 @@ from spikerl.agents import load_agent
 from mav_nav.experiment.cli import main
 from mav_nav.task.env import MAVNavEnv
 from mav_nav.task.reward import ProximityPenalty
-from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.experiment.training import CONFIG_FILE, CURRICULUM, DEFAULT_ENVS, agent_config, observation_settings
-from mav_nav.experiment.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo, shipped_policy_records
+from mav_nav.task.task_settings import TaskSettings
+from mav_nav.experiment.spec import CURRICULUM, RunSpec, resolve
+from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, observation_settings
+from mav_nav.experiment.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo
 from mav_nav.experiment.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
-                             method_label, method_rows, select_variants, variant)
+                             method_label, method_rows, select_variants, spec_variant, variant)
 from mav_nav.experiment.plots import variant_dashes
-from mav_nav.experiment.sweep import Cell, cell_commands, grid, run_sweep
-from mav_tiny import tiny_schedule, write_tiny_files
+from mav_nav.experiment.sweep import cell_commands, grid, run_sweep
+from mav_tiny import tiny_overrides, write_tiny_files
+
+CONFIGS = Path(__file__).resolve().parents[1] / "examples" / "mav_nav" / "configs"
+DEFAULT_ENVS = resolve().num_envs
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -32,8 +36,11 @@ def test_grid_spans_agent_backend_t_and_seed():
     assert names[:2] == ["ddpg-s0", "ddpg-s1"]  # DDPG has no backend or T: one cell per seed
     assert len(cells) == 2 + 2 * 2 * 2 and len(set(names)) == len(names)
     assert "hddpg-slayer-T25-s1" in names
-    assert Cell("hddpg", 1, "slayer", 25).train_args() == ["--agent", "hddpg", "--seed", "1", "--backend", "slayer",
-                                                          "--time-steps", "25"]
+    slayer = cells[names.index("hddpg-slayer-T25-s1")].spec
+    assert (slayer.agent, slayer.config.backend, slayer.config.time_steps, slayer.config.seed) == ("hddpg", "slayer", 25, 1)
+    # every cell is the preset with the sweep's overrides, its own fields on top
+    paper = grid(["ddpg"], [], [], [2], "paper", {"task.sensor": "all-pixels"})[0].spec
+    assert paper == resolve("paper", {"agent": "ddpg", "config.seed": 2, "task.sensor": "all-pixels"})
     with pytest.raises(ValueError, match="seeds must not be empty"):
         grid(["ddpg"], ["stbp"], [5], [])
     with pytest.raises(ValueError, match="needs at least one backend"):
@@ -42,65 +49,36 @@ def test_grid_spans_agent_backend_t_and_seed():
     assert [c.name for c in grid(["ddpg", "ddpg"], [], [], [1, 1, 0])] == ["ddpg-s1", "ddpg-s0"]
 
 
-def _progress(run_dir, done: int, stages: int = 2, history=DEFAULT_HISTORY, sensor="kinect"):
+def _progress(run_dir, spec: RunSpec, done: int):
     run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "progress.json").write_text(json.dumps({"stages": [{}] * stages, "completed": [{}] * done,
-                                                       "history": list(history), "sensor": sensor}))
+    spec.write(run_dir / "spec.json")
+    (run_dir / "progress.json").write_text(json.dumps({"completed": [{}] * done, "stage_start_episode": 0,
+                                                       "stage_seconds": 0.0}))
     (run_dir / "checkpoint.pt").write_bytes(b"")
 
 
-def test_cell_commands_resume_stopped_cells_and_skip_finished_work(tmp_path):
-    cell = Cell("ddpg", 0)
+def test_cell_commands_resume_stopped_cells_refuse_other_specs_and_skip_finished_work(tmp_path):
+    cell = grid(["ddpg"], [], [], [0])[0]
     fresh = cell_commands(cell, tmp_path)
     assert [c[3] for c in fresh] == ["train", "evaluate"] and "--resume" not in fresh[0]
-    # explicit, so a resumed cell's own are checked
-    assert fresh[0][-8:] == ["--history", "10", "20", "40", "--collision-distance", "0.5", "--sensor", "kinect"]
-    _progress(tmp_path / cell.name, done=1)
+    assert RunSpec.read(fresh[0][fresh[0].index("--spec") + 1]) == cell.spec  # train gets the cell's whole spec
+    _progress(tmp_path / cell.name, cell.spec, done=1)
     stopped = cell_commands(cell, tmp_path, pairs=3)
     assert stopped[0][-1] == "--resume" and stopped[1][-2:] == ["--pairs", "3"]
-    # a cell directory trained with another history is not one of this sweep's cells
-    with pytest.raises(ValueError, match="history=\\[10, 20, 40\\], not the sweep's \\[\\]: pass --history 10 20 40"):
-        cell_commands(cell, tmp_path, settings=TaskSettings(history=()))
-    # ... nor is one trained to another collision distance (a run from before the setting had 0.5 m)
-    with pytest.raises(ValueError, match="collision_distance=0.5, not the sweep's 0.75: pass --collision-distance 0.5"):
-        cell_commands(cell, tmp_path, settings=TaskSettings(collision_distance=0.75))
-    # ... nor one seen through another sensor
-    with pytest.raises(ValueError, match="sensor=kinect, not the sweep's all-pixels: pass --sensor kinect"):
-        cell_commands(cell, tmp_path, settings=TaskSettings(sensor="all-pixels"))
-    # ... nor one trained with another reward (a run from before the setting had eq. 13's)
-    with pytest.raises(ValueError, match="proximity_penalty=None, not the sweep's \\{'weight': 0.5, 'band': 1.0, "
-                                         "'over_pillars': True\\}: pass no --proximity-penalty"):
-        cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0)))
-    progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
-    (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "proximity_penalty": {"weight": 0.5, "band": 1.0}}))
-    with pytest.raises(ValueError, match="pass --proximity-penalty 0.5 1.0 --proximity-in-plane or another --root"):
+    # a cell directory of another spec is not one of this sweep's cells: each field that differs is named
+    other = grid(["ddpg"], [], [], [0], overrides={"task.history": [], "task.sensor": "all-pixels"})[0]
+    with pytest.raises(ValueError, match='task.history: \\[10, 20, 40\\] → \\[\\]; task.sensor: "kinect" → "all-pixels"'):
+        cell_commands(other, tmp_path)
+    # a run made before specs is read through its progress.json (what such runs had is implied)
+    (tmp_path / cell.name / "spec.json").unlink()
+    legacy = {"agent": "ddpg", "config": cell.spec.config.to_dict(), "stages": [vars(s) for s in CURRICULUM],
+              "completed": [{}], "num_envs": 8, "max_steps": 1200, "history": [10, 20, 40], "sensor": "kinect"}
+    (tmp_path / cell.name / "progress.json").write_text(json.dumps(legacy))
+    assert cell_commands(cell, tmp_path)[0][-1] == "--resume"
+    (tmp_path / cell.name / "progress.json").write_text(json.dumps({**legacy, "history": []}))
+    with pytest.raises(ValueError, match="task.history: \\[\\] → \\[10, 20, 40\\]"):
         cell_commands(cell, tmp_path)
-    # a penalty stored before over_pillars existed was measured in the plane
-    with pytest.raises(ValueError, match="pass --proximity-penalty 0.5 1.0 --proximity-in-plane or another --root"):
-        cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=ProximityPenalty(0.5, 1.0)))
-    in_plane = ProximityPenalty(0.5, 1.0, over_pillars=False)
-    shaped = cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=in_plane))
-    assert shaped[0][-7:] == ["--proximity-penalty", "0.5", "1.0", "--proximity-in-plane", "--sensor", "kinect",
-                                "--resume"]
-    # ... nor one whose critic saw other than this sweep's (a run from before the setting saw the state)
-    with pytest.raises(ValueError, match="privileged_critic=False, not the sweep's True: pass no --privileged-critic"):
-        cell_commands(cell, tmp_path, settings=TaskSettings(proximity_penalty=in_plane, privileged_critic=True))
-    progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
-    (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "proximity_penalty": None, "privileged_critic": True}))
-    with pytest.raises(ValueError, match="pass --privileged-critic or another --root"):
-        cell_commands(cell, tmp_path)
-    assert cell_commands(cell, tmp_path, settings=TaskSettings(privileged_critic=True))[0][-4:] == [
-        "--privileged-critic", "--sensor", "kinect", "--resume"]
-    # ... nor one whose actor saw other than this sweep's (a run from before the setting had no memory)
-    with pytest.raises(ValueError, match="obstacle_memory=False, not the sweep's True: pass no --obstacle-memory"):
-        cell_commands(cell, tmp_path, settings=TaskSettings(privileged_critic=True, obstacle_memory=True))
-    progress = json.loads((tmp_path / cell.name / "progress.json").read_text())
-    (tmp_path / cell.name / "progress.json").write_text(json.dumps({**progress, "privileged_critic": False, "obstacle_memory": True}))
-    with pytest.raises(ValueError, match="pass --obstacle-memory or another --root"):
-        cell_commands(cell, tmp_path)
-    assert cell_commands(cell, tmp_path, settings=TaskSettings(obstacle_memory=True))[0][-4:] == [
-        "--obstacle-memory", "--sensor", "kinect", "--resume"]
-    _progress(tmp_path / cell.name, done=2)
+    _progress(tmp_path / cell.name, cell.spec, done=len(cell.spec.curriculum))
     assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
     (tmp_path / cell.name / "eval").mkdir()
     for world in ("eval-1", "eval-2", "eval-3"):  # evaluated on the first 2 pairs only
@@ -121,9 +99,8 @@ def swept(tmp_path_factory):
     """Two tiny cells (DDPG and HDDPG-STBP T=5) trained and evaluated on 2 pairs of eval-1 by the sweep."""
     root = tmp_path_factory.mktemp("sweep")
     files = write_tiny_files(root)
-    cells = grid(["ddpg", "hddpg"], ["stbp"], [5], [0])
-    status = run_sweep(cells, root / "runs", workers=2, train_extra=tiny_schedule(files), worlds=["eval-1"], pairs=2,
-                       poll_seconds=0.2)
+    cells = grid(["ddpg", "hddpg"], ["stbp"], [5], [0], overrides=tiny_overrides(files))
+    status = run_sweep(cells, root / "runs", workers=2, worlds=["eval-1"], pairs=2, poll_seconds=0.2)
     assert status == {"ddpg-s0": 0, "hddpg-stbp-T5-s0": 0}, [(root / "runs" / n / "sweep.log").read_text() for n in status]
     return root / "runs", cells
 
@@ -160,7 +137,7 @@ def test_digest_and_table_aggregate_runs_by_method(swept):
     assert table.splitlines()[0].startswith("| method | T | seeds | eval-1 success %")
     assert f"| HDDPG-STBP ({tiny}) | 5 | 0 |" in table
     assert result["paper_success"] == PAPER_SUCCESS
-    with pytest.raises(FileNotFoundError, match="no progress.json"):
+    with pytest.raises(FileNotFoundError, match="no spec.json"):
         digest([runs])
 
 
@@ -224,7 +201,7 @@ def test_reward_figure_has_a_panel_per_stage_and_all_figures_wait_for_a_finished
 
 
 def test_variant_names_every_departure_from_the_task_setup():
-    config = agent_config("hddpg").to_dict()
+    config = resolve(overrides={"agent": "hddpg"}).config.to_dict()
     assert variant("hddpg", config, DEFAULT_ENVS) == ""
     assert variant("hddpg", {**config, "seed": 3, "backend": "bptt"}, DEFAULT_ENVS) == ""  # the cell, not the setup
     exponential = {**config, "surrogate": "exponential"}
@@ -233,7 +210,7 @@ def test_variant_names_every_departure_from_the_task_setup():
     assert variant("hddpg", {**exponential, "backend": "slayer-compiled"}, DEFAULT_ENVS) == ""
     assert variant("hddpg", {**config, "actor_lr": 3e-5}, 4, restart_noise=True) == (
         "actor_lr=3e-05, envs=4, noise restarted each stage")
-    ddpg = agent_config("ddpg").to_dict()
+    ddpg = resolve(overrides={"agent": "ddpg"}).config.to_dict()
     stored = {"history": [10, 20, 40], "sensor": "kinect"}
     assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record(stored)) == ""  # as stored
     # a run from before the sensor was recorded had the all-pixel one, and says so
@@ -247,14 +224,14 @@ def test_variant_names_every_departure_from_the_task_setup():
     for field in ("detach_reset", "twin_critics", "target_noise_std", "target_noise_clip", "policy_delay",
                   "invert_gradients"):
         assert variant("hddpg", {k: v for k, v in config.items() if k != field}, DEFAULT_ENVS) == ""
-    td3 = json.loads((CONFIG_FILE.parent / "td3.json").read_text())
+    td3 = json.loads((CONFIGS / "td3.json").read_text())
     assert variant("ddpg", {**ddpg, **td3}, DEFAULT_ENVS) == (
         "policy_delay=2, target_noise_std=0.1, twin_critics=True")
     assert variant("hddpg", {**config, "detach_reset": True}, DEFAULT_ENVS) == "detach_reset=True"
-    inverted = json.loads((CONFIG_FILE.parent / "invert-gradients.json").read_text())
+    inverted = json.loads((CONFIGS / "invert-gradients.json").read_text())
     assert variant("hddpg", {**config, **inverted}, DEFAULT_ENVS) == "invert_gradients=True"
     assert variant("ddpg", {**ddpg, "detach_reset": True}, DEFAULT_ENVS) == ""
-    curriculum = [{"world": w, "episodes": e} for w, e in CURRICULUM]
+    curriculum = [{"world": s.world, "episodes": s.episodes} for s in CURRICULUM]
     assert variant("hddpg", config, DEFAULT_ENVS, stages=curriculum) == ""
     def departure(**settings) -> str:
         return variant("hddpg", config, DEFAULT_ENVS, settings=TaskSettings(**settings))
@@ -372,8 +349,10 @@ def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it
     main(["ship", "--run", str(runs / "hddpg-stbp-T5-s0"), "--out", str(policies / "hddpg-stbp-T5.pt"),
           "--command-line", "python -m mav_nav train ..."])
     main(["ship", "--run", str(runs / "ddpg-s0"), "--out", str(policies / "ddpg.pt"), "--command-line", "ddpg cmd"])
-    record = shipped_policy_records(policies)["hddpg-stbp-T5.pt"]
-    assert record["agent"] == "hddpg" and record["time_steps"] == 5 and record["command"] == "python -m mav_nav train ..."
+    from spikerl.agents.checkpoint import checkpoint_metadata
+
+    assert checkpoint_spec(policies / "hddpg-stbp-T5.pt") == checkpoint_spec(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt")
+    assert checkpoint_metadata(policies / "hddpg-stbp-T5.pt")[SHIPPED_KEY]["command"] == "python -m mav_nav train ..."
     full, shipped = load_agent(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt"), load_agent(policies / "hddpg-stbp-T5.pt")
     full.observation_space.seed(0)
     observations = np.stack([full.observation_space.sample() for _ in range(6)])
@@ -386,27 +365,26 @@ def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it
     out = capsys.readouterr().out
     assert "| HDDPG-STBP T=5 | eval-1 |" in out and f"| {PAPER_SUCCESS['eval-1']['DDPG']:.1f} |" in out
     # the tiny runs depart from the task's config in their sizes, and the demo says so
-    assert result["runs"][0]["variant"] == variant("hddpg", load_agent(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt").config.to_dict(),
-                                                   record["num_envs"], settings=TaskSettings.of_record(record))
+    assert result["runs"][0]["variant"] == spec_variant(checkpoint_spec(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt"))
     assert "actor_hidden=" in result["runs"][0]["variant"] and f"HDDPG-STBP T=5, seed 0: trained with {result['runs'][0]['variant']}" in out
     assert [r["method"] for r in result["runs"]] == ["HDDPG-STBP", "DDPG"]
     assert (tmp_path / "demo" / "trajectories-eval-1.png").read_bytes().startswith(PNG_SIGNATURE)
 
 
 def test_ship_refuses_an_unfinished_run(tmp_path):
-    _progress(tmp_path / "half", done=1)
-    with pytest.raises(SystemExit, match="finished 1 of 2 stages"):
+    _progress(tmp_path / "half", resolve(), done=1)
+    with pytest.raises(SystemExit, match="finished 1 of 4 stages"):
         main(["ship", "--run", str(tmp_path / "half"), "--command-line", "x"])
 
 
 def test_load_for_inference_flies_a_compiled_backend_as_its_eager_twin(tmp_path):
-    from mav_nav.experiment.training import agent_config, load_for_inference, make_agent
+    from mav_nav.experiment.training import load_for_inference, make_agent
     from mav_tiny import TINY
 
-    make_agent("hddpg", agent_config("hddpg", backend="stbp-compiled", **TINY)).save(tmp_path / "h.pt")
+    make_agent(resolve(overrides={"config": {**TINY, "backend": "stbp-compiled"}})).save(tmp_path / "h.pt")
     agent = load_for_inference(tmp_path / "h.pt")
     assert agent.actor.net.backend == "stbp" and agent.config.backend == "stbp-compiled"
-    make_agent("hddpg", agent_config("hddpg", backend="slayer", **TINY)).save(tmp_path / "s.pt")
+    make_agent(resolve(overrides={"config": {**TINY, "backend": "slayer"}})).save(tmp_path / "s.pt")
     assert load_for_inference(tmp_path / "s.pt").actor.net.backend == "slayer"
 
 
@@ -414,11 +392,16 @@ def test_load_for_inference_flies_a_compiled_backend_as_its_eager_twin(tmp_path)
 def test_shipped_policies_load_into_the_current_code_and_fly(name):
     from mav_nav.experiment.training import load_for_inference
 
-    record = shipped_policy_records()[name]
+    from spikerl.agents.checkpoint import checkpoint_metadata
+
+    spec = checkpoint_spec(POLICY_DIR / name)
     agent = load_for_inference(POLICY_DIR / name)  # the eager twin of a compiled backend: no compile in the test
-    assert agent.spiking == (record["agent"] == "hddpg") and agent.num_episodes == record["episodes"]
+    assert agent.spiking == (spec.agent == "hddpg")
+    assert agent.num_episodes == checkpoint_metadata(POLICY_DIR / name)[SHIPPED_KEY]["episodes"]
+    # the shipped preset is their recipe, field by field (the cell's backend aside)
+    assert spec == resolve("shipped", {"agent": spec.agent, "config.backend": spec.config.backend})
     if agent.spiking:
-        assert agent.config.time_steps == record["time_steps"] == 5
+        assert agent.config.time_steps == 5
     env = MAVNavEnv("eval-1", **observation_settings(POLICY_DIR / name))  # the observations it was trained on
     try:
         observation, _ = env.reset(seed=0)
@@ -444,16 +427,32 @@ def test_the_committed_digest_labels_every_run_with_its_sensor_so_sensors_never_
     assert all(len(sensors) == 1 for sensors in groups.values())
 
 
-def test_the_paper_config_is_table_1_with_one_update_per_environment_step():
-    """configs/paper.json against Table I of the paper, field by field."""
-    from mav_nav.experiment.training import CONFIG_FILE, DEFAULT_ENVS
-
-    overlay = json.loads((CONFIG_FILE.parent / "paper.json").read_text())
+def test_the_paper_preset_is_the_paper_as_printed():
+    """presets/paper.json against the paper (Table I, Sec. III-IV), field by field, for both agents."""
     table_1 = {"actor_lr": 1e-5, "critic_lr": 1e-4, "buffer_size": 100_000, "tau": 0.01, "batch_size": 256,
                "actor_hidden": (512, 512, 512), "critic_hidden": (512, 512, 512), "threshold": 0.5,
-               "decay_current": 0.5, "decay_voltage": 0.75}
+               "decay_current": 0.5, "decay_voltage": 0.75, "time_steps": 5}
     for agent in ("hddpg", "ddpg"):
-        config = agent_config(agent, **overlay)
-        assert {k: getattr(config, k) for k in table_1} == table_1
-        assert config.observation_population == 0  # eq. 2's 21 channels straight into eq. 3
-        assert config.gradient_steps == DEFAULT_ENVS  # one update per environment step
+        spec = resolve("paper", {"agent": agent})
+        assert {k: getattr(spec.config, k) for k in table_1} == table_1
+        assert spec.config.observation_population == 0  # eq. 2's 21 channels straight into eq. 3
+        assert spec.config.gradient_steps == spec.num_envs  # one update per environment step
+        assert spec.task.history == () and not spec.task.obstacle_memory and spec.task.proximity_penalty is None
+        assert spec.task.collision_distance == 0.5 and not spec.task.privileged_critic  # eq. 13 and Fig. 6 as printed
+        assert [(s.world, s.episodes) for s in spec.curriculum] == [("train-1", 100), ("train-2", 200),
+                                                                   ("train-3", 300), ("train-4", 400)]
+
+
+@pytest.mark.parametrize("pairs", [1, pytest.param(4, marks=pytest.mark.slow)])
+def test_the_shipped_policies_fly_as_they_did_before_their_files_embedded_a_spec(tmp_path, pairs):
+    """The demo's numbers, on the first stored pairs: the code before run specs recorded each
+    episode of both shipped policies (tests/data/shipped-policies-first-pairs.json); flown again
+    from their converted files, every episode ends the same way after as many steps, as far."""
+    from mav_nav.experiment.training import evaluate
+
+    recorded = json.loads((Path(__file__).parent / "data" / "shipped-policies-first-pairs.json").read_text())
+    for key, before in recorded["episodes"][str(pairs)].items():  # flown as one batch of ``pairs`` episodes
+        name, world = key.split()
+        evaluate(POLICY_DIR / name, world, tmp_path / name, pairs=len(before))
+        after = [json.loads(line) for line in open(tmp_path / name / f"episodes-{world}.jsonl")]
+        assert [{k: e[k] for k in before[0]} for e in after] == before, key

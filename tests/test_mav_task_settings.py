@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings as hypothesis_settings, strategies as st
 
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR, SENSORS
-from mav_nav.experiment.cli import build_parser, task_settings
+from mav_nav.experiment.cli import build_parser
+from mav_nav.experiment.spec import FLAGS, spec_from_flags
 from mav_nav.task.reward import ProximityPenalty
-from mav_nav.experiment.sweep import setting_flags
 from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
 from mav_nav.sim.worlds import COLLISION_DISTANCE
 
@@ -32,11 +32,16 @@ def test_a_stored_record_reads_back_as_the_same_settings(chosen):
 
 @hypothesis_settings(max_examples=60, deadline=None)
 @given(task_settings_strategy)
-def test_the_flags_a_sweep_passes_give_the_cli_the_same_settings(chosen):
-    flags = [flag for name in ("history", "collision_distance", "proximity_penalty", "privileged_critic",
-                               "obstacle_memory", "sensor") for flag in setting_flags(chosen, name)]
-    args = build_parser().parse_args(["train", "--out", "unused", *flags])
-    assert task_settings(args) == chosen
+def test_the_flags_of_any_settings_give_the_cli_the_same_settings(chosen):
+    record = chosen.record()
+    argv = []
+    for flag in FLAGS:
+        if flag.field == "task.proximity_penalty.over_pillars":
+            argv += [flag.flag] if chosen.proximity_penalty is not None and not chosen.proximity_penalty.over_pillars else []
+        elif flag.field.startswith("task.") and record[flag.field[5:]] not in (None, False):
+            argv += [flag.flag, *flag.tokens(record[flag.field[5:]])]
+    spec = spec_from_flags(vars(build_parser().parse_args(["train", "--out", "unused", *argv])))
+    assert spec.task == chosen
 
 
 def test_the_default_settings_are_the_tasks_and_a_record_without_them_is_a_run_from_before_them():
@@ -79,6 +84,6 @@ def test_bad_settings_are_refused_by_name(fields, message):
         TaskSettings(**fields)
 
 
-def test_a_bad_history_flag_exits_naming_the_flag():
-    with pytest.raises(SystemExit, match="--history: history must be strictly increasing"):
-        task_settings(build_parser().parse_args(["train", "--out", "unused", "--history", "4", "2"]))
+def test_a_bad_history_flag_is_refused_naming_the_field():
+    with pytest.raises(ValueError, match="history must be strictly increasing"):
+        spec_from_flags(vars(build_parser().parse_args(["train", "--out", "unused", "--history", "4", "2"])))

@@ -452,22 +452,29 @@ class ActorCriticAgent:
             modules |= {"twin_critic": self.twin_critic, "twin_critic_target": self.twin_critic_target}
         return modules
 
-    def save(self, path: str | Path, include_replay_buffer: bool = True) -> Path:
-        """Write the whole training state atomically (temp file + rename) to ``path``."""
-        return self._save(path, self._modules(), include_replay_buffer)
+    def save(self, path: str | Path, include_replay_buffer: bool = True, metadata: Optional[dict] = None) -> Path:
+        """Write the whole training state atomically (temp file + rename) to ``path``.
 
-    def save_policy(self, path: str | Path) -> Path:
+        ``metadata``: a JSON object of your own stored with it (e.g. what task the agent acts in),
+        read back by :func:`~spikerl.agents.checkpoint.checkpoint_metadata` without loading the agent.
+        """
+        return self._save(path, self._modules(), include_replay_buffer, metadata)
+
+    def save_policy(self, path: str | Path, metadata: Optional[dict] = None) -> Path:
         """Write only what acting needs (actor, config, spaces, codings, counters) atomically.
 
         A tenth of :meth:`save`'s size without the buffer, for shipping a trained policy. The
         loaded agent predicts exactly as this one; its critic and optimizers start afresh, so
-        training it further begins with an untrained critic.
+        training it further begins with an untrained critic. ``metadata`` as for :meth:`save`.
         """
-        return self._save(path, {"actor": self.actor}, include_replay_buffer=False)
+        return self._save(path, {"actor": self.actor}, include_replay_buffer=False, metadata=metadata)
 
-    def _save(self, path: str | Path, modules: dict[str, torch.nn.Module], include_replay_buffer: bool) -> Path:
+    def _save(self, path: str | Path, modules: dict[str, torch.nn.Module], include_replay_buffer: bool,
+              metadata: Optional[dict]) -> Path:
         if path is None:
             raise ValueError("path must be a file path, got None")
+        if metadata is not None and not isinstance(metadata, dict):
+            raise ValueError(f"metadata must be a dict of JSON values or None, got {type(metadata).__name__}")
         policy_only = "critic" not in modules
         for name, module in modules.items():
             for key, value in module.state_dict().items():
@@ -498,6 +505,7 @@ class ActorCriticAgent:
             "counters": {"num_timesteps": self.num_timesteps, "num_updates": self.num_updates, "num_episodes": self.num_episodes,
                          "exploration_start": self.exploration_start},
             "replay": replay,
+            "metadata": metadata or {},
         }
         return save_checkpoint(path, record, tensors)
 

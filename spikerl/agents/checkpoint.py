@@ -117,6 +117,39 @@ def read_checkpoint(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
     return record, tensors
 
 
+def checkpoint_metadata(path: str | Path) -> dict:
+    """The ``metadata`` an agent checkpoint was saved with (``{}`` where none was), read from its
+    header alone: the tensors are neither read nor checked, so this is cheap on a large file.
+    Loading the agent checks the whole file."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
+    with open(path, "rb") as f:
+        head = f.read(_HEADER_BYTES)
+        if _is_pickle(head + f.read(1)):
+            raise CheckpointError(f"{path} is a pickle checkpoint (spikerl's old format); convert it once: {CONVERT_COMMAND}")
+        length = int.from_bytes(head, "little") if len(head) == _HEADER_BYTES else 0
+        f.seek(0)
+        data = f.read(_HEADER_BYTES + min(length, path.stat().st_size))
+    try:
+        record = json.loads(_header_metadata(data)[0])
+    except (ValueError, UnicodeDecodeError, RecursionError) as error:
+        raise CheckpointError(f"{path} is not a spikerl checkpoint: {error}") from None
+    metadata = record.get("metadata", {}) if isinstance(record, dict) else None
+    if not isinstance(metadata, dict):
+        raise CheckpointError(f"{path} has a metadata record that is not a JSON object")
+    return metadata
+
+
+def replace_metadata(path: str | Path, metadata: dict) -> Path:
+    """Rewrite the agent checkpoint at ``path`` with ``metadata`` in place of its own, atomically;
+    its tensors and the rest of its record are unchanged (and checked on the way)."""
+    if not isinstance(metadata, dict):
+        raise ValueError(f"metadata must be a dict of JSON values, got {type(metadata).__name__}")
+    record, tensors = read_checkpoint(path)
+    return save_checkpoint(path, {**record, "metadata": metadata}, tensors)
+
+
 def _is_pickle(data: bytes) -> bool:
     """A torch.save zip archive, or a bare pickle stream (PROTO 2-5), spikerl's first format; a
     safetensors file whose header length happens to start with byte 0x80 has its header's

@@ -1,13 +1,15 @@
 """``python -m mav_nav``: train, evaluate, export and measure Neuro-Planner policies.
 
     python -m mav_nav train --agent hddpg --backend stbp --time-steps 5 --seed 0 --out runs/hddpg-stbp-T5-s0
+    python -m mav_nav train --spec paper --agent ddpg --set config.seed=1 --out runs/paper/ddpg-s1
     python -m mav_nav train --out runs/hddpg-stbp-T5-s0 --resume
     python -m mav_nav evaluate --checkpoint runs/hddpg-stbp-T5-s0/checkpoint.pt --worlds eval-1 eval-2 --out results/
-    python -m mav_nav export --checkpoint policies/hddpg-stbp-T5.pt --out actor.nir
-    python -m mav_nav energy --checkpoint policies/hddpg-stbp-T5.pt policies/ddpg.pt --world eval-1
-    python -m mav_nav sweep --agents ddpg hddpg --backends stbp-compiled bptt slayer-compiled --time-steps 5 --seeds 0 1 2
+    python -m mav_nav export --checkpoint examples/mav_nav/policies/hddpg-stbp-T5.pt --out actor.nir
+    python -m mav_nav energy --checkpoint examples/mav_nav/policies/hddpg-stbp-T5.pt examples/mav_nav/policies/ddpg.pt
+    python -m mav_nav sweep --spec paper --agents ddpg hddpg --backends stbp-compiled bptt slayer-compiled --time-steps 5 --seeds 0 1 2
     python -m mav_nav plot --runs runs/* --out figures/
-    python -m mav_nav ship --run runs/hddpg-stbp-T5-s0 --out policies/hddpg-stbp-T5.pt --command-line "..."
+    python -m mav_nav ship --run runs/hddpg-stbp-T5-s0 --out examples/mav_nav/policies/hddpg-stbp-T5.pt --command-line "..."
+    python -m mav_nav upgrade runs/old-run                  # embed a spec in runs made before specs
     python -m mav_nav demo
 """
 
@@ -26,130 +28,41 @@ import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR, SENSORS
-from mav_nav.task.env import check_history
-from mav_nav.task.reward import ProximityPenalty
-from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.experiment.training import DEFAULT_ENVS
-from mav_nav.sim.worlds import COLLISION_DISTANCE
+from mav_nav.experiment.spec import DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
 
 
-def resume_conflicts(args: argparse.Namespace, stored: dict) -> list[str]:
-    """The ``train`` flags given with ``--resume`` that disagree with the stored run's
-    ``progress.json`` (``stored``): a resumed run keeps the settings it was started with."""
-    config, kept = stored["config"], TaskSettings.of_record(stored)
-    given = {
-        "--agent": (args.agent, stored["agent"]), "--seed": (args.seed, config["seed"]),
-        "--backend": (args.backend, config["backend"]), "--time-steps": (args.time_steps, config["time_steps"]),
-        "--gradient-steps": (args.gradient_steps, config["gradient_steps"]), "--envs": (args.envs, stored["num_envs"]),
-        "--max-steps": (args.max_steps, stored["max_steps"]),
-        "--history": (None if args.history is None else tuple(args.history), kept.history),
-        "--collision-distance": (args.collision_distance, kept.collision_distance),
-        "--proximity-penalty": (proximity_penalty(args), kept.proximity_penalty),
-        "--privileged-critic": (args.privileged_critic or None, kept.privileged_critic),
-        "--obstacle-memory": (args.obstacle_memory or None, kept.obstacle_memory),
-        "--sensor": (args.sensor, kept.sensor),
-        "--worlds": (args.worlds, [s["world"] for s in stored["stages"]]),
-        "--episodes": (args.episodes, [s["episodes"] for s in stored["stages"]]),
-    }
-    conflicts = [f"{flag} {value} (the run has {kept})" for flag, (value, kept) in given.items()
-                 if value is not None and value != kept]
-    if args.config:
-        for key, value in config_fields(args.config).items():
-            if json.loads(json.dumps(config.get(key))) != value:  # compare as JSON: tuples are lists there
-                conflicts.append(f"--config's {key}={value!r} (the run has {config.get(key)!r})")
-    return conflicts
+def _spec_overrides(args: argparse.Namespace, skip: Sequence[str] = ()) -> dict:
+    """The spec overrides of a command's flags and ``--set`` assignments (:func:`flag_overrides`)."""
+    from mav_nav.experiment.spec import flag_overrides
 
-
-def config_fields(path: Path) -> dict:
-    """The AgentConfig fields of a ``--config`` file; one that is missing or not a JSON object
-    exits naming it."""
-    try:
-        fields = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise SystemExit(f"--config {path}: no such file") from None
-    except json.JSONDecodeError as error:
-        raise SystemExit(f"--config {path}: not valid JSON ({error})") from error
-    if not isinstance(fields, dict):
-        raise SystemExit(f"--config {path} must hold a JSON object of AgentConfig fields, got a {type(fields).__name__}")
-    return fields
-
-
-def proximity_penalty(args: argparse.Namespace) -> ProximityPenalty | None:
-    """``--proximity-penalty WEIGHT BAND`` (and ``--proximity-in-plane``) as a :class:`ProximityPenalty`
-    (``None`` when not given),
-    checked against the command's ``--collision-distance`` (default Table I's); a bad one exits
-    naming the flag."""
-    if args.proximity_penalty is None:
-        if args.proximity_in_plane:
-            raise SystemExit("--proximity-in-plane measures a --proximity-penalty WEIGHT BAND: give one")
-        return None
-    weight, band = args.proximity_penalty
-    distance = COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance
-    try:
-        return ProximityPenalty(weight, band, over_pillars=not args.proximity_in_plane).check(distance)
-    except ValueError as error:
-        raise SystemExit(f"--proximity-penalty {weight:g} {band:g}: {error}") from None
-
-
-def task_settings(args: argparse.Namespace) -> TaskSettings:
-    """The :class:`TaskSettings` of ``train``'s or ``sweep``'s flags (the task's where a flag is
-    not given); a bad one exits naming its flag."""
-    try:
-        history = check_history(DEFAULT_HISTORY if args.history is None else args.history)
-    except ValueError as error:
-        raise SystemExit(f"--history: {error}") from None
-    return TaskSettings(history=history,
-                        collision_distance=COLLISION_DISTANCE if args.collision_distance is None else args.collision_distance,
-                        proximity_penalty=proximity_penalty(args), privileged_critic=args.privileged_critic,
-                        obstacle_memory=args.obstacle_memory, sensor=args.sensor or DEFAULT_SENSOR)
+    return flag_overrides(vars(args), args.set, skip)
 
 
 def _train(args: argparse.Namespace) -> None:
-    from mav_nav.task.env import DEFAULT_MAX_STEPS
-    from mav_nav.experiment.training import CURRICULUM, RunInUseError, Stage, agent_config, train
+    from mav_nav.experiment.spec import DEFAULT_PRESET, Stage, resolve
+    from mav_nav.experiment.training import RunInUseError, run_spec, train
 
-    progress = args.out / "progress.json"
-    if args.resume and not progress.exists():  # else it would start a fresh run where one was expected
-        raise SystemExit(f"--resume: {args.out} holds no run to resume (no progress.json); "
-                         "leave out --resume to start one there")
+    overrides = _spec_overrides(args)
     if args.resume:
-        stored = json.loads(progress.read_text())
-        conflicts = resume_conflicts(args, stored)
-        if conflicts:
-            raise SystemExit(f"{args.out} resumes with the settings it was started with; drop or correct "
-                             + "; ".join(conflicts))
+        if not (args.out / "progress.json").exists():  # else it would start a fresh run where one was expected
+            raise SystemExit(f"--resume: {args.out} holds no run to resume (no progress.json); "
+                             "leave out --resume to start one there")
+        stored = run_spec(args.out)
+        spec = resolve(args.spec, overrides) if args.spec else stored.override(overrides)
         added = []
         for world, episodes in args.add_stage:
             try:
                 added.append(Stage(world, _positive_int(episodes)))
             except argparse.ArgumentTypeError as error:
                 raise SystemExit(f"--add-stage {world} {episodes}: EPISODES {error}") from None
-        stages = [Stage(**s) for s in stored["stages"]] + added
-        agent_name, config = stored["agent"], None
+        spec = spec.replace(curriculum=spec.curriculum + tuple(added))
     else:
         if args.add_stage:
             raise SystemExit("--add-stage extends a stored run: use it with --resume and the run's --out")
-        worlds = args.worlds or [w for w, _ in CURRICULUM]
-        episodes = args.episodes or ([e for _, e in CURRICULUM] if not args.worlds else [100] * len(worlds))
-        if len(episodes) != len(worlds):
-            raise SystemExit(f"--episodes needs one count per world: {len(worlds)} worlds, {len(episodes)} counts")
-        stages = [Stage(w, e) for w, e in zip(worlds, episodes)]
-        extra = config_fields(args.config) if args.config else {}
-        agent_name = args.agent or "hddpg"
-        try:
-            config = agent_config(agent_name, **extra).replace(
-                **{k: v for k, v in (("backend", args.backend), ("time_steps", args.time_steps), ("seed", args.seed),
-                                     ("gradient_steps", args.gradient_steps)) if v is not None})
-        except (TypeError, ValueError) as error:  # AgentConfig's checks name the field; a TypeError is a JSON value's type
-            raise SystemExit(f"agent config: {error}") from error
+        spec = resolve(args.spec or DEFAULT_PRESET, overrides)
     try:
-        agent = train(args.out, agent_name, config, stages,
-                      num_envs=args.envs or DEFAULT_ENVS, max_steps=args.max_steps or DEFAULT_MAX_STEPS,
-                      resume=args.resume, checkpoint_seconds=args.checkpoint_seconds, progress_bar=not args.no_progress,
-                      restart_noise=args.restart_noise or None,
-                      # a resumed run keeps its own: resume_conflicts refused any other
-                      settings=None if args.resume else task_settings(args))
+        agent = train(args.out, spec, resume=args.resume, checkpoint_seconds=args.checkpoint_seconds,
+                      progress_bar=not args.no_progress)
     except RunInUseError as error:
         raise SystemExit(str(error)) from None
     print(f"trained {type(agent).__name__}: {agent.num_episodes} episodes, {agent.num_timesteps} steps, "
@@ -169,7 +82,7 @@ def _evaluate(args: argparse.Namespace) -> None:
     for checkpoint, name in zip(args.checkpoint, names):
         out = args.out / name if len(args.checkpoint) > 1 else args.out
         for world in args.worlds:
-            s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed, history=args.history)
+            s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed, progress_bar=not args.no_progress)
             means = ("no mean path or speed (no success)" if s["mean_path_length"] is None else
                      f"mean path {s['mean_path_length']:.2f} m, mean speed {s['mean_speed']:.3f} m/s")
             print(f"{Path(checkpoint).name} on {world}: success {100 * s['success_rate']:.1f} % "
@@ -252,11 +165,11 @@ def _energy(args: argparse.Namespace) -> None:
 def _sweep(args: argparse.Namespace) -> None:
     from mav_nav.experiment.sweep import grid, run_sweep
 
-    cells = grid(args.agents, args.backends, args.time_steps, args.seeds)
-    extra = (["--envs", str(args.envs)] + (["--config", str(args.config)] if args.config else [])
-             + (["--restart-noise"] if args.restart_noise else []))
-    status = run_sweep(cells, args.root, workers=args.workers, train_extra=extra, worlds=args.worlds, threads=args.threads,
-                       pairs=args.pairs, settings=task_settings(args))
+    from mav_nav.experiment.spec import DEFAULT_PRESET, GRID_AXES
+
+    cells = grid(args.agents, args.backends, args.time_steps, args.seeds, args.spec or DEFAULT_PRESET,
+                 _spec_overrides(args, skip=tuple(GRID_AXES)))
+    status = run_sweep(cells, args.root, workers=args.workers, worlds=args.worlds, threads=args.threads, pairs=args.pairs)
     failed = sorted(name for name, code in status.items() if code != 0)
     print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
     if failed:
@@ -308,40 +221,36 @@ def _demo(args: argparse.Namespace) -> None:
 
 
 def _ship(args: argparse.Namespace) -> None:
-    from mav_nav.experiment.demo import POLICY_DIR
-    from mav_nav.experiment.training import curriculum_finished
     from spikerl.agents import load_agent
 
-    progress = json.loads((args.run_dir / "progress.json").read_text())
-    if not curriculum_finished(progress):
-        raise SystemExit(f"{args.run_dir} has finished {len(progress['completed'])} of {len(progress['stages'])} stages; "
+    from mav_nav.experiment.demo import POLICY_DIR
+    from mav_nav.experiment.training import SHIPPED_KEY, SPEC_KEY, curriculum_finished, run_progress, run_spec
+
+    spec, progress = run_spec(args.run_dir), run_progress(args.run_dir)
+    if not curriculum_finished(args.run_dir):
+        raise SystemExit(f"{args.run_dir} has finished {len(progress['completed'])} of {len(spec.curriculum)} stages; "
                          "ship a finished run")
     agent = load_agent(args.run_dir / "checkpoint.pt")
     out = args.out or POLICY_DIR / f"{args.run_dir.name}.pt"
-    agent.save_policy(out)
+    shipped = {"command": args.command_line,
+               "training_minutes": round(sum(s["seconds"] for s in progress["completed"]) / 60, 1),
+               "episodes": agent.num_episodes, "steps": agent.num_timesteps, "updates": agent.num_updates,
+               "stages": [{k: s[k] for k in ("world", "episodes", "seconds")} for s in progress["completed"]]}
+    agent.save_policy(out, metadata={SPEC_KEY: spec.to_json(), SHIPPED_KEY: shipped})
+    # an index for people reading the folder; code reads the record embedded in each file
     records_path = out.parent / "policies.json"
     records = json.loads(records_path.read_text()) if records_path.is_file() else {}
-    config, settings = progress["config"], TaskSettings.of_record(progress)
-    records[out.name] = {
-        "agent": progress["agent"], "backend": config["backend"] if agent.spiking else None,
-        "time_steps": config["time_steps"] if agent.spiking else None, "seed": config["seed"],
-        "command": args.command_line, "num_envs": progress["num_envs"], **settings.record(),
-        "training_minutes": round(sum(s["seconds"] for s in progress["completed"]) / 60, 1),
-        "episodes": agent.num_episodes, "steps": agent.num_timesteps, "updates": agent.num_updates,
-        "stages": [{k: s[k] for k in ("world", "episodes", "seconds")} for s in progress["completed"]],
-    }
+    records[out.name] = {"spec": spec.to_json(), **shipped}
     atomic_write_json(records, records_path)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) and its record in {records_path}")
 
 
-def _training_collision_distance(text: str) -> float:
-    """argparse type of ``--collision-distance``: :func:`check_collision_distance`'s rule."""
-    from mav_nav.task.task_settings import check_collision_distance
+def _upgrade(args: argparse.Namespace) -> None:
+    from mav_nav.experiment.upgrade import upgrade
 
-    try:
-        return check_collision_distance(float(text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of metres >= {COLLISION_DISTANCE}, got {text!r}") from None
+    for path in args.paths:
+        written = upgrade(path)
+        print(f"{path}: " + (", ".join(p.name for p in written) if written else "nothing to upgrade"))
 
 
 def _seconds(text: str) -> float:
@@ -355,15 +264,26 @@ def _seconds(text: str) -> float:
     return value
 
 
-def _positive_int(text: str) -> int:
-    """argparse type of a count: argparse names the flag in front of the message."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {value}")
-    return value
+def _add_spec_options(parser: argparse.ArgumentParser, skip: Sequence[str] = ()) -> None:
+    """The run spec's options: ``--spec``, ``--set`` and every flag of :data:`~mav_nav.experiment.spec.FLAGS`
+    (but those of the fields in ``skip``); unset ones leave the spec's value."""
+    group = parser.add_argument_group("the run spec (a preset, then these flags, then --set, in that order)")
+    group.add_argument("--spec", default=None, metavar="PRESET|PATH",
+                       help=f"preset ({', '.join(preset_names())}) or spec JSON file (default {DEFAULT_PRESET!r}; "
+                            "with --resume: the run's own)")
+    group.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                       help="set any spec field by its dotted name, VALUE as JSON (repeatable), e.g. "
+                            "config.actor_lr=1e-4 or task.history=[]")
+    defaults = resolve(DEFAULT_PRESET).flat()
+    for flag in FLAGS:
+        if flag.field in skip:
+            continue
+        arguments = {**flag.arguments, "default": argparse.SUPPRESS}  # absent from the namespace: not given
+        if "choices" not in arguments and arguments.get("action") != "store_true":
+            arguments.setdefault("metavar", flag.flag.lstrip("-").replace("-", "_").upper())
+        value = defaults.get(flag.field, "see the field")
+        group.add_argument(flag.flag, dest=flag.dest, **arguments,
+                           help=f"{flag.help} [spec field {flag.field}; the {DEFAULT_PRESET} preset's: {json.dumps(value)}]")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -374,81 +294,38 @@ def build_parser() -> argparse.ArgumentParser:
                         help="show the full traceback of a refused command instead of its one-line error")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p = sub.add_parser("train", help="train HDDPG or DDPG through the curriculum (resumable)")
-    p.add_argument("--agent", choices=["hddpg", "ddpg"], default=None, help="default hddpg")
-    p.add_argument("--backend", default=None, help="spiking backend (stbp, bptt, slayer, ...); default from the config")
-    p.add_argument("--time-steps", type=_positive_int, default=None, help="T of the spiking actor; default from the config (5)")
-    p.add_argument("--seed", type=int, default=None, help="default: the config's (0)")
-    p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields laid over configs/neuro_planner.json")
-    p.add_argument("--worlds", nargs="+", help="worlds (names or JSON paths) to train on in order "
-                                                "(default: the curriculum train-1..4)")
-    p.add_argument("--episodes", type=_positive_int, nargs="+", help="episodes per world (default 100 200 300 400)")
-    p.add_argument("--envs", type=_positive_int, default=None,
-                   help=f"simulators stepped together (vector env; default {DEFAULT_ENVS})")
-    p.add_argument("--max-steps", type=_positive_int, default=None,
-                   help="agent steps before an episode is truncated (default 1200)")
-    p.add_argument("--gradient-steps", type=_positive_int, default=None, help="gradient updates per vector step")
-    p.add_argument("--checkpoint-seconds", type=_seconds, default=300.0,
-                   help="seconds between periodic checkpoints (0: after every step)")
-    p.add_argument("--restart-noise", action="store_true",
-                   help="start the exploration noise's schedule over at every stage (a resumed run keeps its setting)")
-    p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
-                   help="append the observations of K steps before (default 10 20 40, not in the paper; "
-                        "--history alone: the paper's memoryless state; a resumed run keeps its setting)")
-    p.add_argument("--collision-distance", type=_training_collision_distance, default=None, metavar="M",
-                   help=f"end training episodes at M metres from an obstacle (default Table I's {COLLISION_DISTANCE}; "
-                        "larger trains a safety margin; evaluation always uses Table I's)")
-    p.add_argument("--proximity-penalty", type=float, nargs=2, default=None, metavar=("WEIGHT", "BAND"),
-                   help="add a cost to the training reward for every step within BAND metres of an obstacle: WEIGHT "
-                        "at the collision distance, falling linearly to 0 at BAND (not in the paper; default none; "
-                        "a resumed run keeps its setting)")
-    p.add_argument("--proximity-in-plane", action="store_true",
-                   help="measure the proximity penalty's distance as the Fig. 6 judgment does, in the xy plane to "
-                        "the obstacles at the MAV's height (default: in 3D to every pillar, so flying just over one "
-                        "costs too)")
-    p.add_argument("--privileged-critic", action="store_true",
-                   help="let the critic see the obstacles all round the MAV (an "
-                        "asymmetric critic, not in the paper; the actor still sees the observation alone; a resumed "
-                        "run keeps its setting)")
-    p.add_argument("--obstacle-memory", action="store_true",
-                   help="append to the actor's observation the nearest obstacle per 45° sector among those the "
-                        "episode's depth images showed (not in the paper; a resumed run keeps its setting)")
-    p.add_argument("--sensor", choices=sorted(SENSORS), default=None,
-                   help=f"the depth camera (default {DEFAULT_SENSOR!r}: eq. 1 over the effective pixels of Gazebo's "
-                        f"Kinect, 0.4-3 m; {OLD_SENSOR!r}: every pixel, misses at 10 m, the sensor of earlier runs; "
-                        "a resumed run keeps its setting)")
-    p.add_argument("--out", type=Path, required=True, help="run directory")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out where it stopped, with its own settings (other flags must agree)")
-    p.add_argument("--add-stage", nargs=2, action="append", default=[], metavar=("WORLD", "EPISODES"),
-                   help="with --resume: append a stage of EPISODES episodes on WORLD to the run's curriculum "
-                        "(repeatable); a finished run trains on")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p = sub.add_parser("train", help="train HDDPG or DDPG through a curriculum (resumable)",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    _add_spec_options(p)
+    run = p.add_argument_group("the run")
+    run.add_argument("--out", type=Path, required=True, help="run directory")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run in --out where it stopped, with its own spec (flags given must agree with it)")
+    run.add_argument("--add-stage", nargs=2, action="append", default=[], metavar=("WORLD", "EPISODES"),
+                     help="with --resume: append a stage of EPISODES episodes on WORLD to the run's curriculum "
+                          "(repeatable); a finished run trains on")
+    run.add_argument("--checkpoint-seconds", type=_seconds, default=300.0,
+                     help="seconds between periodic checkpoints (0: after every step)")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
 
-    p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed, in parallel, resumably")
-    p.add_argument("--agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"])
-    p.add_argument("--backends", nargs="+", default=["stbp-compiled", "bptt", "slayer-compiled"],
-                   help="spiking backends (a compiled one computes its eager twin's gradient, faster)")
-    p.add_argument("--time-steps", type=_positive_int, nargs="+", default=[5, 10, 15, 20, 25])
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--workers", type=_positive_int, default=2, help="cells trained at the same time")
-    p.add_argument("--threads", type=_positive_int, default=None, help="torch threads per cell (default: cores // workers)")
-    p.add_argument("--envs", type=_positive_int, default=DEFAULT_ENVS, help="vector envs per cell")
-    p.add_argument("--config", type=Path, help="JSON file of AgentConfig fields for every cell")
-    p.add_argument("--restart-noise", action="store_true", help="every cell restarts its exploration noise at each stage")
-    p.add_argument("--history", type=int, nargs="*", default=None, metavar="K", help="every cell's observation history (see train)")
-    p.add_argument("--collision-distance", type=_training_collision_distance, default=None, metavar="M",
-                   help="every cell's training collision distance (see train)")
-    p.add_argument("--proximity-penalty", type=float, nargs=2, default=None, metavar=("WEIGHT", "BAND"),
-                   help="every cell's proximity penalty in the training reward (see train)")
-    p.add_argument("--proximity-in-plane", action="store_true", help="every cell's proximity penalty in the plane (see train)")
-    p.add_argument("--privileged-critic", action="store_true", help="every cell's critic sees the MAV's surroundings (see train)")
-    p.add_argument("--obstacle-memory", action="store_true", help="every cell's actor sees the obstacles its camera has seen (see train)")
-    p.add_argument("--sensor", choices=sorted(SENSORS), default=None, help="every cell's depth camera (see train)")
-    p.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2", "eval-3"], help="evaluate finished cells here (none: skip)")
-    p.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
-    p.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
+    p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed, in parallel, resumably",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    axes = p.add_argument_group("the grid (every combination is one run)")
+    axes.add_argument(GRID_AXES["agent"], dest="agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"],
+                      help="agents")
+    axes.add_argument(GRID_AXES["config.backend"], dest="backends", nargs="+", default=["stbp-compiled", "bptt", "slayer-compiled"],
+                      help="spiking backends (a compiled one computes its eager twin's gradient, faster)")
+    axes.add_argument(GRID_AXES["config.time_steps"], dest="time_steps", type=_positive_int, nargs="+", default=[5, 10, 15, 20, 25],
+                      help="T of the spiking actor")
+    axes.add_argument(GRID_AXES["config.seed"], dest="seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds")
+    _add_spec_options(p, skip=tuple(GRID_AXES))
+    run = p.add_argument_group("the sweep")
+    run.add_argument("--workers", type=_positive_int, default=2, help="cells trained at the same time")
+    run.add_argument("--threads", type=_positive_int, default=None, help="torch threads per cell (default: cores // workers)")
+    run.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2", "eval-3"], help="evaluate finished cells here (none: skip)")
+    run.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
+    run.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
     p.set_defaults(run=_sweep)
 
     p = sub.add_parser("plot", help="Figs. 8-13 and the results table from run directories or a results digest")
@@ -469,21 +346,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("demo-output"), help="directory for evaluations and figures")
     p.set_defaults(run=_demo)
 
-    p = sub.add_parser("ship", help="write a finished run's policy as a small file and record how it was made")
+    p = sub.add_parser("ship", help="write a finished run's policy as a small file that embeds its spec")
     p.add_argument("--run", dest="run_dir", type=Path, required=True, help="a finished run directory")
-    p.add_argument("--out", type=Path, help="policy file (default: the package's policies/<run name>.pt)")
+    p.add_argument("--out", type=Path, help="policy file (default: examples/mav_nav/policies/<run name>.pt)")
     p.add_argument("--command-line", required=True, help="the train command that made the run, for the record")
     p.set_defaults(run=_ship)
 
-    p = sub.add_parser("evaluate", help="evaluate checkpoints on the stored start/goal pairs")
-    p.add_argument("--checkpoint", nargs="+", required=True)
-    p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2", "eval-3"], help="evaluation worlds (default: all three)")
+    p = sub.add_parser("evaluate", help="evaluate checkpoints on the stored start/goal pairs, each on the observation "
+                                        "its embedded spec names", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--checkpoint", nargs="+", required=True, help="checkpoints or shipped policy files")
+    p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2", "eval-3"], help="evaluation worlds")
     p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the spiking encoder")
-    p.add_argument("--history", type=int, nargs="*", default=None, metavar="K",
-                   help="the observation history the checkpoints were trained with (default: their run's progress.json)")
     p.add_argument("--out", type=Path, required=True, help="directory for episodes-<world>.jsonl and summary-<world>.json")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_evaluate)
+
+    p = sub.add_parser("upgrade", help="embed a run spec in runs and policy files made before specs existed")
+    p.add_argument("paths", type=Path, nargs="+", help="run directories, policy folders or checkpoint files")
+    p.set_defaults(run=_upgrade)
 
     p = sub.add_parser("export", help="export a spiking actor to a NIR graph (HDF5)")
     p.add_argument("--checkpoint", required=True)

@@ -3,32 +3,24 @@
     python -m mav_nav demo                 # both shipped policies, eval-1 and eval-2, 100 pairs each
 
 Evaluates ``policies/hddpg-stbp-T5.pt`` and ``policies/ddpg.pt`` (made by this project's own
-``train`` command; ``policies/policies.json`` records how), prints the success rate, mean distance
+``train`` command; each file embeds its run spec and how it was trained), prints the success rate, mean distance
 and mean speed beside the paper's numbers, and writes the trajectory figures (Figs. 12–13 style).
 """
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Optional, Sequence
 
-from mav_nav.experiment.results import PAPER_SUCCESS, digest_evaluation, method_label, variant
-from mav_nav.task.task_settings import TaskSettings
-from mav_nav.experiment.training import DEFAULT_ENVS, evaluate, load_for_inference
+from spikerl.agents.checkpoint import checkpoint_metadata
+
+from mav_nav.experiment.results import PAPER_SUCCESS, digest_evaluation, method_label, spec_variant
+from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, evaluate
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 SHIPPED_POLICIES: tuple[str, ...] = ("hddpg-stbp-T5.pt", "ddpg.pt")
 WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
-
-
-def shipped_policy_records(policy_dir: Path = POLICY_DIR) -> dict[str, dict]:
-    """``policies.json``: per shipped file, the command, seed, wall time and training size that made it."""
-    path = policy_dir / "policies.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} is missing: the shipped policies are described there")
-    return json.loads(path.read_text())
 
 
 def _paper(method: str, world: str) -> str:
@@ -37,14 +29,6 @@ def _paper(method: str, world: str) -> str:
         return f"{table[method]:.1f}"
     best = f"{method} (best T)"
     return f"{table[best]:.1f} (best T)" if best in table else "–"
-
-
-def training_setup(checkpoint: Path, record: dict) -> str:
-    """How a shipped policy's training departs from the task's config, in the digest's words
-    (:func:`~mav_nav.experiment.results.variant`; ``""`` for none), from its config and its record."""
-    config = load_for_inference(checkpoint).config.to_dict()
-    return variant(record.get("agent", "hddpg"), config, record.get("num_envs", DEFAULT_ENVS),
-                   settings=TaskSettings.of_record(record))
 
 
 def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path = POLICY_DIR,
@@ -56,21 +40,22 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
     from mav_nav.experiment.plots import trajectories
 
     out_dir = Path(out_dir)
-    records = shipped_policy_records(policy_dir)
     runs = []
     started = time.monotonic()
     for name in policies:
         checkpoint = policy_dir / name
         if not checkpoint.is_file():
             raise FileNotFoundError(f"shipped policy {checkpoint} is missing")
-        record = records.get(name, {})
+        spec = checkpoint_spec(checkpoint)
+        spiking = spec.agent != "ddpg"
         eval_dir = out_dir / Path(name).stem
         for world in worlds:
-            evaluate(checkpoint, world, eval_dir, pairs=pairs)
+            evaluate(checkpoint, world, eval_dir, pairs=pairs, progress_bar=True)
         evaluation, kept = digest_evaluation(eval_dir)
-        runs.append({"run": Path(name).stem, "method": method_label(record.get("agent", "hddpg"), record.get("backend")),
-                     "time_steps": record.get("time_steps"), "seed": record.get("seed"), "evaluation": evaluation,
-                     "trajectories": kept, "variant": training_setup(checkpoint, record)})
+        runs.append({"run": Path(name).stem, "method": method_label(spec.agent, spec.config.backend if spiking else None),
+                     "time_steps": spec.config.time_steps if spiking else None, "seed": spec.config.seed,
+                     "evaluation": evaluation, "trajectories": kept, "variant": spec_variant(spec),
+                     "command": checkpoint_metadata(checkpoint).get(SHIPPED_KEY, {}).get("command")})
     result = {"runs": runs, "paper_success": PAPER_SUCCESS}
     print(f"\nShipped policies over {'the first ' + str(pairs) if pairs else 'all 100'} stored pairs per world "
           f"({time.monotonic() - started:.0f} s)\n")
@@ -83,8 +68,8 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
                   f"{_mean(e['mean_path_length'])} | {_mean(e['mean_speed'])} |")
     print("\n(distance and speed are means over the successful episodes; the paper gives no numbers for them)")
     for run, label in zip(runs, labels):
-        print(f"{label}, seed {run['seed']}: trained with {run['variant'] or 'the task config'} "
-              "(policies/policies.json has the command)")
+        print(f"{label}, seed {run['seed']}: trained with {run['variant'] or 'the task preset'} "
+              f"(its file embeds its spec; command: {run['command'] or 'not recorded'})")
     for world in worlds:
         print(f"wrote {trajectories(result, world, out_dir / f'trajectories-{world}.png')}")
     return result

@@ -17,10 +17,11 @@ import numpy as np
 
 from spikerl import backends
 
+from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, RunSpec, resolve
+from mav_nav.experiment.training import curriculum_finished, run_progress, run_spec
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR
-from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.experiment.training import CURRICULUM, DEFAULT_ENVS, agent_config, curriculum_finished
 from mav_nav.sim.worlds import COLLISION_DISTANCE
+from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
 # speeds (Fig. 11 is not reproduced in the source we have). "best" is the best T of that method.
@@ -73,13 +74,20 @@ IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "targe
                             "target_noise_clip": 0.25, "policy_delay": 1, "invert_gradients": False}
 
 
+def spec_variant(spec: RunSpec) -> str:
+    """:func:`variant` of a run spec."""
+    return variant(spec.agent, spec.config.to_dict(), spec.num_envs, spec.restart_noise,
+                   [{"world": s.world, "episodes": s.episodes} for s in spec.curriculum], spec.task)
+
+
 def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False,
             stages: Optional[Sequence[dict]] = None, settings: TaskSettings = TaskSettings()) -> str:
-    """How a run's setup departs from the task's current config (``""`` when it does not), e.g.
+    """How a run's setup departs from the task preset's (``""`` when it does not), e.g.
     ``"surrogate=rectangular"``: runs of different variants are never averaged together.
-    ``stages`` (``progress.json``'s, default: the task's curriculum) names another curriculum;
-    ``settings`` are the run's task settings (:class:`~mav_nav.task.task_settings.TaskSettings`)."""
-    reference = agent_config(agent).to_dict()
+    ``stages`` (default: the task's curriculum) names another curriculum; ``settings`` are the
+    run's task settings (:class:`~mav_nav.task.task_settings.TaskSettings`)."""
+    task_preset = resolve(DEFAULT_PRESET, {"agent": agent})
+    reference = task_preset.config.to_dict()
     config = IMPLIED_BEFORE_THE_FIELD | config
     if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
         reference |= {k: config[k] for k in ("surrogate", "detach_reset", "decay_current", "decay_voltage",
@@ -88,7 +96,7 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         reference["surrogate"] = config.get("surrogate")  # SLAYER's gradient brings its own; the neuron's is unused
     # a run older than a config field has no value for it (shown as None), which is a departure too
     changed = [f"{k}={config.get(k)}" for k in sorted(reference) if k not in CELL_FIELDS and config.get(k) != reference[k]]
-    if num_envs != DEFAULT_ENVS:
+    if num_envs != task_preset.num_envs:
         changed.append(f"envs={num_envs}")
     if restart_noise:
         changed.append("noise restarted each stage")
@@ -105,7 +113,7 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append("privileged critic")
     if settings.sensor != DEFAULT_SENSOR:
         changed.append(SENSOR_LABELS.get(settings.sensor, f"sensor {settings.sensor}"))
-    if stages is not None and [(s["world"], s["episodes"]) for s in stages] != list(CURRICULUM):
+    if stages is not None and [(s["world"], s["episodes"]) for s in stages] != [(s.world, s.episodes) for s in CURRICULUM]:
         changed.append("curriculum " + " + ".join(f"{Path(s['world']).stem} x{s['episodes']}" for s in stages))
     return ", ".join(changed)
 
@@ -136,12 +144,9 @@ def stage_episodes(run_dir: str | Path, progress: dict) -> list[list[dict]]:
 def digest_run(run_dir: str | Path) -> dict:
     """The digest entry of one run directory (see the module docstring)."""
     run_dir = Path(run_dir)
-    progress_path = run_dir / "progress.json"
-    if not progress_path.is_file():
-        raise FileNotFoundError(f"{run_dir} is not a training run directory: it has no progress.json")
-    progress = json.loads(progress_path.read_text())
-    config = progress["config"]
-    spiking = progress["agent"] != "ddpg"
+    spec, progress = run_spec(run_dir), run_progress(run_dir)
+    config = spec.config.to_dict()
+    spiking = spec.agent != "ddpg"
     stages = []
     for stage, rows in zip(progress["completed"], stage_episodes(run_dir, progress)):
         entry = {key: stage[key] for key in ("world", "episodes", "seconds", "steps_at_end", "updates_at_end")}
@@ -150,15 +155,12 @@ def digest_run(run_dir: str | Path) -> dict:
             entry["success_curve"] = _windowed([float(r["success"]) for r in rows], REWARD_WINDOW)
         stages.append(entry)
     evaluation, trajectories = digest_evaluation(run_dir / "eval")
-    settings = TaskSettings.of_record(progress)
     return {
-        "run": run_dir.name, "agent": progress["agent"], "method": method_label(progress["agent"], config["backend"] if spiking else None),
-        "variant": variant(progress["agent"], config, progress["num_envs"], progress.get("restart_noise", False),
-                           progress["stages"], settings),
-        "sensor": settings.sensor,
+        "run": run_dir.name, "agent": spec.agent, "method": method_label(spec.agent, config["backend"] if spiking else None),
+        "variant": spec_variant(spec), "sensor": spec.task.sensor,
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
-        "seed": config["seed"], "num_envs": progress["num_envs"], "gradient_steps": config["gradient_steps"],
-        "finished": curriculum_finished(progress), "stages": stages,
+        "seed": config["seed"], "num_envs": spec.num_envs, "gradient_steps": config["gradient_steps"],
+        "finished": curriculum_finished(run_dir), "stages": stages,
         "training_seconds": float(sum(s["seconds"] for s in progress["completed"])),
         "evaluation": evaluation, "trajectories": trajectories,
     }

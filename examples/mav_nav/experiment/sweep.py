@@ -1,12 +1,11 @@
 """The paper's grid, agent × backend × T × seed, as resumable training runs in parallel processes.
 
-Each cell is one run directory ``<root>/<cell name>`` trained by ``python -m mav_nav train`` (so a
-sweep and a hand-started run are the same thing) and then evaluated into ``<cell>/eval/``. A cell
+Each cell is one run directory ``<root>/<cell name>`` trained by ``python -m mav_nav train --spec``
+on the cell's :class:`~mav_nav.experiment.spec.RunSpec` (so a sweep and a hand-started run are the same thing) and then evaluated into ``<cell>/eval/``. A cell
 whose curriculum is complete is not trained again, a stopped one is resumed with ``--resume``, and
 a cell whose evaluation summaries exist is not evaluated again, so rerunning the same sweep
-command after an interruption only does what is left. A cell directory that holds a run with
-other task settings than the sweep's (:class:`~mav_nav.task.task_settings.TaskSettings`) is refused
-rather than taken for one of its cells.
+command after an interruption only does what is left. A cell directory that holds a run of
+another spec is refused, naming the fields, rather than taken for one of its cells.
 """
 
 from __future__ import annotations
@@ -16,13 +15,12 @@ import os
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
-from mav_nav.task.reward import ProximityPenalty
-from mav_nav.task.task_settings import TaskSettings
-from mav_nav.experiment.training import curriculum_finished
+from mav_nav.experiment.spec import DEFAULT_PRESET, RunSpec, resolve
+from mav_nav.experiment.training import curriculum_finished, resume_problems, run_spec
 from mav_nav.sim.worlds import load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
@@ -30,50 +28,44 @@ EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
 
 @dataclass(frozen=True)
 class Cell:
-    """One training run of the grid; DDPG has no backend and no T."""
+    """One training run of the grid: its spec, which names its agent, backend, T and seed."""
 
-    agent: str
-    seed: int
-    backend: Optional[str] = None
-    time_steps: Optional[int] = None
+    spec: RunSpec
 
     @property
     def name(self) -> str:
-        """The run directory's name, e.g. ``hddpg-stbp-T5-s0`` or ``ddpg-s1``."""
-        if self.agent == "ddpg":
-            return f"ddpg-s{self.seed}"
-        return f"{self.agent}-{self.backend}-T{self.time_steps}-s{self.seed}"
-
-    def train_args(self) -> list[str]:
-        """The ``train`` subcommand's arguments that pick this cell."""
-        args = ["--agent", self.agent, "--seed", str(self.seed)]
-        if self.agent != "ddpg":
-            args += ["--backend", str(self.backend), "--time-steps", str(self.time_steps)]
-        return args
+        """The run directory's name, e.g. ``hddpg-stbp-T5-s0`` or ``ddpg-s1`` (DDPG has no backend and no T)."""
+        config = self.spec.config
+        if self.spec.agent == "ddpg":
+            return f"ddpg-s{config.seed}"
+        return f"{self.spec.agent}-{config.backend}-T{config.time_steps}-s{config.seed}"
 
 
-def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[int], seeds: Sequence[int]) -> list[Cell]:
-    """Every cell of agents × backends × T × seeds, each once; DDPG contributes one cell per seed."""
+def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[int], seeds: Sequence[int],
+         preset: str | Path = DEFAULT_PRESET, overrides: Optional[Mapping[str, Any]] = None) -> list[Cell]:
+    """Every cell of agents × backends × T × seeds, each once, as ``preset`` with ``overrides``
+    (:func:`~mav_nav.experiment.spec.resolve`) and the cell's own agent, backend, T and seed;
+    DDPG contributes one cell per seed."""
     for name, values in (("agents", agents), ("seeds", seeds)):
         if not values:
             raise ValueError(f"{name} must not be empty")
+    overrides = dict(overrides or {})
     cells: list[Cell] = []
     for agent in agents:
         if agent == "ddpg":
-            cells += [Cell("ddpg", seed) for seed in seeds]
+            cells += [Cell(resolve(preset, {**overrides, "agent": agent, "config.seed": seed})) for seed in seeds]
             continue
         if not backends or not time_steps:
             raise ValueError(f"agent {agent!r} needs at least one backend and one T, got {list(backends)} and {list(time_steps)}")
-        cells += [Cell(agent, seed, backend, t) for backend in backends for t in time_steps for seed in seeds]
-    return list(dict.fromkeys(cells))  # a value given twice must not start two runs in one directory
+        cells += [Cell(resolve(preset, {**overrides, "agent": agent, "config.backend": backend, "config.time_steps": t,
+                                        "config.seed": seed}))
+                  for backend in backends for t in time_steps for seed in seeds]
+    return list({cell.name: cell for cell in cells}.values())  # a value given twice must not start two runs in one directory
 
 
 def training_finished(run_dir: Path) -> bool:
     """Whether the run in ``run_dir`` has completed every stage of its curriculum."""
-    progress = run_dir / "progress.json"
-    if not progress.is_file():
-        return False
-    return curriculum_finished(json.loads(progress.read_text()))
+    return curriculum_finished(run_dir)
 
 
 def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS, pairs: Optional[int] = None) -> bool:
@@ -88,38 +80,22 @@ def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS
     return True
 
 
-def setting_flags(settings: TaskSettings, name: str) -> list[str]:
-    """The ``train`` flags that give ``settings``' field ``name`` (each flag is the field's name
-    in dashes; none for an off switch or no penalty)."""
-    value, flag = getattr(settings, name), "--" + name.replace("_", "-")
-    if isinstance(value, bool):
-        return [flag] if value else []
-    if isinstance(value, ProximityPenalty):
-        return [flag, str(value.weight), str(value.band)] + ([] if value.over_pillars else ["--proximity-in-plane"])
-    if value is None:
-        return []
-    return [flag, *map(str, value if isinstance(value, tuple) else (value,))]
-
-
-def cell_commands(cell: Cell, root: Path, train_extra: Sequence[str] = (), worlds: Sequence[str] = EVALUATION_WORLDS,
-                  pairs: Optional[int] = None, settings: TaskSettings = TaskSettings()) -> list[list[str]]:
-    """The commands still needed for ``cell`` trained with ``settings``: train (fresh or
-    ``--resume``), then evaluate. A ValueError if the cell's directory holds a run made with
-    other settings, naming the first that differs and the flags that give the run's."""
+def cell_commands(cell: Cell, root: Path, worlds: Sequence[str] = EVALUATION_WORLDS,
+                  pairs: Optional[int] = None) -> list[list[str]]:
+    """The commands still needed for ``cell``: train (fresh or ``--resume``) on the cell's spec,
+    written to ``<root>/specs/<cell>.json``, then evaluate. A ValueError if the cell's directory
+    holds a run of another spec, naming each field that differs."""
     run_dir = root / cell.name
     if (run_dir / "progress.json").is_file():
-        kept = TaskSettings.of_record(json.loads((run_dir / "progress.json").read_text()))
-        differing = kept.differences(settings)
-        if differing:
-            name = differing[0]
-            flags = " ".join(setting_flags(kept, name)) or f"no --{name.replace('_', '-')}"
-            raise ValueError(f"{run_dir} holds a run with {name}={kept.record()[name]}, not the sweep's "
-                             f"{settings.record()[name]}: pass {flags} or another --root")
+        problems = resume_problems(run_spec(run_dir), cell.spec)
+        if problems:
+            raise ValueError(f"{run_dir} holds a run of another spec than the sweep's cell ({'; '.join(problems)}): "
+                             "sweep with the run's settings or another --root")
     python = [sys.executable, "-m", "mav_nav"]
     commands = []
     if not training_finished(run_dir):
-        train = python + ["train", *cell.train_args(), "--out", str(run_dir), "--no-progress", *train_extra,
-                          *(flag for f in fields(settings) for flag in setting_flags(settings, f.name))]
+        spec_file = cell.spec.write(root / "specs" / f"{cell.name}.json")
+        train = python + ["train", "--spec", str(spec_file), "--out", str(run_dir), "--no-progress"]
         if (run_dir / "checkpoint.pt").is_file():
             train.append("--resume")
         commands.append(train)
@@ -133,11 +109,9 @@ def run_sweep(
     cells: Sequence[Cell],
     root: str | Path,
     workers: int = 2,
-    train_extra: Sequence[str] = (),
     worlds: Sequence[str] = EVALUATION_WORLDS,
     threads: Optional[int] = None,
     pairs: Optional[int] = None,
-    settings: TaskSettings = TaskSettings(),
     poll_seconds: float = 2.0,
 ) -> dict[str, int]:
     """Run the cells' remaining commands, at most ``workers`` cells at a time.
@@ -146,7 +120,7 @@ def run_sweep(
     ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
     count, so that workers do not oversubscribe the cores. Returns each cell's exit status
     (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only; ``settings`` are every cell's (see :func:`cell_commands`). A cell
+    only (see :func:`cell_commands`). A cell
     that another process is training (a second sweep over the same root) fails at once with
     that process named in its log, and leaves the other's run untouched.
     """
@@ -155,7 +129,7 @@ def run_sweep(
     root = Path(root)
     threads = threads or max(1, (os.cpu_count() or 1) // workers)
     env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    pending = [(cell, cell_commands(cell, root, train_extra, worlds, pairs, settings)) for cell in cells]
+    pending = [(cell, cell_commands(cell, root, worlds, pairs)) for cell in cells]
     status = {cell.name: 0 for cell, commands in pending if not commands}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)

@@ -2,8 +2,8 @@
 
 A run directory holds everything a run needs to continue: ``checkpoint.pt`` (the latest agent,
 rewritten atomically every few minutes and at every stage end), ``stage-<k>-<world name>.pt`` (the
-agent at the end of stage k, without its replay buffer), ``progress.json`` (stages done, episode counts and wall time per
-stage, the run's settings), ``metrics.jsonl`` (the agent's per-episode and training rows) and
+agent at the end of stage k, without its replay buffer), ``spec.json`` (the run's :class:`~mav_nav.experiment.spec.RunSpec`, which every checkpoint also
+embeds), ``progress.json`` (stages done, episode counts and wall time per stage), ``metrics.jsonl`` (the agent's per-episode and training rows) and
 ``train.lock`` (held by the process training the run; see :func:`hold_run_dir`).
 """
 
@@ -17,7 +17,6 @@ import os
 import sys
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Optional, Sequence
 
@@ -26,64 +25,73 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from tqdm.auto import tqdm
 
-from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig, load_agent
-from spikerl.agents.checkpoint import atomic_write, atomic_write_json, remove_stale_temporaries
+from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, load_agent
+from spikerl.agents.checkpoint import atomic_write, atomic_write_json, checkpoint_metadata, remove_stale_temporaries
 from spikerl.agents.metrics import truncate_metrics
-from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from spikerl.validation import check_int
 
+from mav_nav.experiment.spec import RunSpec, resolve, spec_from_progress
+from mav_nav.sim.worlds import load_pairs, load_world
+from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from mav_nav.task.batched import EpisodeOutcome, evaluate_pairs, summarize
-from mav_nav.task.env import DEFAULT_MAX_STEPS, MAVNavEnv, check_history
-from mav_nav.task.task_settings import TaskSettings
-from mav_nav.sim.worlds import load_world
+from mav_nav.task.env import MAVNavEnv
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
-CONFIG_FILE = Path(__file__).resolve().parents[1] / "configs" / "neuro_planner.json"
-# with configs/'s one update per vector step, an update-to-data ratio of 1/8: the tuned default
-DEFAULT_ENVS = 8
-CURRICULUM: tuple[tuple[str, int], ...] = (("train-1", 100), ("train-2", 200), ("train-3", 300), ("train-4", 400))
+SPEC_KEY = "spec"  # the run spec's key in a checkpoint's metadata
+SHIPPED_KEY = "shipped"  # a shipped policy's training record (command, wall time, size) in its metadata
+PROGRESS_KEYS = ("completed", "stage_start_episode", "stage_seconds")  # progress.json's (older ones hold more)
 
 
-@dataclass(frozen=True)
-class Stage:
-    """One curriculum stage: train on ``world`` for ``episodes`` episodes."""
-
-    world: str
-    episodes: int
-
-
-def agent_config(agent: str, **overrides: Any) -> AgentConfig:
-    """The task's config for ``agent`` (``configs/neuro_planner.json``) with ``overrides``."""
-    if agent not in AGENTS:
-        raise ValueError(f"agent must be one of {sorted(AGENTS)}, got {agent!r}")
-    return AgentConfig.from_json(CONFIG_FILE, agent).replace(**{k: v for k, v in overrides.items() if v is not None})
-
-
-def make_agent(agent: str, config: AgentConfig, world: str = "train-1", history: Sequence[int] = (),
-               privileged_critic: bool = False, obstacle_memory: bool = False) -> ActorCriticAgent:
-    """An agent for the MAV spaces (with ``history`` and ``obstacle_memory``, :class:`MAVNavEnv`'s)
-    with the paper's eq. 7 action map (4 rates → 3 velocities); with ``privileged_critic``, a
-    critic that also sees the env's critic observation (:mod:`mav_nav.task.surroundings`)."""
-    env = MAVNavEnv(world, history=history, critic_observation=privileged_critic, obstacle_memory=obstacle_memory)
+def make_agent(spec: RunSpec) -> ActorCriticAgent:
+    """A fresh agent of ``spec`` for the MAV spaces its task settings make, with the paper's eq. 7
+    action map (4 rates → 3 velocities); a privileged critic also sees the env's critic
+    observation (:mod:`mav_nav.task.surroundings`)."""
+    env = MAVNavEnv(spec.curriculum[0].world, **spec.task.observation_kwargs(),
+                    critic_observation=spec.task.privileged_critic)
     try:
-        return AGENTS[agent](env.observation_space, env.action_space, config, action_map=NeuroPlannerVelocityMap(),
-                             critic_observation_space=env.critic_observation_space)
+        return AGENTS[spec.agent](env.observation_space, env.action_space, spec.config,
+                                  action_map=NeuroPlannerVelocityMap(),
+                                  critic_observation_space=env.critic_observation_space)
     finally:
         env.close()
 
 
-def _vector_env(world: str, count: int, max_steps: int, settings: TaskSettings) -> SyncVectorEnv:
+def _vector_env(world: str, spec: RunSpec) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
-    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=max_steps, **settings.env_kwargs()) for _ in range(count)],
-                         autoreset_mode=AutoresetMode.DISABLED)
+    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=spec.max_steps, **spec.task.env_kwargs())
+                          for _ in range(spec.num_envs)], autoreset_mode=AutoresetMode.DISABLED)
 
 
-def _keep_setting(run_dir: Path, progress: dict, name: str, given: Any, before_the_setting: Any) -> None:
-    """A resumed run keeps its settings: refuse a ``given`` one that differs from the stored.
-    ``before_the_setting`` is the value runs made before the setting existed had anyway."""
-    stored = progress.setdefault(name, before_the_setting)
-    if given is not None and given != stored:
-        raise ValueError(f"{run_dir} was started with {name}={stored}, not {given}")
+def run_spec(run_dir: str | Path) -> RunSpec:
+    """The spec of the run in ``run_dir``: its ``spec.json``, or for a run made before specs existed,
+    the one its ``progress.json`` implies (:func:`~mav_nav.experiment.spec.spec_from_progress`)."""
+    run_dir = Path(run_dir)
+    if (run_dir / "spec.json").is_file():
+        return RunSpec.read(run_dir / "spec.json")
+    if (run_dir / "progress.json").is_file():
+        return spec_from_progress(json.loads((run_dir / "progress.json").read_text()))
+    raise FileNotFoundError(f"{run_dir} is not a training run directory: it has no spec.json")
+
+
+def run_progress(run_dir: str | Path) -> dict:
+    """The run's ``progress.json``: the stages it completed (``completed``, with episode counts,
+    steps, updates and wall time each), where the current stage began and its seconds so far."""
+    return json.loads((Path(run_dir) / "progress.json").read_text())
+
+
+def curriculum_finished(run_dir: str | Path) -> bool:
+    """Whether the run in ``run_dir`` has completed every stage of its spec's curriculum."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "progress.json").is_file():
+        return False
+    return len(run_progress(run_dir)["completed"]) >= len(run_spec(run_dir).curriculum)
+
+
+def resume_problems(stored: RunSpec, given: RunSpec) -> list[str]:
+    """How ``given`` differs from the ``stored`` spec of a run it would resume, one entry per field;
+    stages appended to the curriculum are allowed (a run may train on), any other change is not."""
+    extends = list(given.curriculum[:len(stored.curriculum)]) == list(stored.curriculum)
+    return stored.differences(given.replace(curriculum=stored.curriculum) if extends else given)
 
 
 class RunInUseError(RuntimeError):
@@ -142,8 +150,8 @@ def hold_run_dir(run_dir: str | Path) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
-# What a run that has not trained yet holds: its lock, and the progress.json written at its start.
-UNSTARTED_FILES = frozenset({"train.lock", "progress.json"})
+# What a run that has not trained yet holds: its lock, and the spec.json and progress.json written at its start.
+UNSTARTED_FILES = frozenset({"train.lock", "progress.json", "spec.json"})
 
 
 def _remove_unstarted(run_dir: Path, made: Sequence[Path]) -> None:
@@ -160,87 +168,68 @@ def _remove_unstarted(run_dir: Path, made: Sequence[Path]) -> None:
             return
 
 
-def train(
-    run_dir: str | Path,
-    agent: str = "hddpg",
-    config: Optional[AgentConfig] = None,
-    stages: Sequence[Stage] = tuple(Stage(w, e) for w, e in CURRICULUM),
-    num_envs: int = DEFAULT_ENVS,
-    max_steps: int = DEFAULT_MAX_STEPS,
-    resume: bool = False,
-    checkpoint_seconds: float = 300.0,
-    progress_bar: bool = True,
-    restart_noise: Optional[bool] = None,
-    settings: Optional[TaskSettings] = None,
-) -> ActorCriticAgent:
-    """Train through ``stages`` in order; with ``resume``, continue a stopped run where it was
-    (``stages`` may extend a run's own with more, which a finished run then goes on to train).
+def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = False,
+          checkpoint_seconds: float = 300.0, progress_bar: bool = True) -> ActorCriticAgent:
+    """Train the run ``spec`` describes (default: the task preset's, :func:`~mav_nav.experiment.spec.resolve`)
+    through its curriculum in ``run_dir``; with ``resume``, continue a stopped run where it was.
 
-    ``restart_noise`` starts the exploration noise's schedule over at every stage
-    (:meth:`~spikerl.agents.ActorCriticAgent.restart_exploration`; default off); ``settings`` are
-    the task's (the observation history, the training collision distance and reward, the critic's
-    and the actor's extra inputs; default :class:`TaskSettings`'s). A resumed run keeps the
-    settings it was started with: ``None`` keeps them, other ones are refused (a ValueError
-    naming each that differs). Returns the trained agent; a :class:`RunInUseError` if another
-    process is training in ``run_dir``. ``checkpoint_seconds`` (finite, >= 0; 0: after every
-    step) is the wall time between periodic checkpoints. A run that fails to start leaves no
-    folder it made behind (:func:`hold_run_dir`).
-    The run directory's files are described in the module docstring.
+    A resumed run keeps the spec it was started with: ``spec=None`` keeps it, and a given spec
+    must equal it (a ValueError names each field that differs), except that it may append stages
+    to the curriculum, which a finished run then goes on to train. Returns the trained agent; a
+    :class:`RunInUseError` if another process is training in ``run_dir``. ``checkpoint_seconds``
+    (finite, >= 0; 0: after every step) is the wall time between periodic checkpoints. A run that
+    fails to start leaves no folder it made behind (:func:`hold_run_dir`). The run directory's
+    files are described in the module docstring.
     """
-    if not stages:
-        raise ValueError("stages must hold at least one Stage(world, episodes)")
-    check_int("num_envs", num_envs)
-    check_int("max_steps", max_steps)
+    if spec is not None and not isinstance(spec, RunSpec):
+        raise ValueError(f"spec must be a RunSpec or None, got {type(spec).__name__}")
     if isinstance(checkpoint_seconds, bool) or not isinstance(checkpoint_seconds, numbers.Real) \
             or not (math.isfinite(checkpoint_seconds) and checkpoint_seconds >= 0):
         # NaN would never checkpoint (every comparison is false) and a negative one is meaningless
         raise ValueError(f"checkpoint_seconds must be a finite number >= 0 (0: after every step), got {checkpoint_seconds!r}")
     run_dir = Path(run_dir)
     with hold_run_dir(run_dir):
-        checkpoint, progress_path = run_dir / "checkpoint.pt", run_dir / "progress.json"
+        checkpoint, progress_path, spec_path = run_dir / "checkpoint.pt", run_dir / "progress.json", run_dir / "spec.json"
         if checkpoint.exists() and not resume:
             raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue it")
         if resume and checkpoint.exists():
+            stored = run_spec(run_dir)
+            if spec is not None:
+                problems = resume_problems(stored, spec)
+                if problems:
+                    raise ValueError(f"{run_dir} resumes with the spec it was started with; these differ: "
+                                     + "; ".join(problems))
+                stored = stored.replace(curriculum=spec.curriculum)
+            spec = stored
+            for stage in spec.curriculum:
+                load_world(stage.world)  # an added stage's world fails now, not when its stage begins
             learner = load_agent(checkpoint)
             _forget_after_checkpoint(run_dir, learner)
-            progress = json.loads(progress_path.read_text())
-            started = [Stage(**s) for s in progress["stages"]]
-            if list(stages[:len(started)]) != started:  # stages may be appended to a run, never changed
-                raise ValueError(f"{run_dir} was started with stages {progress['stages']}, not {[vars(s) for s in stages]}")
-            for stage in stages[len(started):]:
-                load_world(stage.world)  # an added stage's world fails now, not when its stage begins
-            progress["stages"] = [vars(s) for s in stages]
-            _keep_setting(run_dir, progress, "restart_noise", restart_noise, False)
-            kept = TaskSettings.of_record(progress)
-            if settings is not None and settings != kept:
-                stored, given = kept.record(), settings.record()  # shown as progress.json holds them
-                raise ValueError(f"{run_dir} was started with " + ", ".join(
-                    f"{name}={stored[name]}, not {given[name]}" for name in kept.differences(settings)))
-            settings = kept
-            progress.update(settings.record())  # a run older than a setting stores the value it had
+            progress = {key: run_progress(run_dir)[key] for key in PROGRESS_KEYS}
+            spec.write(spec_path)  # a run older than specs gets the one its progress.json implied
         else:
-            settings = TaskSettings() if settings is None else settings
-            for stage in stages:
+            spec = resolve() if spec is None else spec
+            for stage in spec.curriculum:
                 load_world(stage.world)  # fail now on a bad world, not after hours
-            learner = make_agent(agent, config or agent_config(agent), stages[0].world, settings.history,
-                                 settings.privileged_critic, settings.obstacle_memory)
-            progress = {"agent": agent, "config": learner.config.to_dict(), "stages": [vars(s) for s in stages],
-                        "completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, "num_envs": num_envs,
-                        "max_steps": max_steps, "restart_noise": bool(restart_noise), **settings.record()}
+            learner = make_agent(spec)
+            progress = {"completed": [], "stage_start_episode": 0, "stage_seconds": 0.0}
+            spec.write(spec_path)
             # before the first checkpoint: a kill between a checkpoint and its progress.json then
             # leaves an older progress.json, which resume brings up to date, never none
             atomic_write_json(progress, progress_path)
+        metadata = {SPEC_KEY: spec.to_json()}
 
         def save() -> None:
-            learner.save(checkpoint)
+            learner.save(checkpoint, metadata=metadata)
             atomic_write_json(progress, progress_path)
 
+        stages = spec.curriculum
         for index in range(len(progress["completed"]), len(stages)):
             stage = stages[index]
             target = progress["stage_start_episode"] + stage.episodes
-            if progress["restart_noise"] and learner.num_episodes == progress["stage_start_episode"]:
+            if spec.restart_noise and learner.num_episodes == progress["stage_start_episode"]:
                 learner.restart_exploration()  # idempotent when a run resumes at a stage's start
-            envs = _vector_env(stage.world, progress["num_envs"], progress["max_steps"], settings)
+            envs = _vector_env(stage.world, spec)
             bar = tqdm(total=stage.episodes, initial=learner.num_episodes - progress["stage_start_episode"],
                        desc=f"{type(learner).__name__} stage {index + 1}/{len(stages)} {stage.world}", unit="episode",
                        disable=not progress_bar)
@@ -270,7 +259,8 @@ def train(
             })
             progress["stage_start_episode"], progress["stage_seconds"] = learner.num_episodes, 0.0
             # a snapshot to evaluate, not to resume from: without the replay buffer it is ~30x smaller
-            learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt", include_replay_buffer=False)
+            learner.save(run_dir / f"stage-{index + 1}-{load_world(stage.world).name}.pt", include_replay_buffer=False,
+                         metadata=metadata)
             save()
         return learner
 
@@ -283,11 +273,6 @@ def _forget_after_checkpoint(run_dir: Path, learner: ActorCriticAgent) -> None:
     if dropped or removed:
         print(f"{run_dir}: resuming at step {learner.num_timesteps}; dropped {dropped} metric rows logged after it"
               + (f", removed unfinished saves {removed}" if removed else ""), file=sys.stderr)
-
-
-def curriculum_finished(progress: dict) -> bool:
-    """Whether a run's ``progress.json`` (as a dict) records every stage of its curriculum as done."""
-    return len(progress["completed"]) == len(progress["stages"])
 
 
 def load_for_inference(checkpoint: str | Path) -> ActorCriticAgent:
@@ -336,67 +321,52 @@ def outcome_record(outcome: EpisodeOutcome) -> dict:
     }
 
 
-def run_record(checkpoint: str | Path) -> dict:
-    """The settings recorded beside a checkpoint: its run's ``progress.json``, or for a shipped
-    policy its entry in the ``policies.json`` that ``ship`` writes; ``{}`` where neither is."""
-    checkpoint = Path(checkpoint)
-    progress, records = checkpoint.parent / "progress.json", checkpoint.parent / "policies.json"
-    if progress.is_file():
-        return json.loads(progress.read_text())
-    if records.is_file():
-        return json.loads(records.read_text()).get(checkpoint.name, {})
-    return {}
-
-
-def run_history(checkpoint: str | Path) -> tuple[int, ...]:
-    """The observation history a checkpoint was trained with (:func:`observation_settings`; none
-    where nothing records one)."""
-    return observation_settings(checkpoint)["history"]
+def checkpoint_spec(checkpoint: str | Path) -> RunSpec:
+    """The spec of the run that made ``checkpoint``, from the checkpoint alone (every checkpoint a
+    run or ``ship`` writes embeds it); one made before specs existed is refused with the command
+    that adds it (``python -m mav_nav upgrade``)."""
+    metadata = checkpoint_metadata(checkpoint)
+    if SPEC_KEY not in metadata:
+        raise ValueError(f"{checkpoint} holds no run spec (it was written before checkpoints embedded one); "
+                         f"add it once with: python -m mav_nav upgrade {Path(checkpoint).parent}")
+    try:
+        return RunSpec.from_json(metadata[SPEC_KEY])
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"{checkpoint}: its embedded run spec is not valid: {error}") from None
 
 
 def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
-    """The :class:`MAVNavEnv` arguments that make the observation a checkpoint's actor was
-    trained on (``history``, ``obstacle_memory``, ``camera``), from :func:`run_record`."""
-    return TaskSettings.of_record(run_record(checkpoint)).observation_kwargs()
+    """The :class:`MAVNavEnv` arguments that make the observation ``checkpoint``'s actor was
+    trained on (``history``, ``obstacle_memory``, ``camera``), from its embedded spec."""
+    return checkpoint_spec(checkpoint).task.observation_kwargs()
 
 
-def evaluate(
-    checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Optional[int] = None, seed: int = 0,
-    history: Optional[Sequence[int]] = None,
-) -> dict:
-    """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all).
+def evaluate(checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Optional[int] = None, seed: int = 0,
+             progress_bar: bool = False) -> dict:
+    """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all), on
+    the observation its embedded spec names (:func:`checkpoint_spec`); ``progress_bar`` shows
+    the episodes as they end.
 
-    ``history`` (default: :func:`run_history`) must be the one the agent was trained with; the
-    obstacle memory is the run's (:func:`observation_settings`).
     Writes ``episodes-<world name>.jsonl`` (one row per episode, with its trajectory) and
     ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last, and
     returns the summary (:func:`~mav_nav.task.batched.summarize`'s, with ``None``, JSON's null, for
     the means over the successful episodes when none succeeded).
     """
-    from mav_nav.sim.worlds import load_pairs
-
     if pairs is not None:
         check_int("pairs", pairs)
     name = load_world(world).name  # a world given as a file path is stored under its name
+    task = checkpoint_spec(checkpoint).task
     agent = load_for_inference(checkpoint)
-    task = TaskSettings.of_record(run_record(checkpoint))
-    settings = task.observation_kwargs()
-    history = check_history(settings["history"] if history is None else history)
-    settings["history"] = history
-    expected = agent.observation_space.shape[0]
-    received = MAVNavEnv.observation_channels(**settings)
-    if received != expected:
-        raise ValueError(f"{checkpoint} takes {expected}-channel observations; history={list(history)} gives {received}"
-                         + (" with the obstacle memory" if settings["obstacle_memory"] else ""))
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
-    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs=settings)
+    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs=task.observation_kwargs(),
+                              progress_bar=progress_bar)
     out_dir = Path(out_dir)
     rows = "".join(json.dumps(outcome_record(outcome)) + "\n" for outcome in outcomes).encode()
     atomic_write(out_dir / f"episodes-{name}.jsonl", lambda f: f.write(rows))
     summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": name,
                "backend": agent.config.backend if agent.spiking else None,
-               "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(history),
-               "obstacle_memory": settings["obstacle_memory"], "sensor": task.sensor,
+               "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(task.history),
+               "obstacle_memory": task.obstacle_memory, "sensor": task.sensor,
                # JSON has no NaN: a mean over no successful episode is null
                **{key: None if isinstance(value, float) and not math.isfinite(value) else value
                   for key, value in summarize(outcomes).items()}}

@@ -24,7 +24,8 @@ import torch
 
 from spikerl.agents import load_agent
 
-from mav_nav.experiment.training import agent_config, make_agent
+from mav_nav.experiment.spec import resolve
+from mav_nav.experiment.training import make_agent
 
 ROWS = (("ANN (DDPG actor)", "ddpg", {}),
         ("SNN, 21 channels, rectangular", "hddpg", {"observation_population": 0, "surrogate": "rectangular"}),
@@ -79,9 +80,10 @@ def main() -> None:
     rows = []
     for label, name, fields in ROWS:
         torch.manual_seed(args.seed)
-        config = agent_config(name, seed=args.seed, **({**fields, "time_steps": args.time_steps} if name == "hddpg" else {}))
+        config = {"seed": args.seed, **({**fields, "time_steps": args.time_steps} if name == "hddpg" else {})}
         start = time.perf_counter()
-        train, held_out = fit(make_agent(name, config), observations, targets, args.steps, args.seed)
+        spec = resolve(overrides={"agent": name, "config": config, "task.history": []})  # the paper's 21 channels
+        train, held_out = fit(make_agent(spec), observations, targets, args.steps, args.seed)
         rows.append({"actor": label, **fields, "train_mse": train, "held_out_mse": held_out,
                      "variance_explained": 1 - held_out / variance, "seconds": time.perf_counter() - start})
         print(f"{label:>34} {train:>10.4f} {held_out:>13.4f} {100 * (1 - held_out / variance):>18.0f}% "

@@ -26,7 +26,7 @@ import numpy as np
 from mav_nav.task.batched import evaluate_pairs
 from mav_nav.studies.failures import CATEGORIES, clearance, collision_reports, summarize_collisions
 from mav_nav.task.scripted import ScriptedPolicy
-from mav_nav.experiment.training import outcome_record, run_history
+from mav_nav.experiment.training import checkpoint_spec, outcome_record
 from mav_nav.sim.worlds import load_world
 
 
@@ -41,7 +41,7 @@ def failure_row(source: str, world_name: str, episodes: list[dict], history_step
 
 def failure_modes(eval_dir: Path) -> list[dict]:
     """One row per world evaluated in ``eval_dir``."""
-    history = run_history(eval_dir.parent / "checkpoint.pt")
+    history = checkpoint_spec(eval_dir.parent / "checkpoint.pt").task.history
     rows = []
     for path in sorted(eval_dir.glob("episodes-*.jsonl")):
         with open(path) as f:

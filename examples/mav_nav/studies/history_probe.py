@@ -23,7 +23,7 @@ import torch
 
 
 from mav_nav.studies.common import measure_checkpoints
-from memory_probe import fit_probe, probe_parser, score_cells, score_header, scores
+from mav_nav.studies.memory_probe import fit_probe, probe_parser, score_cells, score_header, scores
 from tqdm.auto import tqdm
 
 from mav_nav.task.env import MAVNavEnv

@@ -19,18 +19,19 @@ import statistics
 from pathlib import Path
 
 from mav_nav.experiment.results import stage_episodes
+from mav_nav.experiment.training import run_progress, run_spec
 
 
 def health(run_dir: Path, window: int) -> dict:
     """The row of one run directory."""
-    progress = json.loads((run_dir / "progress.json").read_text())
+    progress = run_progress(run_dir)
     stage_success = [100.0 * sum(r["success"] for r in rows) / len(rows) if rows else None
                      for rows in stage_episodes(run_dir, progress)]
     with open(run_dir / "metrics.jsonl") as f:
         train = [row for row in map(json.loads, f) if row["kind"] == "train" and "critic_loss" in row]
     last_step = train[-1]["step"] if train else 0
     recent = [r for r in train if r["step"] > last_step - window]
-    critics = 2 if progress["config"].get("twin_critics", False) else 1
+    critics = 2 if run_spec(run_dir).config.twin_critics else 1
     return {"run": str(run_dir), "stage_success_percent": stage_success,
             "critic_loss_per_critic": statistics.mean(r["critic_loss"] for r in recent) / critics if recent else None,
             "mean_q": statistics.mean(r["mean_q"] for r in recent) if recent else None, "window_steps": window}

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+from tqdm.auto import tqdm
 from spikerl.validation import check_int
 
 from mav_nav.task.env import DEFAULT_MAX_STEPS, MAVNavEnv
@@ -106,6 +107,7 @@ def evaluate_pairs(
     max_steps: int = DEFAULT_MAX_STEPS,
     env_kwargs: Mapping[str, Any] | None = None,
     observe: Callable[[np.ndarray], None] | None = None,
+    progress_bar: bool = False,
 ) -> list[EpisodeOutcome]:
     """Fly ``policy`` from every pair's start to its goal; one policy call per control step.
 
@@ -117,8 +119,8 @@ def evaluate_pairs(
     world's stored evaluation pairs. ``batch_size`` (default: all pairs) caps the number of
     simultaneous simulators; more pairs are run in consecutive batches. ``observe``, if given,
     is called at every control step with a copy of the observations of the episodes still
-    running (the ones whose actions count). Returns one :class:`EpisodeOutcome` per pair, in
-    the pairs' order.
+    running (the ones whose actions count). ``progress_bar`` counts the episodes as they end.
+    Returns one :class:`EpisodeOutcome` per pair, in the pairs' order.
     """
     world = load_world(world)
     pairs = load_pairs(world) if pairs is None else [pair_from(p, f"pairs[{i}]") for i, p in enumerate(pairs)]
@@ -128,6 +130,7 @@ def evaluate_pairs(
     size = min(size, len(pairs))
     batch = MAVNavBatch(world, size, max_steps=max_steps, **dict(env_kwargs or {}))
     outcomes: list[EpisodeOutcome] = []
+    bar = tqdm(total=len(pairs), desc=f"evaluating on {world.name}", unit="episode", disable=not progress_bar)
     try:
         for first in range(0, len(pairs), size):
             chunk = pairs[first:first + size]
@@ -157,9 +160,11 @@ def evaluate_pairs(
                         index=first + k, pair=chunk[k], outcome=outcome, steps=info["steps"],
                         total_reward=rewards[k], path_length=info["path_length"], mean_speed=info["mean_speed"],
                         final_distance=info["distance_to_goal"], trajectory=np.array(trajectories[k]))
+                    bar.update()
                 active = still
             outcomes += [finished[k] for k in range(len(chunk))]
     finally:
+        bar.close()
         batch.close()
     return outcomes
 

@@ -1,0 +1,427 @@
+"""``RunSpec``: everything a training run is, in one frozen, validated record (JSON in and out).
+
+A spec holds the agent (HDDPG or DDPG) and its :class:`~spikerl.agents.AgentConfig`, the task's
+:class:`~mav_nav.task.task_settings.TaskSettings` (observation, sensor, reward, critic, memory),
+the curriculum, the number of vector envs, the episode length and whether the exploration noise
+restarts at each stage; the seed is the config's. A run directory holds its ``spec.json``, every
+checkpoint it writes embeds it, and a resumed run compares the two once.
+
+Specs are made from a **preset** (a JSON file under ``presets/``, or a path) with **overrides**:
+dotted field names and JSON values, ``{"config.actor_lr": 1e-4, "task.history": []}``. The CLI's
+flags are such overrides, named in :data:`FLAGS`, and ``--set FIELD=VALUE`` reaches any field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Optional, Sequence
+
+from spikerl.agents import AgentConfig
+from spikerl.validation import check_int
+
+from mav_nav.sim.camera import SENSORS
+from mav_nav.task.env import DEFAULT_MAX_STEPS
+from mav_nav.task.task_settings import TaskSettings
+
+AGENTS: tuple[str, ...] = ("hddpg", "ddpg")
+PRESETS_DIR = Path(__file__).resolve().parents[1] / "presets"
+DEFAULT_PRESET = "task"
+# Preset keys beyond a spec's own: config fields for one agent only, and the preset it builds on.
+PRESET_ONLY_KEYS = ("config_by_agent", "extends", "_comment")
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One curriculum stage: train on ``world`` (a shipped world's name or a JSON path) for ``episodes`` episodes."""
+
+    world: str
+    episodes: int
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.world, str) or not self.world:
+            raise ValueError(f"a stage's world must be a world name or path, got {self.world!r}")
+        check_int("episodes", self.episodes)
+
+
+# The paper's curriculum (Sec. IV-A): 100, 200, 300 and 400 episodes on train-1 … train-4.
+CURRICULUM: tuple[Stage, ...] = (Stage("train-1", 100), Stage("train-2", 200), Stage("train-3", 300),
+                                 Stage("train-4", 400))
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """A training run: agent, config, task settings, curriculum and vector-env shape.
+
+    Attributes:
+        agent: ``"hddpg"`` (spiking actor) or ``"ddpg"`` (ANN actor).
+        config: every hyperparameter of the agent, the seed included.
+        task: the task settings (:class:`~mav_nav.task.task_settings.TaskSettings`).
+        curriculum: the stages, trained in order.
+        num_envs: simulators stepped together (a vector env).
+        max_steps: agent steps before an episode is truncated.
+        restart_noise: start the exploration noise's schedule over at every stage.
+
+    A bad value is refused by name (a ValueError) when the spec is made.
+    """
+
+    agent: str = "hddpg"
+    config: AgentConfig = field(default_factory=AgentConfig)
+    task: TaskSettings = field(default_factory=TaskSettings)
+    curriculum: tuple[Stage, ...] = CURRICULUM
+    num_envs: int = 8
+    max_steps: int = DEFAULT_MAX_STEPS
+    restart_noise: bool = False
+
+    def __post_init__(self) -> None:
+        if self.agent not in AGENTS:
+            raise ValueError(f"agent must be one of {list(AGENTS)}, got {self.agent!r}")
+        for name, kind in (("config", AgentConfig), ("task", TaskSettings)):
+            if not isinstance(getattr(self, name), kind):
+                raise ValueError(f"{name} must be a {kind.__name__}, got {getattr(self, name)!r}")
+        stages = tuple(self.curriculum)
+        if not stages or not all(isinstance(s, Stage) for s in stages):
+            raise ValueError(f"curriculum must hold at least one Stage(world, episodes), got {self.curriculum!r}")
+        object.__setattr__(self, "curriculum", stages)
+        check_int("num_envs", self.num_envs)
+        check_int("max_steps", self.max_steps)
+        if not isinstance(self.restart_noise, bool):
+            raise ValueError(f"restart_noise must be a bool, got {self.restart_noise!r}")
+
+    # ------------------------------------------------------------------ JSON
+    def to_json(self) -> dict[str, Any]:
+        """The spec as JSON values: ``spec.json``'s content and what checkpoints embed."""
+        return {"agent": self.agent, "config": self.config.to_dict(), "task": self.task.record(),
+                "curriculum": [dataclasses.asdict(s) for s in self.curriculum], "num_envs": self.num_envs,
+                "max_steps": self.max_steps, "restart_noise": self.restart_noise}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> "RunSpec":
+        """Inverse of :meth:`to_json`. Every key is required and unknown ones are refused by name;
+        the task's keys may be a subset (the rest keep :class:`TaskSettings`' defaults)."""
+        if not isinstance(data, Mapping):
+            raise ValueError(f"a run spec must be a JSON object, got {type(data).__name__}")
+        known = [f.name for f in dataclasses.fields(cls)]
+        unknown, missing = sorted(set(data) - set(known)), [k for k in known if k not in data]
+        if unknown or missing:
+            raise ValueError(f"run spec: unknown fields {unknown}, missing fields {missing}; its fields are {known}")
+        task = data["task"]
+        if not isinstance(task, Mapping) or set(task) - set(TaskSettings().record()):
+            raise ValueError(f"run spec: task must be an object of the fields {sorted(TaskSettings().record())}, got {task!r}")
+        stages = data["curriculum"]
+        if not isinstance(stages, list) or not all(isinstance(s, Mapping) and set(s) == {"world", "episodes"} for s in stages):
+            raise ValueError(f"run spec: curriculum must be a list of {{'world': ..., 'episodes': ...}}, got {stages!r}")
+        config = data["config"]
+        if not isinstance(config, Mapping):
+            raise ValueError(f"run spec: config must be an object of AgentConfig fields, got {config!r}")
+        return cls(agent=data["agent"], config=AgentConfig.from_dict(dict(config)),
+                   task=TaskSettings.of_record({**TaskSettings().record(), **task}),
+                   curriculum=tuple(Stage(**s) for s in stages), num_envs=data["num_envs"],
+                   max_steps=data["max_steps"], restart_noise=data["restart_noise"])
+
+    def write(self, path: str | Path) -> Path:
+        """Write the spec to ``path`` as JSON, atomically."""
+        from spikerl.agents.checkpoint import atomic_write_json
+
+        return atomic_write_json(self.to_json(), path)
+
+    @classmethod
+    def read(cls, path: str | Path) -> "RunSpec":
+        """A spec from a JSON file written by :meth:`write`; a bad one is refused naming the file."""
+        try:
+            return cls.from_json(json.loads(Path(path).read_text()))
+        except json.JSONDecodeError as error:
+            raise ValueError(f"{path} is not valid JSON ({error})") from None
+        except (ValueError, TypeError) as error:
+            raise ValueError(f"{path}: {error}") from None
+
+    # ------------------------------------------------------------------ fields
+    def flat(self) -> dict[str, Any]:
+        """Every field by its dotted name (``config.actor_lr``, ``task.history``, ``curriculum``…)
+        with its JSON value: the names :meth:`override` and ``--set`` take."""
+        data = self.to_json()
+        flat: dict[str, Any] = {}
+        for key, value in data.items():
+            if key in ("config", "task"):
+                flat |= {f"{key}.{name}": inner for name, inner in value.items()}
+            else:
+                flat[key] = value
+        return flat
+
+    def override(self, changes: Mapping[str, Any]) -> "RunSpec":
+        """A copy with ``changes`` (dotted field name → JSON value) applied, in order, and validated.
+
+        ``config`` and ``task`` also take an object, whose keys are laid over theirs; a name one
+        level below a field whose value is an object sets that key (``task.proximity_penalty.band``).
+        An unknown name is refused with the known ones.
+        """
+        data = self.to_json()
+        for name, value in changes.items():
+            _set_field(data, name, json.loads(json.dumps(value)))  # tuples become lists, as JSON has them
+        return type(self).from_json(data)
+
+    def differences(self, other: "RunSpec") -> list[str]:
+        """``"name: this → other"`` for each field (dotted) in which ``other`` differs from this spec."""
+        mine, theirs = self.flat(), other.flat()
+        return [f"{name}: {json.dumps(mine[name])} → {json.dumps(theirs[name])}" for name in mine if mine[name] != theirs[name]]
+
+    def replace(self, **changes: Any) -> "RunSpec":
+        """A copy with whole fields replaced (validated)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _set_field(data: dict, name: str, value: Any) -> None:
+    parts = name.split(".")
+    top = parts[0]
+    if top not in data:
+        raise ValueError(f"unknown run spec field {name!r}; fields: {sorted(RunSpec().flat())}")
+    if len(parts) == 1:
+        if top in ("config", "task") and isinstance(value, dict):
+            data[top] = {**data[top], **value}  # an object of some fields, laid over the rest
+        else:
+            data[top] = value
+        return
+    if top not in ("config", "task") or parts[1] not in data[top] or len(parts) > 3:
+        raise ValueError(f"unknown run spec field {name!r}; fields: {sorted(RunSpec().flat())}")
+    if len(parts) == 2:
+        data[top][parts[1]] = value
+        return
+    inner = data[top][parts[1]]
+    if not isinstance(inner, dict) or parts[2] not in inner:
+        raise ValueError(f"run spec field {'.'.join(parts[:2])} is {json.dumps(inner)}, which has no {parts[2]!r} to set")
+    inner[parts[2]] = value
+
+
+# ---------------------------------------------------------------------- presets
+def preset_names() -> list[str]:
+    """The names of the shipped presets (``presets/<name>.json``)."""
+    return sorted(p.stem for p in PRESETS_DIR.glob("*.json"))
+
+
+def _preset_path(preset: str | Path) -> Path:
+    path = Path(preset)
+    if path.suffix == ".json" or path.parent != Path("."):
+        if not path.is_file():
+            raise FileNotFoundError(f"spec file {str(path)!r} does not exist")
+        return path
+    path = PRESETS_DIR / f"{preset}.json"
+    if not path.is_file():
+        raise ValueError(f"spec must be a preset name ({', '.join(preset_names())}) or a JSON path, got {str(preset)!r}")
+    return path
+
+
+def preset_layers(preset: str | Path) -> dict[str, Any]:
+    """A preset's fields, with those of the presets it ``extends`` beneath them (the nearer wins).
+
+    A preset is a partial spec: any of the spec's top-level fields, ``config`` and ``task`` as
+    objects of some of their fields, and ``config_by_agent``, config fields for one agent only.
+    A full ``spec.json`` is a preset too.
+    """
+    path = _preset_path(preset)
+    try:
+        layer = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"spec file {path} is not valid JSON ({error})") from None
+    if not isinstance(layer, dict):
+        raise ValueError(f"spec file {path} must hold a JSON object, got a {type(layer).__name__}")
+    allowed = {f.name for f in dataclasses.fields(RunSpec)} | set(PRESET_ONLY_KEYS)
+    unknown = sorted(set(layer) - allowed)
+    if unknown:
+        raise ValueError(f"spec file {path}: unknown keys {unknown}; a preset holds {sorted(allowed)}")
+    if "extends" not in layer:
+        return layer
+    below = preset_layers(layer["extends"])
+    merged = {**below, **layer}
+    for key in ("config", "task"):
+        merged[key] = {**below.get(key, {}), **layer.get(key, {})}
+    by_agent = {**below.get("config_by_agent", {})}
+    for agent, fields in layer.get("config_by_agent", {}).items():
+        by_agent[agent] = {**by_agent.get(agent, {}), **fields}
+    merged["config_by_agent"] = by_agent
+    merged.pop("extends")
+    return merged
+
+
+def resolve(preset: str | Path = DEFAULT_PRESET, overrides: Mapping[str, Any] | None = None) -> RunSpec:
+    """The spec of ``preset`` (a name or a path) with ``overrides`` applied.
+
+    The agent is picked first (the overrides' ``agent``, else the preset's, else HDDPG), so that
+    the preset's ``config_by_agent`` entry for it lies under the overrides. Fields neither names
+    keep :class:`RunSpec`'s defaults: Table I's config and the task's default settings.
+    """
+    overrides = dict(overrides or {})
+    layers = preset_layers(preset)
+    agent = overrides.get("agent", layers.get("agent", RunSpec.agent))
+    if agent not in AGENTS:
+        raise ValueError(f"agent must be one of {list(AGENTS)}, got {agent!r}")
+    data = RunSpec(agent=agent).to_json()
+    for key, value in layers.items():
+        if key in ("config", "task"):
+            data[key] = {**data[key], **value}
+        elif key not in PRESET_ONLY_KEYS:
+            data[key] = value
+    data["config"] |= layers.get("config_by_agent", {}).get(agent, {})
+    data["agent"] = agent
+    try:
+        spec = RunSpec.from_json(data)
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"spec {str(preset)!r}: {error}") from None
+    return spec.override(overrides)
+
+
+# ---------------------------------------------------------------------- CLI flags
+@dataclass(frozen=True)
+class Flag:
+    """A command-line flag that sets one spec field: ``field`` is its dotted name, ``value`` turns
+    what argparse parsed into the field's JSON value, ``tokens`` turns a value back into argv."""
+
+    flag: str
+    field: str
+    help: str
+    arguments: Mapping[str, Any]
+    value: Callable[[Any], Any] = lambda parsed: parsed
+    tokens: Callable[[Any], list[str]] = lambda value: [str(value)]
+
+    @property
+    def dest(self) -> str:
+        """Where argparse stores it: under ``spec:`` so that operational flags never collide."""
+        return "spec:" + self.flag.lstrip("-")
+
+
+def _positive_int(text: str) -> int:
+    """argparse type of a count (argparse names the flag in front of the message)."""
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an int >= 1, got {value}")
+    return value
+
+
+def _stage(text: str) -> dict:
+    """argparse type of one ``WORLD:EPISODES`` stage."""
+    import argparse
+
+    world, _, episodes = text.rpartition(":")
+    if world and episodes.isdigit() and int(episodes) >= 1:
+        return {"world": world, "episodes": int(episodes)}
+    raise argparse.ArgumentTypeError(f"must be WORLD:EPISODES with EPISODES an int >= 1, got {text!r}")
+
+
+def _switch(flag: str, field: str, help: str) -> Flag:
+    """A flag that switches a bool field on (absent: the spec's value stands)."""
+    return Flag(flag, field, help, {"action": "store_true"}, value=lambda parsed: True,
+                tokens=lambda value: [])
+
+
+# Every flag that sets a run spec field, in the order they apply. ``train`` takes them all;
+# ``sweep`` takes all but the grid's axes (GRID_AXES), which it takes as lists.
+FLAGS: tuple[Flag, ...] = (
+    Flag("--agent", "agent", "hddpg (spiking actor) or ddpg (ANN actor)", {"choices": list(AGENTS)}),
+    Flag("--backend", "config.backend", "spiking backend (stbp, bptt, slayer, stbp-compiled, ...)", {}),
+    Flag("--time-steps", "config.time_steps", "T of the spiking actor", {"type": _positive_int}),
+    Flag("--seed", "config.seed", "seed of the agent's networks, noise and replay sampling", {"type": int}),
+    Flag("--gradient-steps", "config.gradient_steps", "gradient updates per vector step", {"type": _positive_int}),
+    Flag("--config", "config", "JSON file of AgentConfig fields laid over the spec's config (e.g. configs/td3.json)",
+         {"type": Path}, value=lambda path: _config_file(path), tokens=lambda value: [_config_tokens(value)]),
+    Flag("--envs", "num_envs", "simulators stepped together (a vector env)", {"type": _positive_int}),
+    Flag("--max-steps", "max_steps", "agent steps before an episode is truncated", {"type": _positive_int}),
+    Flag("--curriculum", "curriculum", "the stages, in order, as WORLD:EPISODES (a world name or JSON path)",
+         {"type": _stage, "nargs": "+", "metavar": "WORLD:EPISODES"},
+         tokens=lambda stages: [f"{s['world']}:{s['episodes']}" for s in stages]),
+    _switch("--restart-noise", "restart_noise", "start the exploration noise's schedule over at every stage"),
+    Flag("--history", "task.history", "append the observations of K steps before (--history alone: the paper's "
+         "memoryless state)", {"type": int, "nargs": "*", "metavar": "K"}, tokens=lambda value: [str(k) for k in value]),
+    Flag("--collision-distance", "task.collision_distance", "end training episodes at M metres from an obstacle "
+         "(at least Table I's 0.5; evaluation always uses 0.5)", {"type": float, "metavar": "M"}),
+    Flag("--proximity-penalty", "task.proximity_penalty", "a training cost for every step within BAND metres of an "
+         "obstacle: WEIGHT at the collision distance, falling linearly to 0 at BAND (not in the paper)",
+         {"type": float, "nargs": 2, "metavar": ("WEIGHT", "BAND")},
+         value=lambda parsed: {"weight": parsed[0], "band": parsed[1], "over_pillars": True},
+         tokens=lambda value: [] if value is None else [str(value["weight"]), str(value["band"])]),
+    Flag("--proximity-in-plane", "task.proximity_penalty.over_pillars", "measure the proximity penalty in the xy "
+         "plane to the obstacles at the MAV's height, as Fig. 6's judgment does (default: in 3D to every pillar)",
+         {"action": "store_true"}, value=lambda parsed: False, tokens=lambda value: []),
+    _switch("--privileged-critic", "task.privileged_critic", "let the critic see the obstacles all round the MAV "
+            "(an asymmetric critic, not in the paper; the actor sees the observation alone)"),
+    _switch("--obstacle-memory", "task.obstacle_memory", "append the nearest obstacle per 45° sector among those the "
+            "episode's depth images showed (not in the paper)"),
+    Flag("--sensor", "task.sensor", "the depth camera: kinect (eq. 1 over the effective pixels of Gazebo's Kinect, "
+         "0.4-3 m), kinect-far-5, kinect-far-10 or all-pixels (every pixel, misses at 10 m: earlier runs' sensor)",
+         {"choices": sorted(SENSORS)}),
+)
+# The sweep's grid: each of these flags takes a list, and every combination is one cell.
+GRID_AXES: dict[str, str] = {"agent": "--agents", "config.backend": "--backends", "config.time_steps": "--time-steps",
+                             "config.seed": "--seeds"}
+
+
+def _config_file(path: Path) -> dict:
+    """The AgentConfig fields of a ``--config`` file; a missing or malformed one is refused naming it."""
+    try:
+        fields = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ValueError(f"--config {path}: no such file") from None
+    except json.JSONDecodeError as error:
+        raise ValueError(f"--config {path}: not valid JSON ({error})") from None
+    if not isinstance(fields, dict):
+        raise ValueError(f"--config {path} must hold a JSON object of AgentConfig fields, got a {type(fields).__name__}")
+    return {k: v for k, v in fields.items() if k != "_comment"}
+
+
+def _config_tokens(fields: Mapping[str, Any]) -> str:
+    """A ``--config`` file that holds ``fields``: the flag's argument for them."""
+    import tempfile
+
+    with tempfile.NamedTemporaryFile("w", suffix=".json", prefix="config-", delete=False) as f:
+        json.dump(dict(fields), f)
+    return f.name
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """``FIELD=VALUE`` of ``--set``: the value is JSON where it parses as JSON, else the text itself
+    (so ``config.backend=bptt`` needs no quotes)."""
+    name, sep, raw = text.partition("=")
+    if not sep or not name:
+        raise ValueError(f"--set takes FIELD=VALUE, e.g. config.actor_lr=1e-4, got {text!r}")
+    try:
+        return name, json.loads(raw)
+    except json.JSONDecodeError:
+        return name, raw
+
+
+def flag_overrides(parsed: Mapping[str, Any], assignments: Sequence[str] = (),
+                   skip: Sequence[str] = ()) -> dict[str, Any]:
+    """The overrides that parsed flags (argparse's namespace as a dict) and ``--set`` assignments
+    make, in :data:`FLAGS` order, then the assignments in their order; fields in ``skip`` (a
+    sweep's grid axes) are not flags there."""
+    overrides: dict[str, Any] = {}
+    for flag in FLAGS:
+        if flag.field in skip:
+            continue
+        given = parsed.get(flag.dest)
+        if given is not None:
+            overrides[flag.field] = flag.value(given)
+    for text in assignments:
+        name, value = parse_assignment(text)
+        overrides[name] = value
+    return overrides
+
+
+def spec_from_flags(parsed: Mapping[str, Any], assignments: Sequence[str] = (), preset: Optional[str | Path] = None,
+                    skip: Sequence[str] = ()) -> RunSpec:
+    """The spec of a command line: ``preset`` (default :data:`DEFAULT_PRESET`) with its flags' overrides."""
+    return resolve(preset or DEFAULT_PRESET, flag_overrides(parsed, assignments, skip))
+
+
+def spec_from_progress(progress: Mapping[str, Any]) -> RunSpec:
+    """The spec of a run made before specs existed, from its ``progress.json``: the settings a
+    record lacks are those runs of that time had (:meth:`TaskSettings.of_record`)."""
+    return RunSpec(agent=progress["agent"], config=AgentConfig.from_dict(progress["config"]),
+                   task=TaskSettings.of_record(progress), curriculum=tuple(Stage(**s) for s in progress["stages"]),
+                   num_envs=progress["num_envs"], max_steps=progress["max_steps"],
+                   restart_noise=progress.get("restart_noise", False))
