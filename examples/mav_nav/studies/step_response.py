@@ -12,12 +12,16 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mav_nav.sim.simulator import MAVSimulator
 from mav_nav.sim.vehicle import ControllerGains, Rates, VehicleParams
 from mav_nav.sim.worlds import World, load_world
+
+if TYPE_CHECKING:
+    import matplotlib.figure
 
 FIGURE = Path(__file__).resolve().parents[1] / "figures" / "step_response.png"
 # Steps shown in the README, with the tolerance and settling time the tests hold them to.
@@ -77,28 +81,48 @@ def settling_time(times: np.ndarray, values: np.ndarray, setpoint: float, tolera
     return float(times[outside[-1] + 1])
 
 
-def plot(path: Path = FIGURE) -> Path:
-    """Draw the three step responses (default 120 Hz controller, and 240 Hz for comparison)."""
+UNITS = {"v_xy": "m/s", "v_yaw": "rad/s", "v_z": "m/s"}
+LABELS = {"v_xy": "forward speed v_xy", "v_yaw": "yaw rate v_yaw", "v_z": "climb rate v_z"}
+
+
+def figure() -> "matplotlib.figure.Figure":
+    """The three step responses (default 120 Hz controller, and 240 Hz for comparison), each with
+    its setpoint, tolerance band and documented settling time."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
-    labels = {"v_xy": "forward speed v_xy (m/s)", "v_yaw": "yaw rate v_yaw (rad/s)", "v_z": "climb rate v_z (m/s)"}
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
     for ax, (axis, (setpoint, tolerance, settle)) in zip(axes, STEPS.items()):
+        unit = UNITS[axis]
         for rates, style in ((Rates(), "-"), (Rates(controller_hz=240), "--")):
             t, v = step_response(axis, setpoint, rates=rates)
             ts = settling_time(t, v, setpoint, tolerance)
-            ax.plot(t, v, style, label=f"controller {rates.controller_hz} Hz (settles {ts:.1f} s)")
-        ax.step([-0.5, 0.0, t[-1]], [0.0, setpoint, setpoint], "k:", where="post", label="setpoint (hover before)")
-        ax.axhspan(setpoint - tolerance, setpoint + tolerance, color="0.85", zorder=0, label=f"±{tolerance}")
-        ax.axvline(settle, color="0.5", lw=0.8)
+            ax.plot(t, v, style, label=f"controller {rates.controller_hz:g} Hz (settles in {ts:.1f} s)")
+        ax.step([-0.5, 0.0, t[-1]], [0.0, setpoint, setpoint], "k:", where="post",
+                label=f"setpoint {setpoint:g} {unit} (hover before)")
+        ax.axhspan(setpoint - tolerance, setpoint + tolerance, color="0.85", zorder=0,
+                   label=f"tolerance ±{tolerance:g} {unit}")
+        ax.axvline(settle, color="0.5", lw=0.8, label=f"documented settling time {settle:g} s")
         ax.set_xlabel("time since step (s)")
-        ax.set_title(labels[axis], fontsize=10)
+        ax.set_ylabel(f"{LABELS[axis]} ({unit})")
+        ax.set_title(f"step to {setpoint:g} {unit}", fontsize=10)
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=8, integer=True))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 5, 10]))
+        ax.ticklabel_format(axis="both", style="plain", useOffset=False)
         ax.legend(fontsize=7, loc="lower right")
     fig.suptitle("Setpoint step responses from hover (Iris-class, PX4-style cascade, 240 Hz physics)", fontsize=10)
     fig.tight_layout()
+    return fig
+
+
+def plot(path: Path = FIGURE) -> Path:
+    """Draw the three step responses (:func:`figure`); returns the file written."""
+    import matplotlib.pyplot as plt
+
+    fig = figure()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
