@@ -25,6 +25,9 @@ class SpikingMLP(nn.Module):
         backend: a registered backend name (see :func:`spikerl.backends.available`) or a backend
             callable. It can be changed on a live network; parameters and ``state_dict`` do not
             depend on it.
+        compile: run a named backend's fused form (``torch.compile``: the same spikes and
+            gradient; compiled on first use), where it has one, else its eager form. Can be
+            changed on a live network too.
         check_inputs: scan every input for values other than 0/1. On by default; a training
             loop that feeds the library's own encoder may turn it off.
 
@@ -38,12 +41,16 @@ class SpikingMLP(nn.Module):
         neuron: NeuronSpec = TSLIF(),
         backend: BackendSpec = "stbp",
         check_inputs: bool = True,
+        compile: bool = False,
     ):
         super().__init__()
         self.sizes = check_sizes("sizes", sizes)
         self.neurons = self._per_layer_neurons(neuron, len(self.sizes) - 1)
         self.layers = nn.ModuleList(nn.Linear(i, o) for i, o in zip(self.sizes[:-1], self.sizes[1:]))
         self.check_inputs = check_inputs
+        if not isinstance(compile, bool):
+            raise TypeError(f"compile must be a bool, got {compile!r}")
+        self._compile = compile
         self.backend = backend
 
     @staticmethod
@@ -65,12 +72,25 @@ class SpikingMLP(nn.Module):
     @backend.setter
     def backend(self, spec: BackendSpec) -> None:
         if isinstance(spec, str):
-            self._backend = backends.get(spec)
+            spec, self._compile = backends.canonical(spec, self._compile)  # an old fused name compiles
+            self._backend = backends.get(spec, self._compile)
         elif callable(spec):
             self._backend = spec
         else:
             raise TypeError(f"backend must be a registered name {backends.available()} or a callable, got {spec!r}")
         self._backend_spec = spec
+
+    @property
+    def compile(self) -> bool:
+        """Whether a named backend runs its fused form (where it has one)."""
+        return self._compile
+
+    @compile.setter
+    def compile(self, compile: bool) -> None:
+        if not isinstance(compile, bool):
+            raise TypeError(f"compile must be a bool, got {compile!r}")
+        self._compile = compile
+        self.backend = self._backend_spec
 
     def _run(self, spikes: torch.Tensor, keep_all: bool) -> list[torch.Tensor]:
         check_spikes("spikes", spikes, self.sizes[0], check_values=self.check_inputs)
@@ -93,7 +113,7 @@ class SpikingMLP(nn.Module):
         return self._run(spikes, keep_all=False)[-1]
 
     def extra_repr(self) -> str:
-        return f"sizes={list(self.sizes)}, backend={self._backend_spec!r}, neurons={self.neurons[0] if len(set(self.neurons)) == 1 else self.neurons}"
+        return f"sizes={list(self.sizes)}, backend={self._backend_spec!r}, compile={self._compile}, neurons={self.neurons[0] if len(set(self.neurons)) == 1 else self.neurons}"
 
 
 def mlp(sizes: Sequence[int], output_activation: nn.Module | None = None) -> nn.Sequential:

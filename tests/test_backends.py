@@ -26,6 +26,7 @@ from spikerl import SpikingMLP, TSLIF, backends
 from spikerl.backends import (
     BackendRegistry,
     SlayerBackend,
+    StbpBackend,
     bptt_layer,
     causal_kernel_matrix,
     stbp_layer,
@@ -501,8 +502,15 @@ def global_registry(monkeypatch):
     return backends.REGISTRY
 
 
-def test_available_lists_the_three():
-    assert backends.available() == ["bptt", "slayer", "slayer-compiled", "stbp", "stbp-compiled"]
+def test_available_lists_the_three_and_compile_picks_their_fused_forms():
+    assert backends.available() == ["bptt", "slayer", "stbp"]
+    assert isinstance(backends.get("stbp", compile=True), StbpBackend) and backends.get("stbp", compile=True).compiled
+    assert backends.get("slayer", compile=True).compiled and not backends.get("slayer").compiled
+    assert backends.get("bptt", compile=True) is bptt_layer  # no fused form: the eager one
+    assert [backends.has_fused(n) for n in ("bptt", "slayer", "stbp")] == [False, True, True]
+    # the names the fused forms had before the option: aliases, so that old checkpoints load
+    assert backends.canonical("stbp-compiled") == ("stbp", True) and backends.canonical("stbp") == ("stbp", False)
+    assert backends.get("slayer-compiled") is backends.get("slayer", compile=True)
     assert backends.get("bptt") is bptt_layer
     assert backends.get("stbp") is stbp_layer
     assert isinstance(backends.get("slayer"), SlayerBackend)
@@ -584,7 +592,7 @@ def test_register_on_global_registry_usable_by_name(global_registry):
         return bptt_layer(spikes, weight, bias, neuron)
 
     backends.register("counting", counting)
-    assert backends.available() == ["bptt", "counting", "slayer", "slayer-compiled", "stbp", "stbp-compiled"]
+    assert backends.available() == ["bptt", "counting", "slayer", "stbp"]
     net = SpikingMLP([3, 5, 2], backend="counting")
     x = (torch.rand(4, 2, 3) < 0.5).float()
     out = net(x)
@@ -595,7 +603,7 @@ def test_register_on_global_registry_usable_by_name(global_registry):
 
 def test_global_registry_restored_after_test():
     # runs after the test above (file order): its registration did not leak
-    assert backends.available() == ["bptt", "slayer", "slayer-compiled", "stbp", "stbp-compiled"]
+    assert backends.available() == ["bptt", "slayer", "stbp"]
 
 
 def test_spiking_mlp_accepts_callable_backend():

@@ -381,9 +381,9 @@ def test_load_for_inference_flies_a_compiled_backend_as_its_eager_twin(tmp_path)
     from mav_nav.experiment.training import load_for_inference, make_agent
     from mav_tiny import TINY
 
-    make_agent(resolve(overrides={"config": {**TINY, "backend": "stbp-compiled"}})).save(tmp_path / "h.pt")
+    make_agent(resolve(overrides={"config": {**TINY, "backend": "stbp", "compile": True}})).save(tmp_path / "h.pt")
     agent = load_for_inference(tmp_path / "h.pt")
-    assert agent.actor.net.backend == "stbp" and agent.config.backend == "stbp-compiled"
+    assert agent.actor.net.compile is False and agent.config.compile is True and agent.actor.net.backend == "stbp"
     make_agent(resolve(overrides={"config": {**TINY, "backend": "slayer"}})).save(tmp_path / "s.pt")
     assert load_for_inference(tmp_path / "s.pt").actor.net.backend == "slayer"
 
@@ -399,7 +399,8 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
     assert agent.spiking == (spec.agent == "hddpg")
     assert agent.num_episodes == checkpoint_metadata(POLICY_DIR / name)[SHIPPED_KEY]["episodes"]
     # the shipped preset is their recipe, field by field (the cell's backend aside)
-    assert spec == resolve("shipped", {"agent": spec.agent, "config.backend": spec.config.backend})
+    assert spec == resolve("shipped", {"agent": spec.agent, "config.backend": spec.config.backend,
+                                       "config.compile": spec.config.compile})
     if agent.spiking:
         assert agent.config.time_steps == 5
     env = MAVNavEnv("eval-1", **observation_settings(POLICY_DIR / name))  # the observations it was trained on

@@ -731,7 +731,7 @@ class HDDPG(ActorCriticAgent):
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         cfg = self.config
-        return SpikingActor(sizes, cfg.neuron(), cfg.backend, cfg.time_steps, cfg.check_inputs)
+        return SpikingActor(sizes, cfg.neuron(), cfg.backend, cfg.time_steps, cfg.check_inputs, cfg.compile)
 
 
 class DDPG(ActorCriticAgent):

@@ -52,6 +52,7 @@ class AgentConfig:
     gamma: float = 0.99
     time_steps: int = 5  # T of the spiking actor
     backend: str = "stbp"
+    compile: bool = False  # the backend's fused (torch.compile) form where it has one: same spikes and gradient
     decay_current: float = 0.5
     decay_voltage: float = 0.75
     threshold: float = 0.5
@@ -95,15 +96,22 @@ class AgentConfig:
             check_positive(name, getattr(self, name))
         check_unit_interval("tau", self.tau, closed_right=True)
         check_unit_interval("gamma", self.gamma, closed_right=True)
-        for name in ("twin_critics", "invert_gradients", "check_inputs"):
+        for name in ("twin_critics", "invert_gradients", "check_inputs", "compile"):
             if not isinstance(getattr(self, name), bool):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         for name in ("noise_std", "noise_std_final", "target_noise_std", "target_noise_clip"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not isinstance(self.backend, str) or self.backend not in backends.available():
+        try:
+            backend, compile = backends.canonical(self.backend, self.compile) if isinstance(self.backend, str) else (None, None)
+        except ValueError:
+            backend = None
+        if backend is None:
             raise ValueError(f"backend must be one of the registered backends {backends.available()}, got {self.backend!r}")
+        # an old name of a fused form ("stbp-compiled", as older checkpoints store it) is the backend, compiled
+        object.__setattr__(self, "backend", backend)
+        object.__setattr__(self, "compile", compile)
         if self.observation_population == 1:
             raise ValueError("observation_population must be 0 (eq. 2 channels) or >= 2 (a population), got 1")
         self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate, detach_reset

@@ -15,9 +15,10 @@ from spikerl.neurons import TSLIF
 class SpikingActor(nn.Module):
     """HDDPG's actor: uniform encoding (eq. 3) → SpikingMLP (eq. 4–5) → rate decoding (eq. 6)."""
 
-    def __init__(self, sizes: Sequence[int], neuron: TSLIF, backend: str, time_steps: int, check_inputs: bool = False):
+    def __init__(self, sizes: Sequence[int], neuron: TSLIF, backend: str, time_steps: int, check_inputs: bool = False,
+                 compile: bool = False):
         super().__init__()
-        self.net = SpikingMLP(sizes, neuron, backend, check_inputs=check_inputs)
+        self.net = SpikingMLP(sizes, neuron, backend, check_inputs=check_inputs, compile=compile)
         self.time_steps = time_steps
 
     def forward(self, states: torch.Tensor, generator: Optional[torch.Generator] = None) -> torch.Tensor:

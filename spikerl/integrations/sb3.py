@@ -84,6 +84,7 @@ class SpikingActorSettings:
     hidden: tuple[int, ...] = (256, 256)
     time_steps: int = 5
     backend: str = "stbp"
+    compile: bool = False
     observation_population: int = 0
     action_population: int = 1
     decay_current: float = 0.5
@@ -161,7 +162,8 @@ class SpikingTD3Actor(BasePolicy):
         self.action_map = BoxActionMap.from_space(action_space, settings.action_population)
         sizes = [self.normalizer.num_channels, *settings.hidden, self.squashed_map.channels]
         # check_inputs off: the only input is this actor's own encoder's 0/1 spikes
-        self.spiking = SpikingActor(sizes, settings.neuron(), settings.backend, settings.time_steps, check_inputs=False)
+        self.spiking = SpikingActor(sizes, settings.neuron(), settings.backend, settings.time_steps, check_inputs=False,
+                                    compile=settings.compile)
 
     @property
     def net(self) -> SpikingMLP:
@@ -198,7 +200,7 @@ class SpikingTD3Policy(TD3Policy):
 
     - ``hidden`` [(256, 256)]: the actor's hidden widths (``net_arch`` sizes the critics only);
     - ``time_steps`` [5]: T; ``backend`` ["stbp"]: a name from :func:`spikerl.backends.available`
-      (registered in the process that loads the model, too);
+      (registered in the process that loads the model, too); ``compile`` [False]: its fused form;
     - ``observation_population`` [0]: 0 for eq. 2's channels, K ≥ 2 for K Gaussian receptive
       fields per dimension; ``action_population`` [1]: rate channels per action polarity;
     - ``decay_current``, ``decay_voltage``, ``threshold``, ``surrogate``, ``detach_reset``: the
@@ -233,6 +235,7 @@ class SpikingTD3Policy(TD3Policy):
         hidden: Sequence[int] = (256, 256),
         time_steps: int = 5,
         backend: str = "stbp",
+        compile: bool = False,
         observation_population: int = 0,
         action_population: int = 1,
         decay_current: float = 0.5,
@@ -258,7 +261,8 @@ class SpikingTD3Policy(TD3Policy):
             net_arch = list(net_arch["qf"])
         try:
             settings = SpikingActorSettings(
-                hidden=hidden, time_steps=time_steps, backend=backend, observation_population=observation_population,
+                hidden=hidden, time_steps=time_steps, backend=backend, compile=compile,
+                observation_population=observation_population,
                 action_population=action_population, decay_current=decay_current, decay_voltage=decay_voltage,
                 threshold=threshold, surrogate=surrogate, detach_reset=detach_reset, out_of_bounds=out_of_bounds)
         except (TypeError, ValueError) as error:

@@ -35,7 +35,7 @@ TRAJECTORY_STRIDE = 10  # keep every 10th sample (1 s apart at 10 Hz)
 
 
 def method_label(agent: str, backend: Optional[str]) -> str:
-    """``DDPG`` or ``HDDPG-<BACKEND>``; a compiled backend is named after the gradient it computes."""
+    """``DDPG`` or ``HDDPG-<BACKEND>``; a fused backend (an old ``-compiled`` name) is named after the gradient it computes."""
     if agent.lower() == "ddpg" or backend is None:
         return "DDPG"
     return f"HDDPG-{backend.split('-')[0].upper()}"
@@ -67,7 +67,7 @@ SENSOR_LABELS = {OLD_SENSOR: "old sensor: all pixels, misses at 10 m", "kinect-f
                  "kinect-far-10": "far cutoff 10 m"}
 
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
-CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs"}
+CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs", "compile"}  # compile: same maths
 # Fields added after runs were made that those runs had anyway, by construction (before the
 # option existed every gradient went through the reset, and every update was DDPG's, unscaled).
 IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "target_noise_std": 0.0,

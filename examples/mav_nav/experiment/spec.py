@@ -323,7 +323,9 @@ def _switch(flag: str, field: str, help: str) -> Flag:
 # ``sweep`` takes all but the grid's axes (GRID_AXES), which it takes as lists.
 FLAGS: tuple[Flag, ...] = (
     Flag("--agent", "agent", "hddpg (spiking actor) or ddpg (ANN actor)", {"choices": list(AGENTS)}),
-    Flag("--backend", "config.backend", "spiking backend (stbp, bptt, slayer, stbp-compiled, ...)", {}),
+    Flag("--backend", "config.backend", "spiking backend (stbp, bptt, slayer, or one you registered)", {}),
+    _switch("--compile", "config.compile", "run the backend's fused torch.compile form where it has one (stbp, slayer): "
+            "the same spikes and gradient, faster after a compile of about 30 s"),
     Flag("--time-steps", "config.time_steps", "T of the spiking actor", {"type": _positive_int}),
     Flag("--seed", "config.seed", "seed of the agent's networks, noise and replay sampling", {"type": int}),
     Flag("--gradient-steps", "config.gradient_steps", "gradient updates per vector step", {"type": _positive_int}),

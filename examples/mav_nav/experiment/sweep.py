@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
+from spikerl import backends
+
 from mav_nav.experiment.spec import DEFAULT_PRESET, RunSpec, resolve
 from mav_nav.experiment.training import curriculum_finished, resume_problems, run_spec
 from mav_nav.sim.worlds import load_pairs, load_world
@@ -34,11 +36,13 @@ class Cell:
 
     @property
     def name(self) -> str:
-        """The run directory's name, e.g. ``hddpg-stbp-T5-s0`` or ``ddpg-s1`` (DDPG has no backend and no T)."""
+        """The run directory's name, e.g. ``hddpg-stbp-T5-s0``, ``hddpg-stbp-compiled-T5-s0`` (the
+        backend's fused form) or ``ddpg-s1`` (DDPG has no backend and no T)."""
         config = self.spec.config
         if self.spec.agent == "ddpg":
             return f"ddpg-s{config.seed}"
-        return f"{self.spec.agent}-{config.backend}-T{config.time_steps}-s{config.seed}"
+        fused = "-compiled" if config.compile and backends.has_fused(config.backend) else ""
+        return f"{self.spec.agent}-{config.backend}{fused}-T{config.time_steps}-s{config.seed}"
 
 
 def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[int], seeds: Sequence[int],

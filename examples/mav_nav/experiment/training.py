@@ -276,12 +276,12 @@ def _forget_after_checkpoint(run_dir: Path, learner: ActorCriticAgent) -> None:
 
 
 def load_for_inference(checkpoint: str | Path) -> ActorCriticAgent:
-    """Load a checkpoint to fly it: a compiled backend runs as its eager twin, which emits the
-    same spikes (tests/test_compiled.py) without the first call's compile (~20 s) and a
-    recompile whenever the batch of episodes still flying changes size."""
+    """Load a checkpoint to fly it: a compiled backend runs its eager form, which emits the same
+    spikes (tests/test_compiled.py) without the first call's compile (~20 s) and a recompile
+    whenever the batch of episodes still flying changes size."""
     agent = load_agent(checkpoint)
-    if agent.spiking and agent.config.backend.endswith("-compiled"):
-        agent.actor.net.backend = agent.config.backend.removesuffix("-compiled")
+    if agent.spiking and agent.config.compile:
+        agent.actor.net.compile = False
     return agent
 
 
