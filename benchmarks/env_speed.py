@@ -34,7 +34,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from mav_nav import MAVNavEnv, Rates, ScriptedPolicy, evaluate_pairs, load_pairs
+from mav_nav import Rates, ScriptedPolicy, evaluate_pairs, load_pairs
+from mav_nav.task.pieces import RememberedObstacles, make_env
 from mav_nav.sim.bullet import p
 from mav_nav.sim.camera import CameraConfig, camera_pose, projection_matrix
 from mav_nav.sim.simulator import build_scene
@@ -46,7 +47,8 @@ class SingleEnvRun:
     """One env under seeded random actions, timed step by step, resetting when an episode ends."""
 
     def __init__(self, world: str, rates: Rates, seed: int = 0, **env_kwargs):
-        self.env = MAVNavEnv(world, rates=rates, profile=True, **env_kwargs)
+        self.env = make_env(world, rates=rates, profile=True, **env_kwargs)
+        self.memory = self.env.memory if isinstance(self.env, RememberedObstacles) else None
         self.env.action_space.seed(seed)
         self.env.reset(seed=seed)
         self.samples: dict[str, list[float]] = {"step": [], "physics": [], "control": [], "camera": [], "memory": [],
@@ -54,9 +56,9 @@ class SingleEnvRun:
         self.resets: list[float] = []
         self.cpu = self.wall = 0.0
         self.memory_seconds = 0.0  # accumulated by the memory's timed methods
-        if self.env.memory is not None:
-            for name in ("see", "sectors_seen"):  # the env calls them through its instance
-                setattr(self.env.memory, name, self._timed(getattr(self.env.memory, name)))
+        if self.memory is not None:
+            for name in ("see", "sectors_seen"):  # the wrapper calls them through its instance
+                setattr(self.memory, name, self._timed(getattr(self.memory, name)))
 
     def _timed(self, method: Callable) -> Callable:
         """``method``, adding the seconds it takes to ``self.memory_seconds``."""
@@ -70,7 +72,7 @@ class SingleEnvRun:
 
     def run(self, steps: int, record: bool = True) -> None:
         """Step ``steps`` times; keep the timings unless ``record`` is off (warm-up)."""
-        env, timings = self.env, self.env.sim.timings
+        env, timings = self.env, self.env.unwrapped.sim.timings
         cpu_start, wall_start = time.process_time(), time.perf_counter()
         for _ in range(steps):
             action = env.action_space.sample()
@@ -96,7 +98,7 @@ class SingleEnvRun:
     def result(self) -> dict[str, float]:
         """Median milliseconds per part, the median reset, and the CPU share of the timed loops."""
         result = {name: 1e3 * statistics.median(values) for name, values in self.samples.items()}
-        if self.env.memory is None:
+        if self.memory is None:
             result["memory"] = float("nan")
         result["reset"] = 1e3 * statistics.median(self.resets) if self.resets else float("nan")
         result["cpu_share"] = self.cpu / self.wall  # below 1: the process waited for a core

@@ -14,7 +14,7 @@ curriculum's actual step count is read from that run directory and the projected
 (steps / envs × per-vector-step time) is printed beside the time the run really took; the rows
 then time that run's setup: its task settings (history, obstacle memory, reward, critic) and its
 config's departures from the task's (TD3's update, say) on every agent. Without ``--run``,
-``--history`` sets :class:`MAVNavEnv`'s observation history (default: training's).
+``--history`` sets the env's observation history (default: training's).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from mav_nav.task.env import MAVNavEnv, check_history
+from mav_nav.task.pieces import check_history, make_env
 from mav_nav.experiment.results import CELL_FIELDS
 from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
 from mav_nav.experiment.spec import resolve
@@ -42,7 +42,7 @@ ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-co
 
 def simulation_ms(envs: int, steps: int, settings: TaskSettings, world: str = "train-2") -> float:
     """Mean wall ms of one vector step of ``envs`` training simulators under random actions, resets included."""
-    vector = SyncVectorEnv([lambda: MAVNavEnv(world, **settings.env_kwargs()) for _ in range(envs)],
+    vector = SyncVectorEnv([lambda: make_env(world, **settings.env_kwargs()) for _ in range(envs)],
                            autoreset_mode=AutoresetMode.NEXT_STEP)
     vector.reset(seed=0)
     vector.action_space.seed(0)
@@ -115,7 +115,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--sim-steps", type=int, default=300)
     parser.add_argument("--history", type=int, nargs="*", default=None,
-                        help="MAVNavEnv's history offsets (default: training's; none: the paper's state); not with --run")
+                        help="the env's history offsets (default: training's; none: the paper's state); not with --run")
     parser.add_argument("--run", type=Path,
                         help="a run directory whose setup to time and whose step count to project the curriculum from")
     parser.add_argument("--json", type=Path, help="also write the table as JSON here")

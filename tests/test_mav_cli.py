@@ -160,18 +160,16 @@ def test_history_run_trains_on_stacked_observations_and_is_evaluated_with_them(f
 
 def envs_made(monkeypatch, attribute: str) -> list:
     """``attribute`` of every MAVNavEnv that training and evaluation make from now on, in order."""
-    from mav_nav.experiment import training
-    from mav_nav.task import batched
+    from mav_nav.task import pieces
 
     made = []
 
-    class Recording(training.MAVNavEnv):
+    class Recording(pieces.MAVNavEnv):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             made.append(getattr(self, attribute))
 
-    monkeypatch.setattr(training, "MAVNavEnv", Recording)
-    monkeypatch.setattr(batched, "MAVNavEnv", Recording)
+    monkeypatch.setattr(pieces, "MAVNavEnv", Recording)  # make_env builds every env training and evaluation fly
     return made
 
 

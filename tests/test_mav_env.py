@@ -247,24 +247,25 @@ def test_step_and_reset_after_close_are_refused():
     ({"profile": 1}, ValueError, "profile must be a bool, got 1"),
     ({"critic_observation": "yes"}, ValueError, "critic_observation must be a bool, got 'yes'"),
     ({"obstacle_memory": 0}, ValueError, "obstacle_memory must be a bool, got 0"),
+    ({"history": (0,)}, ValueError, "history must be strictly increasing step offsets >= 1"),
     ({"collision_distance": float("nan")}, ValueError, "collision_distance must be finite and > 0, got nan"),
     ({"collision_distance": float("inf")}, ValueError, "collision_distance must be finite and > 0, got inf"),
     ({"collision_distance": 0}, ValueError, "collision_distance must be finite and > 0, got 0.0"),
     ({"collision_distance": "0.5"}, TypeError, "collision_distance must be a positive real number, got str '0.5'"),
     ({"proximity_penalty": 0.5}, ValueError, "proximity_penalty must be None or a ProximityPenalty, got 0.5"),
-    ({"history": (0,)}, ValueError, "history must be strictly increasing step offsets >= 1"),
     ({"render_mode": "ascii"}, ValueError, "render_mode must be None or one of"),
     ({"max_steps": 1.5}, TypeError, "max_steps must be an int >= 1, got float 1.5"),
 ])
 def test_bad_constructor_arguments_are_refused_by_name_before_the_simulator_connects(kwargs, error, message, monkeypatch):
     from mav_nav.task import env as env_module
+    from mav_nav.task.pieces import make_env
 
     def no_simulator(*args, **kw):
         raise AssertionError("the simulator was made before the arguments were checked")
 
     monkeypatch.setattr(env_module, "MAVSimulator", no_simulator)
     with pytest.raises(error, match=message):
-        MAVNavEnv("train-1", **kwargs)
+        make_env("train-1", **kwargs)  # the core env's arguments and its pieces' alike
 
 
 def test_the_simulator_is_deterministic_across_instances():
@@ -288,8 +289,10 @@ def test_importing_the_simulator_prints_nothing():
 
 
 def test_history_appends_the_observations_of_earlier_steps_and_restarts_with_each_episode():
-    e = MAVNavEnv("train-2", history=(2, 5))
-    assert e.observation_space.shape == (63,) == (MAVNavEnv.observation_channels((2, 5)),)
+    from mav_nav.task.pieces import make_env, observation_channels
+
+    e = make_env("train-2", history=(2, 5))
+    assert e.observation_space.shape == (63,) == (observation_channels((2, 5)),)
     first = e.reset(seed=3)[0]
     assert np.array_equal(first[21:42], first[:21]) and np.array_equal(first[42:], first[:21])  # nothing before the start
     current = [first[:21]]
@@ -305,6 +308,15 @@ def test_history_appends_the_observations_of_earlier_steps_and_restarts_with_eac
 
 
 @pytest.mark.parametrize("history", [(0,), (5, 2), (3, 3), (1.5,), (True,)])
-def test_bad_history_is_refused(history):
+def test_bad_history_is_refused_before_the_simulator_connects(history, monkeypatch):
+    from mav_nav.task import env as env_module
+    from mav_nav.task.pieces import make_env
+
+    monkeypatch.setattr(env_module, "MAVSimulator", lambda *a, **k: pytest.fail("the simulator was made first"))
     with pytest.raises(ValueError, match="history must be strictly increasing step offsets >= 1"):
-        MAVNavEnv("train-1", history=history)
+        make_env("train-1", history=history)
+
+
+def test_the_core_env_is_the_papers_memoryless_state_and_takes_no_departures():
+    with pytest.raises(TypeError, match="history"):
+        MAVNavEnv("train-1", history=(10,))

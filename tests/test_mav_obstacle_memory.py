@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from mav_nav.sim.camera import CameraConfig, pixel_rays, sensor_camera
-from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.pieces import RememberedObstacles, make_env, observation_channels
 from mav_nav.task.observation import D_MIN, DEPTH_CHANNELS
 from mav_nav.task.obstacle_memory import BORDER, CELL, FLOOR_HEIGHT, HEIGHT_MARGIN, ObstacleMemory, depth_points, nearness
 from mav_nav.task.surroundings import REACH, SECTORS
@@ -115,20 +115,21 @@ def test_nearness_is_eq2s_inverse_distance_and_zero_beyond_the_reach(clearances)
 def test_the_memory_never_puts_an_obstacle_nearer_than_a_real_one(seed):
     # eval-2 has low pillars, which the memory may count (within its height margin) but which are
     # real surfaces: every remembered cell lies within half a cell's diagonal of one
-    env = MAVNavEnv("eval-2", obstacle_memory=True, max_steps=60)
+    env = make_env("eval-2", obstacle_memory=True, max_steps=60)
     env.reset(seed=seed)
     env.action_space.seed(seed)
     for _ in range(60):
         _, _, terminated, truncated, info = env.step(env.action_space.sample())
         x, y, z = info["position"]
-        nearest = min([xy_distance_to_footprint(x, y, p) for p in env.world.pillars] + [xy_distance_to_boundary(x, y, env.world)])
+        world = env.unwrapped.world
+        nearest = min([xy_distance_to_footprint(x, y, p) for p in world.pillars] + [xy_distance_to_boundary(x, y, world)])
         assert env.memory.clearance((x, y, z), info["yaw"]).min() >= min(nearest, REACH) - CELL_ERROR
         if terminated or truncated:
             break
     env.close()
 
 
-def fly_past(env: MAVNavEnv) -> tuple[np.ndarray, dict]:
+def fly_past(env) -> tuple[np.ndarray, dict]:
     """Fly straight ahead from the origin until level with the pass-by pillar; the last step's obs and info."""
     obs, info = env.reset(options={"start": [0.0, 0.0, 0.0], "goal": [6.0, 0.0, 1.2]})
     while info["position"][0] < 2.0:
@@ -138,8 +139,8 @@ def fly_past(env: MAVNavEnv) -> tuple[np.ndarray, dict]:
 
 
 def test_the_env_remembers_a_pillar_beside_the_mav_that_the_camera_no_longer_sees():
-    env = MAVNavEnv(PASS_BY, history=(), obstacle_memory=True)
-    assert env.observation_space.shape == (21 + SECTORS,) == (MAVNavEnv.observation_channels((), None, True),)
+    env = make_env(PASS_BY, history=(), obstacle_memory=True)
+    assert env.observation_space.shape == (21 + SECTORS,) == (observation_channels((), None, True),)
     obs, info = fly_past(env)
     assert env.observation_space.contains(obs)
     x, y, _ = info["position"]
@@ -149,19 +150,19 @@ def test_the_env_remembers_a_pillar_beside_the_mav_that_the_camera_no_longer_see
     assert obs[DEPTH_CHANNELS.start:DEPTH_CHANNELS.start + CAMERA.patches].max() < memory[2] / 2  # out of view
     # a new episode starts with nothing remembered: the same first observation as a fresh env's
     first, _ = env.reset(options={"start": [-5.0, -2.0, 0.0], "goal": [-1.0, -2.0, 1.2]})
-    fresh = MAVNavEnv(PASS_BY, history=(), obstacle_memory=True)
+    fresh = make_env(PASS_BY, history=(), obstacle_memory=True)
     np.testing.assert_allclose(first[-SECTORS:], fresh.reset(options={"start": [-5.0, -2.0, 0.0], "goal": [-1.0, -2.0, 1.2]})[0][-SECTORS:])
     for e in (env, fresh):
         e.close()
     with pytest.raises(ValueError, match="obstacle_memory must be a bool"):
-        MAVNavEnv(PASS_BY, obstacle_memory="yes")
+        make_env(PASS_BY, obstacle_memory="yes")
 
 
 def test_the_memory_follows_the_history_frames_and_is_off_by_default():
-    env = MAVNavEnv(PASS_BY, history=(10, 20, 40), obstacle_memory=True)
-    plain = MAVNavEnv(PASS_BY, history=(10, 20, 40))
+    env = make_env(PASS_BY, history=(10, 20, 40), obstacle_memory=True)
+    plain = make_env(PASS_BY, history=(10, 20, 40))
     assert env.observation_space.shape[0] == plain.observation_space.shape[0] + SECTORS == 4 * 21 + SECTORS
-    assert plain.memory is None
+    assert isinstance(env, RememberedObstacles) and not isinstance(plain, RememberedObstacles)
     start = {"start": [0.0, 0.0, 0.0], "goal": [6.0, 0.0, 1.2]}
     np.testing.assert_array_equal(env.reset(options=start)[0][:-SECTORS], plain.reset(options=start)[0])
     for e in (env, plain):
@@ -178,7 +179,7 @@ def memory_flight(sensor: str, world: str, pair: int, steps: int = 100) -> list[
     """(the observation's memory channels, :meth:`ObstacleMemory.clearance`) after each step of
     a :func:`weave` flight in the shipped configuration (history 10/20/40 and the memory) from a
     stored pair, until it ends or after ``steps``."""
-    env = MAVNavEnv(world, history=(10, 20, 40), obstacle_memory=True, camera=sensor_camera(sensor))
+    env = make_env(world, history=(10, 20, 40), obstacle_memory=True, camera=sensor_camera(sensor))
     try:
         env.reset(options={"pair": pair})
         rows = []

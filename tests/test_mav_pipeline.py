@@ -12,7 +12,7 @@ import torch
 from spikerl.agents import load_agent
 
 from mav_nav.experiment.cli import main
-from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.pieces import make_env
 from mav_nav.task.reward import ProximityPenalty
 from mav_nav.task.task_settings import TaskSettings
 from mav_nav.experiment.spec import CURRICULUM, RunSpec, resolve
@@ -403,7 +403,7 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
                                        "config.compile": spec.config.compile})
     if agent.spiking:
         assert agent.config.time_steps == 5
-    env = MAVNavEnv("eval-1", **observation_settings(POLICY_DIR / name))  # the observations it was trained on
+    env = make_env("eval-1", **observation_settings(POLICY_DIR / name))  # the observations it was trained on
     try:
         observation, _ = env.reset(seed=0)
         action, _ = agent.predict(observation, deterministic=True)

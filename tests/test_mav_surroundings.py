@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.pieces import critic_observation_space, make_env
 from mav_nav.task.reward import nearest_obstacle
 from mav_nav.task.surroundings import REACH, SECTORS, surroundings, surroundings_space
 from mav_nav.sim.worlds import load_world
@@ -48,15 +48,16 @@ def test_the_nearest_sector_is_the_collision_judgments_distance(x, y, z, yaw):
 
 
 def test_the_env_reports_it_only_when_asked():
-    env = MAVNavEnv("eval-1", critic_observation=True)
+    env = make_env("eval-1", critic_observation=True)
     _, info = env.reset(options={"pair": 0})
     _, _, _, _, step_info = env.step(env.action_space.sample())
     for values in (info["critic_observation"], step_info["critic_observation"]):
-        assert env.critic_observation_space.contains(values)
-    np.testing.assert_allclose(step_info["critic_observation"], surroundings(env.world, tuple(step_info["position"]), step_info["yaw"]))
+        assert critic_observation_space(env).contains(values)
+    np.testing.assert_allclose(step_info["critic_observation"],
+                               surroundings(env.unwrapped.world, tuple(step_info["position"]), step_info["yaw"]))
     env.close()
-    plain = MAVNavEnv("eval-1")
-    assert plain.critic_observation_space is None and "critic_observation" not in plain.reset(options={"pair": 0})[1]
+    plain = make_env("eval-1")
+    assert critic_observation_space(plain) is None and "critic_observation" not in plain.reset(options={"pair": 0})[1]
     plain.close()
     with pytest.raises(ValueError, match="critic_observation must be a bool"):
-        MAVNavEnv("eval-1", critic_observation="yes")
+        make_env("eval-1", critic_observation="yes")

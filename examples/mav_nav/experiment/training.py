@@ -34,7 +34,7 @@ from mav_nav.experiment.spec import RunSpec, resolve, spec_from_progress
 from mav_nav.sim.worlds import load_pairs, load_world
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from mav_nav.task.batched import EpisodeOutcome, evaluate_pairs, summarize
-from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.pieces import critic_observation_space, make_env
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 SPEC_KEY = "spec"  # the run spec's key in a checkpoint's metadata
@@ -46,19 +46,17 @@ def make_agent(spec: RunSpec) -> ActorCriticAgent:
     """A fresh agent of ``spec`` for the MAV spaces its task settings make, with the paper's eq. 7
     action map (4 rates → 3 velocities); a privileged critic also sees the env's critic
     observation (:mod:`mav_nav.task.surroundings`)."""
-    env = MAVNavEnv(spec.curriculum[0].world, **spec.task.observation_kwargs(),
-                    critic_observation=spec.task.privileged_critic)
+    env = make_env(spec.curriculum[0].world, **spec.task.observation_kwargs(), critic_observation=spec.task.privileged_critic)
     try:
         return AGENTS[spec.agent](env.observation_space, env.action_space, spec.config,
-                                  action_map=NeuroPlannerVelocityMap(),
-                                  critic_observation_space=env.critic_observation_space)
+                                  action_map=NeuroPlannerVelocityMap(), critic_observation_space=critic_observation_space(env))
     finally:
         env.close()
 
 
 def _vector_env(world: str, spec: RunSpec) -> SyncVectorEnv:
     # DISABLED autoreset: the agent resets finished sub-envs itself, with seeds from its own RNG
-    return SyncVectorEnv([lambda: MAVNavEnv(world, max_steps=spec.max_steps, **spec.task.env_kwargs())
+    return SyncVectorEnv([lambda: make_env(world, max_steps=spec.max_steps, **spec.task.env_kwargs())
                           for _ in range(spec.num_envs)], autoreset_mode=AutoresetMode.DISABLED)
 
 
@@ -336,7 +334,7 @@ def checkpoint_spec(checkpoint: str | Path) -> RunSpec:
 
 
 def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
-    """The :class:`MAVNavEnv` arguments that make the observation ``checkpoint``'s actor was
+    """The :func:`~mav_nav.task.pieces.make_env` arguments that make the observation ``checkpoint``'s actor was
     trained on (``history``, ``obstacle_memory``, ``camera``), from its embedded spec."""
     return checkpoint_spec(checkpoint).task.observation_kwargs()
 

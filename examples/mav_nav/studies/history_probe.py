@@ -26,7 +26,7 @@ from mav_nav.studies.common import measure_checkpoints
 from mav_nav.studies.memory_probe import fit_probe, probe_parser, score_cells, score_header, scores
 from tqdm.auto import tqdm
 
-from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.pieces import make_env, observation_channels
 from mav_nav.task.surroundings import SECTORS
 from mav_nav.experiment.training import load_for_inference, observation_settings
 
@@ -43,8 +43,8 @@ def fly(checkpoint: Path, world: str, episodes: int, longest: int,
     obstacle memory channels and ``[steps, 8]`` sectors."""
     agent = load_for_inference(checkpoint)
     own = observation_settings(checkpoint)
-    env = MAVNavEnv(world, history=tuple(range(1, longest + 1)), critic_observation=True, obstacle_memory=True)
-    width = MAVNavEnv.observation_channels()
+    env = make_env(world, history=tuple(range(1, longest + 1)), critic_observation=True, obstacle_memory=True)
+    width = observation_channels()
     generator = torch.Generator().manual_seed(seed)
     frames, memories, sectors = [], [], []
     for episode in tqdm(range(episodes), desc="flying", unit="episode"):

@@ -27,7 +27,7 @@ from mav_nav.studies.common import measure_checkpoints
 
 from spikerl.agents import load_agent
 
-from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.pieces import observation_channels
 from mav_nav.task.surroundings import REACH, SECTORS
 
 # sector 0 is centred ahead, counter-clockwise: the camera's 58° lies within sector 0
@@ -96,7 +96,7 @@ def probe_checkpoint(checkpoint: Path, seed: int) -> dict:
     targets = torch.as_tensor(replay.critic_extras[order])
     split = int(0.8 * n)
     channels_per_dim = states.shape[1] // agent.observation_space.shape[0]
-    current = MAVNavEnv.observation_channels() * channels_per_dim  # the observation's first block is the current one
+    current = observation_channels() * channels_per_dim  # the observation's first block is the current one
     row = {"checkpoint": str(checkpoint), "transitions": n}
     for name, inputs in (("current observation", states[:, :current]), ("with the history", states)):
         probe = fit_probe(inputs[:split], targets[:split], seed)

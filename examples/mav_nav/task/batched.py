@@ -16,7 +16,8 @@ import numpy as np
 from tqdm.auto import tqdm
 from spikerl.validation import check_int
 
-from mav_nav.task.env import DEFAULT_MAX_STEPS, MAVNavEnv
+from mav_nav.task.env import DEFAULT_MAX_STEPS
+from mav_nav.task.pieces import make_env
 from mav_nav.sim.worlds import Pair, World, load_pairs, load_world, pair_from
 
 OUTCOMES = ("success", "collision", "out_of_bounds", "truncated")
@@ -58,14 +59,15 @@ def _outcome(info: Mapping[str, Any], truncated: bool) -> str | None:
 
 
 class MAVNavBatch:
-    """``size`` independent :class:`MAVNavEnv` (one pybullet DIRECT client each) on one world."""
+    """``size`` independent envs of :func:`~mav_nav.task.pieces.make_env` (one pybullet DIRECT
+    client each, ``env_kwargs`` its arguments) on one world."""
 
     def __init__(self, world: str | dict | World, size: int, **env_kwargs: Any):
         size = check_int("size", size, minimum=1)
         if env_kwargs.get("render_mode") is not None:
             raise ValueError(f"the batched runner is headless; render_mode must be None, got {env_kwargs['render_mode']!r}")
         self.world = load_world(world)
-        self.envs = [MAVNavEnv(self.world, **env_kwargs) for _ in range(size)]
+        self.envs = [make_env(self.world, **env_kwargs) for _ in range(size)]
 
     def __len__(self) -> int:
         return len(self.envs)

@@ -1,10 +1,9 @@
 """``MAVNavEnv``: the gymnasium environment of the paper's point-to-point 3D navigation task.
 
-Observation: ``Box(0, 1, (21,), float32)``, the normalized state of eq. 2 (:mod:`mav_nav.task.observation`);
-with ``history=(k₁, k₂, …)`` it is followed by the observations of k₁, k₂, … steps before
-(``Box(0, 1, (21 · (1 + len(history)),))``), a departure from the paper's memoryless state; with
-``obstacle_memory`` 8 more channels follow, the nearest obstacle the camera has seen per
-body-frame sector (:mod:`mav_nav.task.obstacle_memory`), another departure.
+Observation: ``Box(0, 1, (21,), float32)``, the normalized state of eq. 2 (:mod:`mav_nav.task.observation`),
+the paper's memoryless state. The departures a run may add to it (an observation history, the
+obstacle memory, a critic's view of the surroundings) are wrappers, composed by
+:func:`mav_nav.task.pieces.make_env`.
 Action: ``Box`` (v_xy ∈ [0.05, 0.5] m/s forward, v_yaw ∈ [−1.8, 1.8] rad/s, v_z ∈ [−0.18, 0.18]
 m/s), the range of the paper's eq. 7 map (:class:`mav_nav.task.action_map.NeuroPlannerVelocityMap`).
 Each step holds the setpoint for 1/control_hz seconds (0.1 s by default).
@@ -20,21 +19,17 @@ Reset options (``env.reset(seed=..., options=...)``):
 from __future__ import annotations
 
 import math
-from collections import deque
-from typing import Any, Sequence
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
-from spikerl.agents import CRITIC_OBSERVATION_KEY
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from spikerl.validation import check_int, check_positive
 
 from mav_nav.sim.camera import CameraConfig, pool_depth
 from mav_nav.task.observation import normalize_state, observation_size, raw_state
-from mav_nav.task.obstacle_memory import ObstacleMemory
 from mav_nav.task.reward import ProximityPenalty, collides, judge_step
 from mav_nav.sim.simulator import MAVSimulator
-from mav_nav.task.surroundings import SECTORS, surroundings, surroundings_space
 from mav_nav.sim.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
 from mav_nav.sim.worlds import COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair
 
@@ -44,13 +39,14 @@ DEFAULT_MAX_STEPS = 1200
 ACTION_TOLERANCE = 1e-5  # float32 rounding of eq. 7's output may overshoot the bounds slightly
 
 
-def check_history(history: Sequence[int]) -> tuple[int, ...]:
-    """``history`` as a tuple, or a ValueError unless it is strictly increasing integers ≥ 1."""
-    offsets = tuple(history)
-    if any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1 for k in offsets) \
-            or list(offsets) != sorted(set(offsets)):
-        raise ValueError(f"history must be strictly increasing step offsets >= 1, e.g. (10, 20, 40), got {list(offsets)}")
-    return tuple(int(k) for k in offsets)
+class Sighting(NamedTuple):
+    """What the env saw at its latest observation: the ``[H, W]`` metric depth image and the MAV's
+    pose (position, row-major body → world rotation, yaw), for the wrappers that add to it."""
+
+    depth: np.ndarray
+    position: tuple[float, float, float]
+    rotation: tuple[float, ...]
+    yaw: float
 
 
 class MAVNavEnv(gym.Env):
@@ -70,17 +66,6 @@ class MAVNavEnv(gym.Env):
         proximity_penalty: a cost per step flown near an obstacle (:class:`ProximityPenalty`; not in
             the paper's eq. 13, so ``None`` by default).
         profile: accumulate physics/control/camera seconds in ``self.sim.timings``.
-        history: strictly increasing step offsets k ≥ 1; the observation appends the normalized
-            observations of k steps before (the first observation stands in before the episode
-            began). The forward camera sees 58°: a pillar beside the MAV is out of view while
-            still within the collision distance, and a memoryless policy cannot know it is there.
-        critic_observation: put :func:`mav_nav.task.surroundings.surroundings` (the obstacles all
-            round the MAV) in ``info["critic_observation"]`` at every reset and step, for an
-            agent with an asymmetric critic; its space is ``self.critic_observation_space``
-            (``None`` without).
-        obstacle_memory: append :class:`mav_nav.task.obstacle_memory.ObstacleMemory`'s sectors to the
-            observation: per 45° body-frame sector, how near the nearest obstacle point any of the
-            episode's depth images showed is (eq. 2's d_min/d, 0 where none is within 3 m).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
@@ -89,8 +74,7 @@ class MAVNavEnv(gym.Env):
                  max_steps: int = DEFAULT_MAX_STEPS, camera: CameraConfig | None = None, rates: Rates | None = None,
                  vehicle: VehicleParams | None = None, gains: ControllerGains | None = None,
                  include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
-                 profile: bool = False, history: Sequence[int] = (), proximity_penalty: ProximityPenalty | None = None,
-                 critic_observation: bool = False, obstacle_memory: bool = False):
+                 profile: bool = False, proximity_penalty: ProximityPenalty | None = None):
         # every argument is checked before the simulator connects, so a refused one leaks no pybullet client
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
@@ -99,12 +83,10 @@ class MAVNavEnv(gym.Env):
                                   ("vehicle", vehicle, VehicleParams), ("gains", gains, ControllerGains)):
             if value is not None and not isinstance(value, kind):
                 raise TypeError(f"{name} must be None or a {kind.__name__}, got {type(value).__name__} {value!r}")
-        for name, value in (("include_depth_image", include_depth_image), ("profile", profile),
-                            ("critic_observation", critic_observation), ("obstacle_memory", obstacle_memory)):
+        for name, value in (("include_depth_image", include_depth_image), ("profile", profile)):
             if not isinstance(value, bool):  # a truthy "no" would switch it on
                 raise ValueError(f"{name} must be a bool, got {value!r}")
         collision_distance = check_positive("collision_distance", collision_distance)
-        self.history = check_history(history)
         if proximity_penalty is not None and not isinstance(proximity_penalty, ProximityPenalty):
             raise ValueError(f"proximity_penalty must be None or a ProximityPenalty, got {proximity_penalty!r}")
         self.proximity_penalty = None if proximity_penalty is None else proximity_penalty.check(collision_distance)
@@ -119,24 +101,13 @@ class MAVNavEnv(gym.Env):
         velocity_map = NeuroPlannerVelocityMap()
         self.action_space = gym.spaces.Box(velocity_map.low, velocity_map.high, dtype=np.float32)
         self._low, self._high = self.action_space.low.tolist(), self.action_space.high.tolist()
-        self.memory = ObstacleMemory(self.world, self.camera) if obstacle_memory else None
-        channels = self.observation_channels(self.history, self.camera, obstacle_memory)
-        self.observation_space = gym.spaces.Box(0.0, 1.0, (channels,), dtype=np.float32)
-        self.critic_observation_space = surroundings_space() if critic_observation else None
-        self._past: deque[np.ndarray] = deque(maxlen=max(self.history, default=1))
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (observation_size(self.camera.patches),), dtype=np.float32)
+        self.latest: Sighting | None = None  # set by every observation
         self._pairs: list[Pair] | None = None
         self._goal: tuple[float, float, float] | None = None
         self.pair: Pair | None = None
         self._episode_over = False  # the last step terminated or truncated the episode
         self._closed = False
-
-    @staticmethod
-    def observation_channels(history: Sequence[int] = (), camera: CameraConfig | None = None,
-                             obstacle_memory: bool = False) -> int:
-        """Length of the observation with ``history``, ``camera`` and ``obstacle_memory`` (default:
-        21 for the defaults)."""
-        frames = (1 + len(check_history(history))) * observation_size((camera or CameraConfig()).patches)
-        return frames + (SECTORS if obstacle_memory else 0)
 
     # -- episode ----------------------------------------------------------------------------------
 
@@ -193,9 +164,6 @@ class MAVNavEnv(gym.Env):
         self._distance = math.dist(meas.position, self._goal)
         self._steps, self._path_length = 0, 0.0
         self._episode_over = False
-        self._past.clear()
-        if self.memory is not None:
-            self.memory.clear()
         obs, info = self._observe(meas)
         info.update(is_success=False, collision=False, out_of_bounds=False, takeoff_time=self.takeoff_time)
         return obs, info
@@ -267,22 +235,8 @@ class MAVNavEnv(gym.Env):
         }
         if self.include_depth_image:
             info["depth_image"] = depth
-        if self.critic_observation_space is not None:
-            info[CRITIC_OBSERVATION_KEY] = surroundings(self.world, meas.position, yaw)
-        obs = self._with_history(normalize_state(state))
-        if self.memory is not None:
-            self.memory.see(depth, meas.position, rotation)
-            obs = np.concatenate([obs, self.memory.sectors_seen(meas.position, yaw)])
-        return obs, info
-
-    def _with_history(self, current: np.ndarray) -> np.ndarray:
-        if not self.history:
-            return current
-        if not self._past:  # the episode's first observation stands in for the steps before it
-            self._past.extend([current] * self._past.maxlen)
-        stacked = np.concatenate([current, *(self._past[-k] for k in self.history)])
-        self._past.append(current)
-        return stacked
+        self.latest = Sighting(depth, meas.position, rotation, yaw)
+        return normalize_state(state), info
 
     # -- gymnasium plumbing -----------------------------------------------------------------------
 

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any, Optional
 
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR, sensor_camera
-from mav_nav.task.env import check_history
+from mav_nav.task.pieces import check_history
 from mav_nav.task.reward import ProximityPenalty
 from mav_nav.sim.worlds import COLLISION_DISTANCE
 
@@ -95,11 +95,11 @@ class TaskSettings:
                    sensor=record.get("sensor", OLD_SENSOR))
 
     def observation_kwargs(self) -> dict[str, Any]:
-        """The :class:`~mav_nav.task.env.MAVNavEnv` arguments that make the actor's observation."""
+        """The :func:`~mav_nav.task.pieces.make_env` arguments that make the actor's observation."""
         return {"history": self.history, "obstacle_memory": self.obstacle_memory, "camera": sensor_camera(self.sensor)}
 
     def env_kwargs(self) -> dict[str, Any]:
-        """The :class:`~mav_nav.task.env.MAVNavEnv` arguments of a training episode."""
+        """The :func:`~mav_nav.task.pieces.make_env` arguments of a training episode."""
         return {**self.observation_kwargs(), "collision_distance": self.collision_distance,
                 "proximity_penalty": self.proximity_penalty, "critic_observation": self.privileged_critic}
 
