@@ -328,7 +328,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
     p.set_defaults(run=_sweep)
 
-    p = sub.add_parser("plot", help="Figs. 8-13 and the results table from run directories or a results digest")
+    p = sub.add_parser("plot", help="Figs. 8-13 and the results table from run directories or a results digest",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--runs", type=Path, nargs="*", default=[], help="run directories (their eval/ folders included)")
     p.add_argument("--results", type=Path, help="digest JSON: written from --runs, or read when no --runs are given")
     p.add_argument("--add", action="store_true",
@@ -341,12 +342,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "the table and the digest keep every run")
     p.set_defaults(run=_plot)
 
-    p = sub.add_parser("demo", help="evaluate the shipped HDDPG-STBP T=5 and DDPG policies (the main job)")
+    p = sub.add_parser("demo", help="evaluate the shipped HDDPG-STBP T=5 and DDPG policies (the main job)",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--out", type=Path, default=Path("demo-output"), help="directory for evaluations and figures")
     p.set_defaults(run=_demo)
 
-    p = sub.add_parser("ship", help="write a finished run's policy as a small file that embeds its spec")
+    p = sub.add_parser("ship", help="write a finished run's policy as a small file that embeds its spec",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--run", dest="run_dir", type=Path, required=True, help="a finished run directory")
     p.add_argument("--out", type=Path, help="policy file (default: examples/mav_nav/policies/<run name>.pt)")
     p.add_argument("--command-line", required=True, help="the train command that made the run, for the record")
@@ -362,21 +365,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_evaluate)
 
-    p = sub.add_parser("upgrade", help="embed a run spec in runs and policy files made before specs existed")
+    p = sub.add_parser("upgrade", help="embed a run spec in runs and policy files made before specs existed",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("paths", type=Path, nargs="+", help="run directories, policy folders or checkpoint files")
     p.set_defaults(run=_upgrade)
 
-    p = sub.add_parser("export", help="export a spiking actor to a NIR graph (HDF5)")
-    p.add_argument("--checkpoint", required=True)
-    p.add_argument("--out", type=Path, required=True)
+    p = sub.add_parser("export", help="export a spiking actor to a NIR graph (HDF5)",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--checkpoint", required=True, help="a spiking agent's checkpoint or policy file")
+    p.add_argument("--out", type=Path, required=True, help="the NIR graph (HDF5) to write")
     p.add_argument("--dt", type=float, default=1e-3, help="seconds per network time step in the NIR graph")
     p.set_defaults(run=_export)
 
-    p = sub.add_parser("energy", help="SOP/MAC energy estimate on real observations from an evaluation world")
+    p = sub.add_parser("energy", help="SOP/MAC energy estimate on real observations from an evaluation world",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--checkpoint", nargs="+", required=True, help="spiking and/or ANN checkpoints; the first flies")
-    p.add_argument("--world", default="eval-1")
+    p.add_argument("--world", default="eval-1", help="the world whose stored pairs the first checkpoint flies")
     p.add_argument("--pairs", type=_positive_int, default=10, help="stored pairs to fly for observations")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the spiking encoder")
     p.add_argument("--json", type=Path, help="also write the rows as JSON here")
     p.set_defaults(run=_energy)
     return parser
