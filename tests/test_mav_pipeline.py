@@ -21,7 +21,7 @@ from mav_nav.experiment.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo
 from mav_nav.experiment.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
                              method_label, method_rows, select_variants, spec_variant, variant)
 from mav_nav.experiment.plots import variant_dashes
-from mav_nav.experiment.sweep import cell_commands, grid, run_sweep
+from mav_nav.experiment.sweep import cell_finished, check_cell_dirs, grid, run_sweep
 from mav_tiny import tiny_overrides, write_tiny_files
 
 CONFIGS = Path(__file__).resolve().parents[1] / "examples" / "mav_nav" / "configs"
@@ -57,41 +57,42 @@ def _progress(run_dir, spec: RunSpec, done: int):
     (run_dir / "checkpoint.pt").write_bytes(b"")
 
 
-def test_cell_commands_resume_stopped_cells_refuse_other_specs_and_skip_finished_work(tmp_path):
+def test_a_sweep_refuses_cell_directories_of_other_specs_and_skips_finished_cells(tmp_path):
     cell = grid(["ddpg"], [], [], [0])[0]
-    fresh = cell_commands(cell, tmp_path)
-    assert [c[3] for c in fresh] == ["train", "evaluate"] and "--resume" not in fresh[0]
-    assert RunSpec.read(fresh[0][fresh[0].index("--spec") + 1]) == cell.spec  # train gets the cell's whole spec
+    check_cell_dirs([cell], tmp_path)  # nothing there yet
     _progress(tmp_path / cell.name, cell.spec, done=1)
-    stopped = cell_commands(cell, tmp_path, pairs=3)
-    assert stopped[0][-1] == "--resume" and stopped[1][-2:] == ["--pairs", "3"]
+    check_cell_dirs([cell], tmp_path)  # a stopped run of the cell's own spec: resumed
+    assert not cell_finished(cell, tmp_path, ["eval-1"], None)
     # a cell directory of another spec is not one of this sweep's cells: each field that differs is named
     other = grid(["ddpg"], [], [], [0], overrides={"task.history": [], "task.sensor": "all-pixels"})[0]
     with pytest.raises(ValueError, match='task.history: \\[10, 20, 40\\] → \\[\\]; task.sensor: "kinect" → "all-pixels"'):
-        cell_commands(other, tmp_path)
+        run_sweep([other], tmp_path)  # refused before Ray starts
     # a run made before specs is read through its progress.json (what such runs had is implied)
     (tmp_path / cell.name / "spec.json").unlink()
     legacy = {"agent": "ddpg", "config": cell.spec.config.to_dict(), "stages": [vars(s) for s in CURRICULUM],
               "completed": [{}], "num_envs": 8, "max_steps": 1200, "history": [10, 20, 40], "sensor": "kinect"}
     (tmp_path / cell.name / "progress.json").write_text(json.dumps(legacy))
-    assert cell_commands(cell, tmp_path)[0][-1] == "--resume"
+    check_cell_dirs([cell], tmp_path)
     (tmp_path / cell.name / "progress.json").write_text(json.dumps({**legacy, "history": []}))
     with pytest.raises(ValueError, match="task.history: \\[\\] → \\[10, 20, 40\\]"):
-        cell_commands(cell, tmp_path)
+        check_cell_dirs([cell], tmp_path)
     _progress(tmp_path / cell.name, cell.spec, done=len(cell.spec.curriculum))
-    assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]
+    assert cell_finished(cell, tmp_path, [], None) and not cell_finished(cell, tmp_path, ["eval-1"], None)
     (tmp_path / cell.name / "eval").mkdir()
     for world in ("eval-1", "eval-2", "eval-3"):  # evaluated on the first 2 pairs only
         (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text('{"episodes": 2}')
-    assert cell_commands(cell, tmp_path, pairs=2) == []
-    assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]  # all 100 pairs asked for: not done
+    worlds = ["eval-1", "eval-2", "eval-3"]
+    assert cell_finished(cell, tmp_path, worlds, 2)
+    assert not cell_finished(cell, tmp_path, worlds, None)  # all 100 pairs asked for: not done
     for world in ("eval-1", "eval-2"):
         (tmp_path / cell.name / "eval" / f"summary-{world}.json").write_text('{"episodes": 100}')
-    assert [c[3] for c in cell_commands(cell, tmp_path)] == ["evaluate"]  # eval-3 still on 2 pairs
+    assert not cell_finished(cell, tmp_path, worlds, None)  # eval-3 still on 2 pairs
     (tmp_path / cell.name / "eval" / "summary-eval-3.json").write_text('{"episodes": 100}')
-    assert cell_commands(cell, tmp_path) == []
-    with pytest.raises(ValueError, match="workers must be >= 1, got 0"):
-        run_sweep([cell], tmp_path, workers=0)
+    assert run_sweep([cell], tmp_path, worlds=worlds) == {cell.name: "done"}  # nothing left: Ray never starts
+    for bad, message in (({"workers": 0}, "workers must be an int >= 1 or None, got 0"),
+                         ({"scheduler": "hyperband"}, "scheduler must be one of")):
+        with pytest.raises(ValueError, match=message):
+            run_sweep([cell], tmp_path, **bad)
 
 
 @pytest.fixture(scope="module")
@@ -100,8 +101,8 @@ def swept(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep")
     files = write_tiny_files(root)
     cells = grid(["ddpg", "hddpg"], ["stbp"], [5], [0], overrides=tiny_overrides(files))
-    status = run_sweep(cells, root / "runs", workers=2, worlds=["eval-1"], pairs=2, poll_seconds=0.2)
-    assert status == {"ddpg-s0": 0, "hddpg-stbp-T5-s0": 0}, [(root / "runs" / n / "sweep.log").read_text() for n in status]
+    status = run_sweep(cells, root / "runs", worlds=["eval-1"], pairs=2)
+    assert status == {"ddpg-s0": "done", "hddpg-stbp-T5-s0": "done"}, [(root / "runs" / n / "sweep.log").read_text() for n in status]
     return root / "runs", cells
 
 
@@ -112,7 +113,7 @@ def test_sweep_trains_evaluates_and_then_skips_finished_cells(swept, capsys):
         assert len(progress["completed"]) == 2
         assert json.loads((runs / cell.name / "eval" / "summary-eval-1.json").read_text())["episodes"] == 2
     stamps = {c.name: (runs / c.name / "checkpoint.pt").stat().st_mtime_ns for c in cells}
-    assert run_sweep(cells, runs, workers=2, worlds=["eval-1"], pairs=2, poll_seconds=0.2) == {c.name: 0 for c in cells}
+    assert run_sweep(cells, runs, worlds=["eval-1"], pairs=2) == {c.name: "done" for c in cells}
     assert "ddpg-s0: finished, skipped" in capsys.readouterr().out
     assert stamps == {c.name: (runs / c.name / "checkpoint.pt").stat().st_mtime_ns for c in cells}
 

@@ -163,15 +163,17 @@ def _energy(args: argparse.Namespace) -> None:
 
 
 def _sweep(args: argparse.Namespace) -> None:
+    from mav_nav.experiment.spec import GRID_AXES
     from mav_nav.experiment.sweep import grid, run_sweep
-
-    from mav_nav.experiment.spec import DEFAULT_PRESET, GRID_AXES
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds, args.spec or DEFAULT_PRESET,
                  _spec_overrides(args, skip=tuple(GRID_AXES)))
-    status = run_sweep(cells, args.root, workers=args.workers, worlds=args.worlds, threads=args.threads, pairs=args.pairs)
-    failed = sorted(name for name, code in status.items() if code != 0)
-    print(f"[sweep] {len(status) - len(failed)} of {len(status)} cells complete" + (f"; failed: {failed}" if failed else ""))
+    status = run_sweep(cells, args.root, workers=args.workers, worlds=args.worlds, threads=args.threads, pairs=args.pairs,
+                       address=args.address, scheduler=args.scheduler, gpus=args.gpus)
+    failed = sorted(name for name, state in status.items() if state.startswith("failed"))
+    stopped = sorted(name for name, state in status.items() if state == "stopped by the scheduler")
+    print(f"[sweep] {len(status) - len(failed) - len(stopped)} of {len(status)} cells complete"
+          + (f"; stopped by the scheduler: {stopped}" if stopped else "") + (f"; failed: {failed}" if failed else ""))
     if failed:
         raise SystemExit(1)
 
@@ -309,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_train)
 
-    p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed, in parallel, resumably",
+    p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed as Ray Tune trials, resumably",
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     axes = p.add_argument_group("the grid (every combination is one run)")
     axes.add_argument(GRID_AXES["agent"], dest="agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"],
@@ -320,9 +322,15 @@ def build_parser() -> argparse.ArgumentParser:
                       help="T of the spiking actor")
     axes.add_argument(GRID_AXES["config.seed"], dest="seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds")
     _add_spec_options(p, skip=tuple(GRID_AXES))
-    run = p.add_argument_group("the sweep")
-    run.add_argument("--workers", type=_positive_int, default=2, help="cells trained at the same time")
-    run.add_argument("--threads", type=_positive_int, default=None, help="torch threads per cell (default: cores // workers)")
+    run = p.add_argument_group("the sweep (Ray Tune: pip install -e '.[sweep]')")
+    run.add_argument("--workers", type=_positive_int, default=None,
+                     help="cells trained at the same time (default: as many as the CPUs hold at --threads each)")
+    run.add_argument("--threads", type=_positive_int, default=1, help="torch threads, and CPUs reserved, per cell")
+    run.add_argument("--gpus", type=float, default=0.0, help="GPUs reserved per cell (a fraction shares one)")
+    run.add_argument("--address", default=None,
+                     help="an existing Ray cluster's address, e.g. 10.0.0.1:6379 (default: RAY_ADDRESS, else Ray starts here)")
+    run.add_argument("--scheduler", choices=["none", "asha", "median"], default="none",
+                     help="stop cells whose training success after a stage lags the others' (Tune's ASHA or median rule)")
     run.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2", "eval-3"], help="evaluate finished cells here (none: skip)")
     run.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     run.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")

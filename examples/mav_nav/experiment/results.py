@@ -18,7 +18,7 @@ import numpy as np
 from spikerl import backends
 
 from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, RunSpec, resolve
-from mav_nav.experiment.training import curriculum_finished, run_progress, run_spec
+from mav_nav.experiment.training import curriculum_finished, episode_rows, run_progress, run_spec
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR
 from mav_nav.sim.worlds import COLLISION_DISTANCE
 from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
@@ -136,7 +136,7 @@ def digest_evaluation(eval_dir: str | Path) -> tuple[dict, dict]:
 def stage_episodes(run_dir: str | Path, progress: dict) -> list[list[dict]]:
     """The episode rows of ``metrics.jsonl`` in each of ``progress``'s completed stages. An episode
     logged twice (a run resumed from a checkpoint taken before it) counts once: its later row."""
-    episodes = {row["episode"]: row for row in _read_jsonl(Path(run_dir) / "metrics.jsonl") if row["kind"] == "episode"}
+    episodes = {row["episode"]: row for row in episode_rows(run_dir)}
     return [[episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
             for stage in progress["completed"]]
 

@@ -1,20 +1,27 @@
-"""The paper's grid, agent × backend × T × seed, as resumable training runs in parallel processes.
+"""The paper's grid, agent × backend × T × seed, as resumable training runs: one Ray Tune trial a cell.
 
-Each cell is one run directory ``<root>/<cell name>`` trained by ``python -m mav_nav train --spec``
-on the cell's :class:`~mav_nav.experiment.spec.RunSpec` (so a sweep and a hand-started run are the same thing) and then evaluated into ``<cell>/eval/``. A cell
-whose curriculum is complete is not trained again, a stopped one is resumed with ``--resume``, and
-a cell whose evaluation summaries exist is not evaluated again, so rerunning the same sweep
-command after an interruption only does what is left. A cell directory that holds a run of
-another spec is refused, naming the fields, rather than taken for one of its cells.
+Each cell is one run directory ``<root>/<cell name>`` trained by :func:`~mav_nav.experiment.training.train`
+on the cell's :class:`~mav_nav.experiment.spec.RunSpec` (the code path of ``python -m mav_nav train``)
+and then evaluated into ``<cell>/eval/``. The trials report their progress to Tune after every
+checkpoint and hand it a small checkpoint that points at the run directory, which holds the whole
+state. Tune's experiment lives in ``<root>/.tune/``: running the same sweep command again
+restores it (``Tuner.restore``), so finished trials are not rerun and stopped ones resume from
+their run directory's checkpoint; a cell whose curriculum and evaluations are complete is
+skipped before Ray starts. A cell directory that holds a run of another spec is refused, naming
+the fields, rather than taken for one of its cells.
+
+Ray starts on this machine when no address is given; ``address`` (or ``RAY_ADDRESS``) runs the
+same sweep on an existing Ray cluster (docs/integrations.md). Ray is an optional extra
+(``pip install -e '.[sweep]'``), imported only here.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import os
-import subprocess
-import sys
-import time
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
@@ -22,7 +29,7 @@ from typing import Any, Mapping, Optional, Sequence
 from spikerl import backends
 
 from mav_nav.experiment.spec import DEFAULT_PRESET, RunSpec, resolve
-from mav_nav.experiment.training import curriculum_finished, resume_problems, run_spec
+from mav_nav.experiment.training import curriculum_finished, evaluate, resume_problems, run_spec, train
 from mav_nav.sim.worlds import load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
@@ -84,82 +91,138 @@ def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS
     return True
 
 
-def cell_commands(cell: Cell, root: Path, worlds: Sequence[str] = EVALUATION_WORLDS,
-                  pairs: Optional[int] = None) -> list[list[str]]:
-    """The commands still needed for ``cell``: train (fresh or ``--resume``) on the cell's spec,
-    written to ``<root>/specs/<cell>.json``, then evaluate. A ValueError if the cell's directory
-    holds a run of another spec, naming each field that differs."""
+SCHEDULERS = ("none", "asha", "median")
+INSTALL_HINT = "the sweep runs on Ray Tune, an optional extra: pip install -e '.[sweep]'"
+
+
+def _tune():
+    """``ray`` and ``ray.tune``, or a one-line SystemExit saying how to install them."""
+    try:
+        import ray
+        from ray import tune
+    except ImportError:
+        raise SystemExit(INSTALL_HINT) from None
+    return ray, tune
+
+
+def check_cell_dirs(cells: Sequence[Cell], root: Path) -> None:
+    """A ValueError if a cell's directory holds a run of another spec, naming each field that differs."""
+    for cell in cells:
+        run_dir = root / cell.name
+        if (run_dir / "progress.json").is_file():
+            problems = resume_problems(run_spec(run_dir), cell.spec)
+            if problems:
+                raise ValueError(f"{run_dir} holds a run of another spec than the sweep's cell ({'; '.join(problems)}): "
+                                 "sweep with the run's settings or another --root")
+
+
+def cell_finished(cell: Cell, root: Path, worlds: Sequence[str], pairs: Optional[int]) -> bool:
+    """Whether ``cell``'s curriculum and the evaluations asked for are complete."""
     run_dir = root / cell.name
-    if (run_dir / "progress.json").is_file():
-        problems = resume_problems(run_spec(run_dir), cell.spec)
-        if problems:
-            raise ValueError(f"{run_dir} holds a run of another spec than the sweep's cell ({'; '.join(problems)}): "
-                             "sweep with the run's settings or another --root")
-    python = [sys.executable, "-m", "mav_nav"]
-    commands = []
-    if not training_finished(run_dir):
-        spec_file = cell.spec.write(root / "specs" / f"{cell.name}.json")
-        train = python + ["train", "--spec", str(spec_file), "--out", str(run_dir), "--no-progress"]
-        if (run_dir / "checkpoint.pt").is_file():
-            train.append("--resume")
-        commands.append(train)
-    if worlds and not evaluation_finished(run_dir, worlds, pairs):
-        commands.append(python + ["evaluate", "--checkpoint", str(run_dir / "checkpoint.pt"), "--worlds", *worlds,
-                                  "--out", str(run_dir / "eval"), *(["--pairs", str(pairs)] if pairs is not None else [])])
-    return commands
+    return training_finished(run_dir) and (not worlds or evaluation_finished(run_dir, worlds, pairs))
 
 
-def run_sweep(
-    cells: Sequence[Cell],
-    root: str | Path,
-    workers: int = 2,
-    worlds: Sequence[str] = EVALUATION_WORLDS,
-    threads: Optional[int] = None,
-    pairs: Optional[int] = None,
-    poll_seconds: float = 2.0,
-) -> dict[str, int]:
-    """Run the cells' remaining commands, at most ``workers`` cells at a time.
+def train_cell(config: dict) -> None:
+    """The Tune trial of one cell: train (or resume) its run, then evaluate it. ``config`` holds
+    the cell's ``spec`` (JSON), ``run_dir``, ``worlds``, ``pairs`` and torch ``threads``; its
+    output goes to ``<run_dir>/sweep.log``."""
+    import torch
+    from ray import tune
 
-    Each cell's commands run in order in one child process chain with its output in
-    ``<cell>/sweep.log``; ``threads`` (default: CPU cores // workers) is each child's torch thread
-    count, so that workers do not oversubscribe the cores. Returns each cell's exit status
-    (0 for a cell that had nothing left to do). ``pairs`` evaluates on the first N stored pairs
-    only (see :func:`cell_commands`). A cell
-    that another process is training (a second sweep over the same root) fails at once with
-    that process named in its log, and leaves the other's run untouched.
+    spec, run_dir = RunSpec.from_json(config["cell"]["spec"]), Path(config["cell"]["run_dir"])
+    torch.set_num_threads(config["threads"])
+
+    def report(row: dict) -> None:
+        with tempfile.TemporaryDirectory() as pointer:  # the state is the run directory's; Tune keeps where
+            (Path(pointer) / "run_dir.txt").write_text(str(run_dir))
+            tune.report(row, checkpoint=tune.Checkpoint.from_directory(pointer))
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with open(run_dir / "sweep.log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+        if not training_finished(run_dir):
+            train(run_dir, spec, resume=(run_dir / "checkpoint.pt").is_file(), progress_bar=False, report=report)
+        summaries = {}
+        for world in config["worlds"]:
+            if not evaluation_finished(run_dir, [world], config["pairs"]):
+                evaluate(run_dir / "checkpoint.pt", world, run_dir / "eval", pairs=config["pairs"])
+            name = load_world(world).name
+            summaries[f"success_{name}"] = json.loads((run_dir / "eval" / f"summary-{name}.json").read_text())["success_rate"]
+        tune.report({"stages_done": len(spec.curriculum), "evaluated": True, **summaries})
+
+
+def _scheduler(tune: Any, name: str, stages: int) -> Any:
+    """Tune's ASHA or median-stopping scheduler on the success of each completed stage, or ``None``:
+    a trial whose actor learned nothing by the end of a stage is stopped there."""
+    if name == "none":
+        return None
+    if name == "asha":
+        from ray.tune.schedulers import ASHAScheduler
+
+        return ASHAScheduler(time_attr="stages_done", metric="stage_success", mode="max", max_t=stages, grace_period=1)
+    from ray.tune.schedulers import MedianStoppingRule
+
+    return MedianStoppingRule(time_attr="stages_done", metric="stage_success", mode="max", grace_period=1)
+
+
+def run_sweep(cells: Sequence[Cell], root: str | Path, workers: Optional[int] = None,
+              worlds: Sequence[str] = EVALUATION_WORLDS, threads: Optional[int] = None, pairs: Optional[int] = None,
+              address: Optional[str] = None, scheduler: str = "none", gpus: float = 0.0) -> dict[str, str]:
+    """Train and evaluate ``cells`` under ``root`` as Ray Tune trials; each cell's status
+    (``"done"``, ``"stopped by the scheduler"`` or ``"failed: ..."``).
+
+    ``threads`` (default 1) torch threads and as many CPUs per trial, and ``gpus`` GPUs; at most
+    ``workers`` trials at a time (default: as many as the CPUs hold). ``address`` (default
+    ``RAY_ADDRESS``) joins an existing Ray cluster; without one Ray starts on this machine.
+    ``scheduler`` (:data:`SCHEDULERS`) may stop a trial whose training success lags. ``pairs``
+    evaluates on the first N stored pairs only.
     """
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
-    root = Path(root)
-    threads = threads or max(1, (os.cpu_count() or 1) // workers)
-    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-    pending = [(cell, cell_commands(cell, root, worlds, pairs)) for cell in cells]
-    status = {cell.name: 0 for cell, commands in pending if not commands}
+    if scheduler not in SCHEDULERS:
+        raise ValueError(f"scheduler must be one of {list(SCHEDULERS)}, got {scheduler!r}")
+    for name, value in (("workers", workers), ("threads", threads)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ValueError(f"{name} must be an int >= 1 or None, got {value!r}")
+    root = Path(root).resolve()
+    check_cell_dirs(cells, root)
+    status = {cell.name: "done" for cell in cells if cell_finished(cell, root, worlds, pairs)}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)
-    queue = [(cell, commands) for cell, commands in pending if commands]
-    running: dict[Cell, tuple[subprocess.Popen, list[list[str]]]] = {}
-
-    def start(cell: Cell, commands: list[list[str]]) -> None:
-        log_dir = root / cell.name
-        log_dir.mkdir(parents=True, exist_ok=True)
-        print(f"[sweep] {cell.name}: {' '.join(commands[0][2:])}", flush=True)
-        with (log_dir / "sweep.log").open("a") as log:  # the child keeps its own handle
-            running[cell] = (subprocess.Popen(commands[0], stdout=log, stderr=subprocess.STDOUT, env=env), commands[1:])
-
-    while queue or running:
-        while queue and len(running) < workers:
-            start(*queue.pop(0))
-        time.sleep(poll_seconds)
-        for cell, (process, rest) in list(running.items()):
-            code = process.poll()
-            if code is None:
-                continue
-            del running[cell]
-            if code == 0 and rest:
-                start(cell, rest)
-                continue
-            status[cell.name] = code
-            print(f"[sweep] {cell.name}: {'done' if code == 0 else f'failed with exit status {code}, see its sweep.log'}",
-                  flush=True)
+    pending = [cell for cell in cells if cell.name not in status]
+    if not pending:
+        return status
+    ray, tune = _tune()
+    threads = threads or 1
+    address = address or os.environ.get("RAY_ADDRESS")
+    started_here = not ray.is_initialized()
+    if started_here:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 **({} if address else {"num_cpus": os.cpu_count() or 1}))
+    try:
+        trainable = tune.with_resources(train_cell, {"cpu": threads, "gpu": gpus})
+        space = {"cell": tune.grid_search([{"name": c.name, "spec": c.spec.to_json(), "run_dir": str(root / c.name)}
+                                           for c in pending]),
+                 "worlds": list(worlds), "pairs": pairs, "threads": threads}
+        # one experiment per grid: the same command restores it, another grid starts its own
+        name = "sweep-" + hashlib.sha256(json.dumps(space["cell"], sort_keys=True).encode()).hexdigest()[:10]
+        storage = root / ".tune"
+        if tune.Tuner.can_restore(storage / name):
+            print(f"[sweep] restoring {storage / name}", flush=True)
+            tuner = tune.Tuner.restore(str(storage / name), trainable, resume_unfinished=True, resume_errored=True)
+        else:
+            tuner = tune.Tuner(trainable, param_space=space,
+                               tune_config=tune.TuneConfig(max_concurrent_trials=workers,
+                                                           scheduler=_scheduler(tune, scheduler, len(pending[0].spec.curriculum))),
+                               run_config=tune.RunConfig(name=name, storage_path=str(storage), verbose=0,
+                                                         failure_config=tune.FailureConfig(max_failures=0)))
+        for result in tuner.fit():
+            cell = result.config["cell"]["name"]
+            if result.error is not None:
+                status[cell] = f"failed: {' '.join(str(result.error).split())[:300]} (see {root / cell / 'sweep.log'})"
+            elif not result.metrics.get("evaluated"):
+                status[cell] = "stopped by the scheduler"
+            else:
+                status[cell] = "done"
+            print(f"[sweep] {cell}: {status[cell]}", flush=True)
+    finally:
+        if started_here:
+            ray.shutdown()
     return status

@@ -18,7 +18,7 @@ import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Iterator, Optional, Sequence
+from typing import Any, Callable, Iterator, Optional, Sequence
 
 import numpy as np
 import torch
@@ -167,7 +167,8 @@ def _remove_unstarted(run_dir: Path, made: Sequence[Path]) -> None:
 
 
 def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = False,
-          checkpoint_seconds: float = 300.0, progress_bar: bool = True) -> ActorCriticAgent:
+          checkpoint_seconds: float = 300.0, progress_bar: bool = True,
+          report: Optional[Callable[[dict], None]] = None) -> ActorCriticAgent:
     """Train the run ``spec`` describes (default: the task preset's, :func:`~mav_nav.experiment.spec.resolve`)
     through its curriculum in ``run_dir``; with ``resume``, continue a stopped run where it was.
 
@@ -177,7 +178,8 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
     :class:`RunInUseError` if another process is training in ``run_dir``. ``checkpoint_seconds``
     (finite, >= 0; 0: after every step) is the wall time between periodic checkpoints. A run that
     fails to start leaves no folder it made behind (:func:`hold_run_dir`). The run directory's
-    files are described in the module docstring.
+    files are described in the module docstring. ``report`` is called after every checkpoint
+    with :func:`progress_report`'s row (a sweep passes it on to its scheduler).
     """
     if spec is not None and not isinstance(spec, RunSpec):
         raise ValueError(f"spec must be a RunSpec or None, got {type(spec).__name__}")
@@ -220,6 +222,8 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
         def save() -> None:
             learner.save(checkpoint, metadata=metadata)
             atomic_write_json(progress, progress_path)
+            if report is not None:
+                report(progress_report(run_dir, spec, progress, learner))
 
         stages = spec.curriculum
         for index in range(len(progress["completed"]), len(stages)):
@@ -261,6 +265,37 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
                          metadata=metadata)
             save()
         return learner
+
+
+def progress_report(run_dir: Path, spec: RunSpec, progress: dict, learner: ActorCriticAgent) -> dict:
+    """Where a run stands: episodes, steps and stages done, the success rate of the training
+    episodes of the stage in progress so far (``stage_success_so_far``), and, once a stage has
+    ended, that of the last completed stage (``stage_success``, with ``stages_done``: what a
+    sweep's scheduler compares trials on)."""
+    rows = [row for row in episode_rows(run_dir) if "success" in row]
+    start = progress["stage_start_episode"]
+    current = [row["success"] for row in rows if row["episode"] > start]
+    row = {"episodes": learner.num_episodes, "steps": learner.num_timesteps, "stages_done": len(progress["completed"]),
+           "stages": len(spec.curriculum), "stage_success_so_far": sum(current) / len(current) if current else 0.0}
+    if progress["completed"]:
+        last = progress["completed"][-1]
+        ended = [r["success"] for r in rows if last["first_episode"] <= r["episode"] <= last["last_episode"]]
+        row["stage_success"] = sum(ended) / len(ended) if ended else 0.0
+    return row
+
+
+def episode_rows(run_dir: str | Path) -> list[dict]:
+    """The episode rows of a run's ``metrics.jsonl`` in episode order, each episode once: its last
+    row (a run resumed from a checkpoint taken before an episode logs it again)."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        return []
+    rows: dict[int, dict] = {}
+    with open(path) as f:
+        for row in map(json.loads, filter(str.strip, f)):
+            if row["kind"] == "episode":
+                rows[row["episode"]] = row
+    return [rows[k] for k in sorted(rows)]
 
 
 def _forget_after_checkpoint(run_dir: Path, learner: ActorCriticAgent) -> None:

@@ -1,0 +1,106 @@
+"""``python -m mav_nav sweep`` on Ray Tune: interrupted and resumed, on a cluster by address."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from mav_nav.experiment.results import digest_run
+from mav_nav.experiment.spec import resolve
+from mav_nav.experiment.sweep import grid
+from mav_nav.experiment.training import curriculum_finished, episode_rows, train
+from mav_tiny import tiny_overrides, write_tiny_files
+
+pytest.importorskip("ray.tune", reason="the sweep's Ray Tune is in the test extra")
+
+# what a digest row says of a run apart from its timings and learning curves
+IDENTITY = ("agent", "method", "variant", "sensor", "backend", "time_steps", "seed", "num_envs", "gradient_steps", "finished")
+
+
+def tiny_sweep(files: Path, root: Path, *extra: str) -> list[str]:
+    """A sweep of two tiny HDDPG cells (seeds 0 and 1), one at a time, evaluated on one pair."""
+    spec = resolve(overrides={**tiny_overrides(files), "curriculum": [{"world": str(files / "tiny.json"), "episodes": 6},
+                                                                     {"world": str(files / "tiny.json"), "episodes": 2}]})
+    spec.write(files / "tiny-spec.json")
+    return [sys.executable, "-m", "mav_nav", "sweep", "--spec", str(files / "tiny-spec.json"), "--agents", "hddpg",
+            "--backends", "stbp", "--time-steps", "5", "--seeds", "0", "1", "--worlds", "eval-1", "--pairs", "1",
+            "--root", str(root), *extra]
+
+
+def test_an_interrupted_sweep_resumes_training_each_cell_once_as_train_would(tmp_path):
+    files, root = write_tiny_files(tmp_path), tmp_path / "runs"
+    command = tiny_sweep(files, root, "--workers", "1")
+    sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    first = root / "hddpg-stbp-T5-s0"
+    deadline = time.monotonic() + 240
+    while not (first / "checkpoint.pt").exists() and sweep.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    sweep.send_signal(signal.SIGINT)  # Ctrl-C: Tune stops the trials and saves its experiment
+    try:
+        sweep.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(sweep.pid, signal.SIGKILL)
+        raise
+    cells = grid(["hddpg"], ["stbp"], [5], [0, 1], files / "tiny-spec.json")
+    assert not all(curriculum_finished(root / c.name) for c in cells), "the sweep finished before it was interrupted"
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "restoring" in again.stdout and "2 of 2 cells complete" in again.stdout  # Tune's own experiment, restored
+    reference = tmp_path / "by-train"
+    for cell in cells:
+        run_dir = root / cell.name
+        assert curriculum_finished(run_dir) and (run_dir / "eval" / "summary-eval-1.json").is_file()
+        # trained once: one run that went on where it stopped, every episode logged once
+        numbers = [row["episode"] for row in episode_rows(run_dir)]
+        assert numbers == list(range(1, len(numbers) + 1)) and len(numbers) >= 8
+        # the digest row the same cell gets when run by train
+        train(reference / cell.name, cell.spec, progress_bar=False)
+        shutil.copytree(run_dir / "eval", reference / cell.name / "eval")  # the same evaluation, not re-flown
+        by_sweep, by_train = digest_run(run_dir), digest_run(reference / cell.name)
+        assert {k: by_sweep[k] for k in IDENTITY} == {k: by_train[k] for k in IDENTITY}
+        assert [s["episodes"] for s in by_sweep["stages"]] == [s["episodes"] for s in by_train["stages"]] == [6, 2]
+    # and once more: nothing is left, so nothing runs
+    done = subprocess.run(command, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.count("finished, skipped") == 2, done.stdout + done.stderr
+
+
+def test_a_sweep_runs_on_an_existing_ray_cluster_by_address(tmp_path):
+    ray_cli = Path(sys.executable).parent / "ray"
+    if not ray_cli.exists():
+        pytest.skip(f"no ray command beside {sys.executable}")
+    port = 6000 + os.getpid() % 2000
+    # a cluster as docs/integrations.md sets one up: token authentication, the token shared by every process
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": os.urandom(16).hex()}
+    head = subprocess.run([str(ray_cli), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1", "--num-cpus=1",
+                           "--include-dashboard=false", "--disable-usage-stats"], capture_output=True, text=True, timeout=120,
+                          env=env)
+    assert head.returncode == 0, head.stdout + head.stderr
+    try:
+        files, root = write_tiny_files(tmp_path), tmp_path / "runs"
+        command = [*tiny_sweep(files, root), "--address", f"127.0.0.1:{port}"]
+        command[command.index("--seeds") + 1: command.index("--seeds") + 3] = ["0"]
+        swept = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
+        assert swept.returncode == 0, swept.stdout + swept.stderr
+        assert curriculum_finished(root / "hddpg-stbp-T5-s0")
+        summary = json.loads((root / "hddpg-stbp-T5-s0" / "eval" / "summary-eval-1.json").read_text())
+        assert summary["episodes"] == 1
+    finally:
+        subprocess.run([str(ray_cli), "stop", "--force"], capture_output=True, timeout=120, env=env)
+
+
+def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, monkeypatch):
+    from mav_nav.experiment import sweep
+
+    files = write_tiny_files(tmp_path)
+    cells = grid(["ddpg"], [], [], [0], overrides=tiny_overrides(files))
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if it were not installed
+    with pytest.raises(SystemExit, match=r"pip install -e '\.\[sweep\]'"):
+        sweep.run_sweep(cells, tmp_path / "runs")
