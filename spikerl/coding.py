@@ -11,6 +11,7 @@ from typing import Optional, Protocol, Sequence
 import numpy as np
 import torch
 
+from spikerl.randomness import draw
 from spikerl.validation import check_finite, check_int, check_positive, check_rates, check_spikes
 
 
@@ -26,18 +27,18 @@ def uniform_encode(
     taken sample by sample (each sample's ``[T, N]`` block in turn), so encoding a batch gives the
     same spikes as encoding its samples one after another from the same generator. Pass a
     sequence of B generators to give every row its own stream, so that a row's spikes do not
-    depend on which other rows share its batch (batched evaluation of independent episodes).
+    depend on which other rows share its batch (batched evaluation of independent episodes). A
+    generator on another device than the state draws there (:func:`spikerl.randomness.draw`).
     """
     check_int("time_steps", time_steps)
     check_rates("normalized_state", normalized_state)
     batch, channels = normalized_state.shape
-    like = {"dtype": normalized_state.dtype, "device": normalized_state.device}
     if isinstance(generator, Sequence):
         if len(generator) != batch:
             raise ValueError(f"generator must be one torch.Generator or {batch} of them (one per row), got {len(generator)}")
-        draws = torch.stack([torch.rand((time_steps, channels), generator=g, **like) for g in generator], dim=1)
+        draws = torch.stack([draw(torch.rand, (time_steps, channels), g, normalized_state) for g in generator], dim=1)
     else:
-        draws = torch.rand((batch, time_steps, channels), generator=generator, **like).transpose(0, 1)
+        draws = draw(torch.rand, (batch, time_steps, channels), generator, normalized_state).transpose(0, 1)
     # eq. 3
     return (normalized_state.unsqueeze(0) > draws).to(normalized_state.dtype).contiguous()
 

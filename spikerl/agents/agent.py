@@ -22,13 +22,14 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from tqdm.auto import tqdm
 
 from spikerl.agents.checkpoint import CheckpointError, architecture_problems, read_checkpoint, save_checkpoint
-from spikerl.agents.config import AgentConfig
+from spikerl.agents.config import AgentConfig, resolve_device
 from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, inverted_gradients, smoothed_rates,
                                   soft_update_, td_target)
 from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import FIELDS as REPLAY_FIELDS, ReplayBuffer
 from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer, coding_from_spec, coding_spec
+from spikerl.randomness import draw
 from spikerl.validation import check_int
 
 # 1: a pickle (refused now; spikerl.convert converts it); 2: safetensors and a JSON record.
@@ -117,6 +118,10 @@ class ActorCriticAgent:
             self.critic = Critic(state_dim + extra_dim, rate_dim, cfg.critic_hidden)
             # drawn after the others, so that turning it on leaves their initialisation as it was
             self.twin_critic = Critic(state_dim + extra_dim, rate_dim, cfg.critic_hidden) if cfg.twin_critics else None
+        # initialised on the CPU, then moved: the same initial networks on every device
+        self.device = resolve_device(cfg.device)
+        for module in (self.actor, *self._critics()):
+            module.to(self.device)
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
         self.twin_critic_target = copy.deepcopy(self.twin_critic)
@@ -125,8 +130,9 @@ class ActorCriticAgent:
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
         self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr)
         self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim, extra_dim)
-        self.generator = torch.Generator().manual_seed(cfg.seed)  # encoding, noise, exploration
-        self.predict_generator = torch.Generator().manual_seed(cfg.seed + 1)  # predict() only
+        # on the device, so that its draws never cross it
+        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)  # encoding, noise, exploration
+        self.predict_generator = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)  # predict() only
         self.rng = np.random.default_rng(cfg.seed)  # minibatches and episode seeds
         self.num_timesteps = 0
         self.num_updates = 0
@@ -158,6 +164,7 @@ class ActorCriticAgent:
 
     # ----------------------------------------------------------------- acting
     def _states(self, observations: np.ndarray) -> torch.Tensor:
+        """Normalized states in host memory (the replay buffer keeps them there)."""
         return self.normalizer(observations).to(torch.float32)
 
     @property
@@ -175,16 +182,18 @@ class ActorCriticAgent:
 
     def _with_noise(self, rates: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
         """a = f_DC(f_SAN(f_EC(s))) + κ with κ ~ N(0, σ²) at the current σ, clipped to [0, 1]."""
-        noise = torch.randn(rates.shape, generator=generator) * self.noise_std
+        noise = draw(torch.randn, rates.shape, generator, rates) * self.noise_std
         # eq. 8
         return (rates + noise).clamp(0.0, 1.0)
 
     def _explore(self, states: torch.Tensor) -> torch.Tensor:
-        """Rates to execute while training: random at first, then the policy with noise (eq. 8)."""
+        """Rates to execute while training, in host memory: random at first, then the policy with
+        noise (eq. 8); the states go to the device and the rates come back once per vector step."""
+        on_device = states.to(self.device)
         if self.num_timesteps < self.config.random_steps:
-            return torch.rand(states.shape[0], self.action_map.channels, generator=self.generator)
+            return draw(torch.rand, (states.shape[0], self.action_map.channels), self.generator, on_device).cpu()
         with torch.no_grad():
-            return self._with_noise(self.actor(states, self.generator), self.generator)
+            return self._with_noise(self.actor(on_device, self.generator), self.generator).cpu()
 
     def predict(
         self,
@@ -213,10 +222,10 @@ class ActorCriticAgent:
         self._check_actor_finite()
         generator = generator if generator is not None else self.predict_generator
         with torch.no_grad():
-            rates = self.actor(self._states(batch), generator)
+            rates = self.actor(self._states(batch).to(self.device), generator)
             if not deterministic:
                 rates = self._with_noise(rates, generator[0] if isinstance(generator, Sequence) else generator)
-            actions = self.action_map(rates).numpy().astype(self.action_space.dtype)
+            actions = self.action_map(rates.cpu()).numpy().astype(self.action_space.dtype)
         return (actions[0] if single else actions), None
 
     def _check_actor_finite(self) -> None:
@@ -231,7 +240,7 @@ class ActorCriticAgent:
         update of the targets, on every ``policy_delay``-th call (every call by default)."""
         cfg = self.config
         update = self.num_updates + 1
-        batch = self.replay.sample(cfg.batch_size, self.rng)
+        batch = self.replay.sample(cfg.batch_size, self.rng, self.device)
         critic_states = torch.cat((batch.states, batch.critic_extras), dim=1)
         with torch.no_grad():
             # eq. 10: the target spiking actor sees its own encoding of s′
@@ -442,7 +451,7 @@ class ActorCriticAgent:
             if values:
                 row[key] = float(np.mean(values))
         # a separate generator: logging must not change the training random stream
-        row["spike_rates"] = self.actor.layer_rates(states, torch.Generator().manual_seed(self.num_timesteps))
+        row["spike_rates"] = self.actor.layer_rates(states.to(self.device), torch.Generator().manual_seed(self.num_timesteps))
         return row
 
     # ----------------------------------------------------------------- persistence
@@ -502,6 +511,7 @@ class ActorCriticAgent:
             "modules": sorted(modules),
             "optimizers": optimizers,
             "rng": self.rng.bit_generator.state,
+            "generator_device": self.generator.device.type,  # a generator's state fits its device type only
             "counters": {"num_timesteps": self.num_timesteps, "num_updates": self.num_updates, "num_episodes": self.num_episodes,
                          "exploration_start": self.exploration_start},
             "replay": replay,
@@ -596,8 +606,9 @@ class ActorCriticAgent:
             self.actor_target.load_state_dict(self.actor.state_dict())
         for name, state in optimizer_states.items():
             self._optimizers()[name].load_state_dict(state)
-        self.generator.set_state(tensors["generator"])
-        self.predict_generator.set_state(tensors["predict_generator"])
+        if _generators_fit(record, self.generator):  # across device types they start afresh from the seed
+            self.generator.set_state(tensors["generator"])
+            self.predict_generator.set_state(tensors["predict_generator"])
         self.rng.bit_generator.state = record["rng"]
         counters = record["counters"]
         self.num_timesteps, self.num_updates, self.num_episodes, self.exploration_start = (
@@ -625,14 +636,14 @@ class ActorCriticAgent:
             problems += [f"{name}.{key} is not finite" for key, value in states[name].items()
                          if value.is_floating_point() and not torch.isfinite(value).all()]
         optimizer_states = {} if policy_only else self._optimizer_states(record["optimizers"], tensors, problems)
-        for key in ("generator", "predict_generator"):
+        for key in ("generator", "predict_generator") if _generators_fit(record, self.generator) else ():
             value, expected = tensors.get(key), getattr(self, key).get_state()
             if value is None or value.dtype != expected.dtype or value.shape != expected.shape:
                 problems.append(f"{key} must be a {expected.dtype} state of shape {list(expected.shape)}, got "
                                 f"{None if value is None else (value.dtype, list(value.shape))}")
                 continue
             try:
-                torch.Generator().set_state(value)  # a throwaway: the agent's own is set only once all fits
+                torch.Generator(device=self.device).set_state(value)  # a throwaway: the agent's own is set only once all fits
             except RuntimeError as error:
                 problems.append(f"{key} is not a generator state: {error}")
         rng = np.random.default_rng()
@@ -691,6 +702,12 @@ class ActorCriticAgent:
             states[name] = {"state": dict(sorted(entries.items())), "param_groups": [
                 {**g, **({"betas": tuple(g["betas"])} if "betas" in g else {})} for g in stored]}
         return states
+
+
+def _generators_fit(record: dict, generator: torch.Generator) -> bool:
+    """Whether a checkpoint's generator states are of ``generator``'s device type (a checkpoint
+    from before the field was written: the CPU's)."""
+    return record.get("generator_device", "cpu") == generator.device.type
 
 
 def _check_header(record: dict, path: str | Path) -> None:

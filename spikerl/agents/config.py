@@ -10,6 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from spikerl import backends
 from spikerl.neurons import TSLIF
 from spikerl.validation import check_int, check_positive, check_unit_interval
@@ -18,6 +20,31 @@ from spikerl.validation import check_int, check_positive, check_unit_interval
 # and numpy's default_rng with ``seed``; the signed 64-bit range leaves room for both and fits
 # the int64 columns that results tables store seeds in.
 MAX_SEED = 2**63 - 1
+
+
+def check_device_name(name: str) -> str:
+    """``name`` if it names a torch device (``"cpu"``, ``"cuda"``, ``"cuda:1"``, …) or is ``"auto"``,
+    else a ValueError naming it; whether that device exists here is :func:`resolve_device`'s to say."""
+    if name == "auto":
+        return name
+    try:
+        torch.device(name)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"device must be 'cpu', 'cuda', 'cuda:N' or 'auto', got {name!r}") from None
+    return name
+
+
+def resolve_device(name: str) -> torch.device:
+    """The torch device ``name`` stands for on this machine (``"auto"``: the first CUDA device if
+    there is one, else the CPU), or a ValueError if it names a CUDA device this machine lacks."""
+    if check_device_name(name) == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    device = torch.device(name)
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if (device.index or 0) >= count:
+            raise ValueError(f"device {name!r} is not available here ({count} CUDA devices); use 'cpu' or 'auto'")
+    return device
 
 
 @dataclass(frozen=True)
@@ -40,6 +67,10 @@ class AgentConfig:
     ``invert_gradients`` (Hausknecht & Stone, 2016; not in the paper, off by default) scales the
     critic's gradient on each actor rate by the room left towards the bound it pushes to
     (:func:`~spikerl.agents.inverted_gradients`), so the actor is not driven into saturation.
+
+    ``device`` is where the networks, their optimizers and every update run; the replay buffer
+    keeps its transitions in host memory and hands each update its minibatch on the device, and
+    acting moves the vector env's observations there and the rates back once per step.
     """
 
     actor_hidden: tuple[int, ...] = (512, 512, 512)
@@ -74,6 +105,7 @@ class AgentConfig:
     log_interval: int = 1000  # environment steps between metric rows
     seed: int = 0
     check_inputs: bool = False  # scan actor inputs for 0/1 (the agent's own encoder makes them)
+    device: str = "cpu"  # where the networks and the update run: "cpu", "cuda", "cuda:1", or "auto" (cuda if present)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "actor_hidden", tuple(self.actor_hidden))
@@ -115,6 +147,7 @@ class AgentConfig:
         if self.observation_population == 1:
             raise ValueError("observation_population must be 0 (eq. 2 channels) or >= 2 (a population), got 1")
         self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate, detach_reset
+        check_device_name(self.device)
 
     # Fields that shape the policy a checkpoint holds: a loaded agent must keep them.
     POLICY_FIELDS = ("actor_hidden", "critic_hidden", "time_steps", "decay_current", "decay_voltage", "threshold",

@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from spikerl.randomness import draw
+
 
 def td_target(rewards: torch.Tensor, terminated: torch.Tensor, next_q: torch.Tensor, gamma: float) -> torch.Tensor:
     """y = r + γ·Q′(s′, μ′(s′))·(1 − ε), eq. 10; ε is termination only (truncation bootstraps)."""
@@ -19,7 +21,7 @@ def clipped_double_q(next_q: torch.Tensor, twin_next_q: torch.Tensor) -> torch.T
 
 def smoothed_rates(rates: torch.Tensor, std: float, clip: float, generator: torch.Generator) -> torch.Tensor:
     """TD3's target policy smoothing in rate space: rates + clip(N(0, std²), ±clip), kept in [0, 1]."""
-    noise = (torch.randn(rates.shape, generator=generator) * std).clamp(-clip, clip)
+    noise = (draw(torch.randn, rates.shape, generator, rates) * std).clamp(-clip, clip)
     return (rates + noise).clamp(0.0, 1.0)
 
 

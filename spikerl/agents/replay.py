@@ -67,12 +67,13 @@ class ReplayBuffer:
         self.position = int((self.position + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
-        """``batch_size`` transitions drawn uniformly with replacement using ``rng``."""
+    def sample(self, batch_size: int, rng: np.random.Generator, device: torch.device | str = "cpu") -> Batch:
+        """``batch_size`` transitions drawn uniformly with replacement using ``rng``, as tensors on
+        ``device`` (the buffer itself stays in host memory; each field moves once)."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
         index = rng.integers(0, self.size, size=batch_size)
-        return Batch(*(torch.from_numpy(getattr(self, name)[index]) for name in FIELDS))
+        return Batch(*(torch.from_numpy(getattr(self, name)[index]).to(device) for name in FIELDS))
 
     def state_dict(self) -> dict:
         """The filled part of the buffer and its cursor, for a checkpoint."""

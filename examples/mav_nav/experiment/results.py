@@ -67,7 +67,7 @@ SENSOR_LABELS = {OLD_SENSOR: "old sensor: all pixels, misses at 10 m", "kinect-f
                  "kinect-far-10": "far cutoff 10 m"}
 
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
-CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs", "compile"}  # compile: same maths
+CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs", "compile", "device"}  # same maths
 # Fields added after runs were made that those runs had anyway, by construction (before the
 # option existed every gradient went through the reset, and every update was DDPG's, unscaled).
 IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "target_noise_std": 0.0,

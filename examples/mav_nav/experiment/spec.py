@@ -324,6 +324,8 @@ def _switch(flag: str, field: str, help: str) -> Flag:
 FLAGS: tuple[Flag, ...] = (
     Flag("--agent", "agent", "hddpg (spiking actor) or ddpg (ANN actor)", {"choices": list(AGENTS)}),
     Flag("--backend", "config.backend", "spiking backend (stbp, bptt, slayer, or one you registered)", {}),
+    Flag("--device", "config.device", "where the networks and the updates run: cpu, cuda, cuda:N or auto (the "
+         "simulators stay on the CPU; a run may resume on another device)", {}),
     _switch("--compile", "config.compile", "run the backend's fused torch.compile form where it has one (stbp, slayer): "
             "the same spikes and gradient, faster after a compile of about 30 s"),
     Flag("--time-steps", "config.time_steps", "T of the spiking actor", {"type": _positive_int}),

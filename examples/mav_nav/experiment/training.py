@@ -85,11 +85,18 @@ def curriculum_finished(run_dir: str | Path) -> bool:
     return len(run_progress(run_dir)["completed"]) >= len(run_spec(run_dir).curriculum)
 
 
+# Where and how a run computes, not what it computes: a run may resume with others.
+EXECUTION_FIELDS = ("config.device", "config.compile")
+
+
 def resume_problems(stored: RunSpec, given: RunSpec) -> list[str]:
     """How ``given`` differs from the ``stored`` spec of a run it would resume, one entry per field;
-    stages appended to the curriculum are allowed (a run may train on), any other change is not."""
+    stages appended to the curriculum are allowed (a run may train on), and so are other
+    :data:`EXECUTION_FIELDS` (the same maths elsewhere); any other change is not."""
     extends = list(given.curriculum[:len(stored.curriculum)]) == list(stored.curriculum)
-    return stored.differences(given.replace(curriculum=stored.curriculum) if extends else given)
+    candidate = given.replace(curriculum=stored.curriculum) if extends else given
+    execution = {name: candidate.flat()[name] for name in EXECUTION_FIELDS}
+    return stored.override(execution).differences(candidate)
 
 
 class RunInUseError(RuntimeError):
@@ -199,11 +206,12 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
                 if problems:
                     raise ValueError(f"{run_dir} resumes with the spec it was started with; these differ: "
                                      + "; ".join(problems))
-                stored = stored.replace(curriculum=spec.curriculum)
+                stored = stored.replace(curriculum=spec.curriculum).override(
+                    {name: spec.flat()[name] for name in EXECUTION_FIELDS})
             spec = stored
             for stage in spec.curriculum:
                 load_world(stage.world)  # an added stage's world fails now, not when its stage begins
-            learner = load_agent(checkpoint)
+            learner = load_agent(checkpoint, device=spec.config.device, compile=spec.config.compile)
             _forget_after_checkpoint(run_dir, learner)
             progress = {key: run_progress(run_dir)[key] for key in PROGRESS_KEYS}
             spec.write(spec_path)  # a run older than specs gets the one its progress.json implied
@@ -309,10 +317,10 @@ def _forget_after_checkpoint(run_dir: Path, learner: ActorCriticAgent) -> None:
 
 
 def load_for_inference(checkpoint: str | Path) -> ActorCriticAgent:
-    """Load a checkpoint to fly it: a compiled backend runs its eager form, which emits the same
-    spikes (tests/test_compiled.py) without the first call's compile (~20 s) and a recompile
-    whenever the batch of episodes still flying changes size."""
-    agent = load_agent(checkpoint)
+    """Load a checkpoint to fly it, on the CPU beside the simulators: a compiled backend runs its
+    eager form, which emits the same spikes (tests/test_compiled.py) without the first call's
+    compile (~20 s) and a recompile whenever the batch of episodes still flying changes size."""
+    agent = load_agent(checkpoint, device="cpu")
     if agent.spiking and agent.config.compile:
         agent.actor.net.compile = False
     return agent
