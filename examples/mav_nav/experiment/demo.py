@@ -55,7 +55,8 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
         runs.append({"run": Path(name).stem, "method": method_label(spec.agent, spec.config.backend if spiking else None),
                      "time_steps": spec.config.time_steps if spiking else None, "seed": spec.config.seed,
                      "evaluation": evaluation, "trajectories": kept, "variant": spec_variant(spec),
-                     "command": checkpoint_metadata(checkpoint).get(SHIPPED_KEY, {}).get("command")})
+                     # the command alone, without the note on how it was run
+                     "command": (checkpoint_metadata(checkpoint).get(SHIPPED_KEY, {}).get("command") or "").split("  #")[0]})
     result = {"runs": runs, "paper_success": PAPER_SUCCESS}
     print(f"\nShipped policies over {'the first ' + str(pairs) if pairs else 'all 100'} stored pairs per world "
           f"({time.monotonic() - started:.0f} s)\n")
