@@ -30,6 +30,7 @@ environment step, both learners in this one process on ``--threads`` threads, ta
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import time
 from pathlib import Path
@@ -149,25 +150,34 @@ def main() -> None:
                         help="HDDPG's target smoothing σ in rate units (SB3 gets it in action units)")
     parser.add_argument("--target-noise-clip", type=float, default=0.25, help="its clip, in rate units")
     parser.add_argument("--threads", type=int, default=1, help="torch threads, for both learners")
-    parser.add_argument("--json", type=Path, help="also write the settings and rows as JSON here")
+    parser.add_argument("--json", type=Path,
+                        help="also write the settings and rows as JSON here, after every run; rerun to resume: "
+                             "runs already there (same steps and threads) are kept, not run again")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    settings = {"steps": args.steps, "threads": args.threads, "eval_episodes": EVAL_EPISODES, "eval_seed": EVAL_SEED}
     rows = []
+    if args.json and args.json.is_file():
+        stored = json.loads(args.json.read_text())
+        if {k: stored.get(k) for k in settings} == settings:
+            rows = [r for r in stored["rows"] if r["seed"] in args.seeds]
+    runners = {"sb3-td3-spiking": run_sb3, "hddpg-td3": run_hddpg}
     for index, seed in enumerate(args.seeds):
         config = hddpg_config(seed, args.target_noise_std, args.target_noise_clip)
-        runners = [run_sb3, run_hddpg] if index % 2 == 0 else [run_hddpg, run_sb3]
-        for runner in runners:
-            row = runner(config, args.steps)
+        order = list(runners) if index % 2 == 0 else list(runners)[::-1]
+        for agent in order:
+            if any(r["agent"] == agent and r["seed"] == seed for r in rows):
+                continue
+            row = runners[agent](config, args.steps)
             row.update(seed=seed, steps=args.steps, ms_per_step=1e3 * row["train_seconds"] / args.steps,
                        final_mean_return=float(np.mean(row["returns"])))
             rows.append(row)
             print(f"{row['agent']} seed {seed}: {row['final_mean_return']:.1f} after {args.steps} steps, "
                   f"{row['ms_per_step']:.2f} ms/step", flush=True)
+            if args.json:
+                atomic_write_json({**settings, "seeds": args.seeds, "rows": rows}, args.json)
     print()
     table(rows)
-    if args.json:
-        atomic_write_json({"steps": args.steps, "seeds": args.seeds, "threads": args.threads,
-                           "eval_episodes": EVAL_EPISODES, "eval_seed": EVAL_SEED, "rows": rows}, args.json)
 
 
 if __name__ == "__main__":

@@ -158,7 +158,8 @@ def _scheduler(tune: Any, name: str, stages: int) -> Any:
     if name == "asha":
         from ray.tune.schedulers import ASHAScheduler
 
-        return ASHAScheduler(time_attr="stages_done", metric="stage_success", mode="max", max_t=stages, grace_period=1)
+        return ASHAScheduler(time_attr="stages_done", metric="stage_success", mode="max", max_t=stages, grace_period=1,
+                             reduction_factor=2)  # keeps the better half at each rung
     from ray.tune.schedulers import MedianStoppingRule
 
     return MedianStoppingRule(time_attr="stages_done", metric="stage_success", mode="max", grace_period=1)
