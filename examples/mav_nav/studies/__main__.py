@@ -5,7 +5,6 @@ from __future__ import annotations
 import pkgutil
 import runpy
 import sys
-from pathlib import Path
 
 import mav_nav.studies
 
@@ -19,8 +18,8 @@ def main(argv: list[str]) -> None:
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in STUDIES:
         given = f"unknown study {argv[0]!r}; " if argv and argv[0] not in ("-h", "--help") else ""
         raise SystemExit(f"{given}usage: python -m mav_nav.studies NAME [args], NAME one of: {', '.join(STUDIES)}")
-    sys.argv = [f"{Path(sys.argv[0]).parent.name} {argv[0]}", *argv[1:]]
-    runpy.run_module(f"mav_nav.studies.{argv[0]}", run_name="__main__", alter_sys=True)
+    sys.argv = [f"python -m mav_nav.studies {argv[0]}", *argv[1:]]  # what its usage line names
+    runpy.run_module(f"mav_nav.studies.{argv[0]}", run_name="__main__")
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from collision_judgment import judged_at  # this folder: a row flown and judged as that study flies it
+from mav_nav.studies.collision_judgment import judged_at  # a row flown and judged as that study flies it
 from mav_nav.sim.camera import SENSORS
 from mav_nav.task.scripted import ScriptedPolicy, StraightLinePolicy
 
