@@ -158,8 +158,9 @@ def _scheduler(tune: Any, name: str, stages: int) -> Any:
     if name == "asha":
         from ray.tune.schedulers import ASHAScheduler
 
+        # keeps the better half at each rung; a trial that ends its curriculum goes on to its evaluation
         return ASHAScheduler(time_attr="stages_done", metric="stage_success", mode="max", max_t=stages, grace_period=1,
-                             reduction_factor=2)  # keeps the better half at each rung
+                             reduction_factor=2, stop_last_trials=False)
     from ray.tune.schedulers import MedianStoppingRule
 
     return MedianStoppingRule(time_attr="stages_done", metric="stage_success", mode="max", grace_period=1)
@@ -202,8 +203,9 @@ def run_sweep(cells: Sequence[Cell], root: str | Path, workers: Optional[int] = 
         space = {"cell": tune.grid_search([{"name": c.name, "spec": c.spec.to_json(), "run_dir": str(root / c.name)}
                                            for c in pending]),
                  "worlds": list(worlds), "pairs": pairs, "threads": threads}
-        # one experiment per grid: the same command restores it, another grid starts its own
-        name = "sweep-" + hashlib.sha256(json.dumps(space["cell"], sort_keys=True).encode()).hexdigest()[:10]
+        # one experiment per grid and scheduler: the same command restores it, another one starts its own
+        key = json.dumps([space["cell"], scheduler], sort_keys=True)
+        name = "sweep-" + hashlib.sha256(key.encode()).hexdigest()[:10]
         storage = root / ".tune"
         if tune.Tuner.can_restore(storage / name):
             print(f"[sweep] restoring {storage / name}", flush=True)
