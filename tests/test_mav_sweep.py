@@ -79,11 +79,17 @@ def test_a_sweep_runs_on_an_existing_ray_cluster_by_address(tmp_path):
     port = 6000 + os.getpid() % 2000
     # a cluster as docs/integrations.md sets one up: token authentication, the token shared by every process
     env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": os.urandom(16).hex()}
-    head = subprocess.run([str(ray_cli), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1", "--num-cpus=1",
-                           "--include-dashboard=false", "--disable-usage-stats"], capture_output=True, text=True, timeout=120,
-                          env=env)
-    assert head.returncode == 0, head.stdout + head.stderr
+    # --block: the head lives as long as this process and takes down only what it started when
+    # stopped (`ray stop` would end every Ray on the machine)
+    head = subprocess.Popen([str(ray_cli), "start", "--head", "--block", f"--port={port}", "--node-ip-address=127.0.0.1",
+                             "--num-cpus=1", "--include-dashboard=false", "--disable-usage-stats"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, start_new_session=True)
     try:
+        deadline = time.monotonic() + 90
+        while subprocess.run([str(ray_cli), "status", f"--address=127.0.0.1:{port}"], capture_output=True,
+                             env=env).returncode != 0:
+            assert head.poll() is None and time.monotonic() < deadline, "the Ray head did not come up"
+            time.sleep(1)
         files, root = write_tiny_files(tmp_path), tmp_path / "runs"
         command = [*tiny_sweep(files, root), "--address", f"127.0.0.1:{port}"]
         command[command.index("--seeds") + 1: command.index("--seeds") + 3] = ["0"]
@@ -93,7 +99,12 @@ def test_a_sweep_runs_on_an_existing_ray_cluster_by_address(tmp_path):
         summary = json.loads((root / "hddpg-stbp-T5-s0" / "eval" / "summary-eval-1.json").read_text())
         assert summary["episodes"] == 1
     finally:
-        subprocess.run([str(ray_cli), "stop", "--force"], capture_output=True, timeout=120, env=env)
+        head.send_signal(signal.SIGINT)
+        try:
+            head.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(head.pid, signal.SIGKILL)
+            head.wait()
 
 
 def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, monkeypatch):
@@ -104,3 +115,16 @@ def test_without_ray_the_sweep_says_how_to_install_it(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # as if it were not installed
     with pytest.raises(SystemExit, match=r"pip install -e '\.\[sweep\]'"):
         sweep.run_sweep(cells, tmp_path / "runs")
+
+
+def test_a_scheduler_stops_lagging_cells_after_a_stage_and_lets_the_others_finish_and_evaluate(tmp_path):
+    from mav_nav.experiment.sweep import run_sweep
+
+    files = write_tiny_files(tmp_path)
+    cells = grid(["ddpg"], [], [], [0, 1, 2], overrides=tiny_overrides(files))
+    status = run_sweep(cells, tmp_path / "runs", worlds=["eval-1"], pairs=1, scheduler="asha")
+    assert set(status.values()) <= {"done", "stopped by the scheduler"} and "done" in status.values(), status
+    for cell in cells:
+        run_dir = tmp_path / "runs" / cell.name
+        evaluated = (run_dir / "eval" / "summary-eval-1.json").is_file()
+        assert evaluated == (status[cell.name] == "done") and (curriculum_finished(run_dir) or not evaluated)

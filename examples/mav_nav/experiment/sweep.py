@@ -29,7 +29,8 @@ from typing import Any, Mapping, Optional, Sequence
 from spikerl import backends
 
 from mav_nav.experiment.spec import DEFAULT_PRESET, RunSpec, resolve
-from mav_nav.experiment.training import curriculum_finished, evaluate, resume_problems, run_spec, train
+from mav_nav.experiment.training import (curriculum_finished, evaluate, progress_report, resume_problems, run_progress,
+                                        run_spec, train)
 from mav_nav.sim.worlds import load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
@@ -147,7 +148,9 @@ def train_cell(config: dict) -> None:
                 evaluate(run_dir / "checkpoint.pt", world, run_dir / "eval", pairs=config["pairs"])
             name = load_world(world).name
             summaries[f"success_{name}"] = json.loads((run_dir / "eval" / f"summary-{name}.json").read_text())["success_rate"]
-        tune.report({"stages_done": len(spec.curriculum), "evaluated": True, **summaries})
+        # every report carries the scheduler's metric: Tune checks it
+        final = progress_report(run_dir, spec, run_progress(run_dir))
+        tune.report({**final, "evaluated": True, **summaries})
 
 
 def _scheduler(tune: Any, name: str, stages: int) -> Any:
@@ -196,7 +199,8 @@ def run_sweep(cells: Sequence[Cell], root: str | Path, workers: Optional[int] = 
     address = address or os.environ.get("RAY_ADDRESS")
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, configure_logging=False,
+        # "local": a Ray of its own here, never one found running (a `ray start` cluster is joined by --address only)
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False, configure_logging=False,
                  **({} if address else {"num_cpus": os.cpu_count() or 1}))
     try:
         trainable = tune.with_resources(train_cell, {"cpu": threads, "gpu": gpus})

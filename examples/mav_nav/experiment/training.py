@@ -275,21 +275,22 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
         return learner
 
 
-def progress_report(run_dir: Path, spec: RunSpec, progress: dict, learner: ActorCriticAgent) -> dict:
-    """Where a run stands: episodes, steps and stages done, the success rate of the training
-    episodes of the stage in progress so far (``stage_success_so_far``), and, once a stage has
-    ended, that of the last completed stage (``stage_success``, with ``stages_done``: what a
-    sweep's scheduler compares trials on)."""
+def progress_report(run_dir: Path, spec: RunSpec, progress: dict, learner: Optional[ActorCriticAgent] = None) -> dict:
+    """Where a run stands: episodes, steps and stages done; the success rate of the training
+    episodes of the stage in progress so far (``stage_success_so_far``); and that of the last
+    completed stage (``stage_success``, 0 before one has ended), which with ``stages_done`` is what
+    a sweep's scheduler compares trials on. Counts come from ``learner`` while one trains, else
+    from ``progress``."""
     rows = [row for row in episode_rows(run_dir) if "success" in row]
-    start = progress["stage_start_episode"]
+    start, completed = progress["stage_start_episode"], progress["completed"]
     current = [row["success"] for row in rows if row["episode"] > start]
-    row = {"episodes": learner.num_episodes, "steps": learner.num_timesteps, "stages_done": len(progress["completed"]),
-           "stages": len(spec.curriculum), "stage_success_so_far": sum(current) / len(current) if current else 0.0}
-    if progress["completed"]:
-        last = progress["completed"][-1]
-        ended = [r["success"] for r in rows if last["first_episode"] <= r["episode"] <= last["last_episode"]]
-        row["stage_success"] = sum(ended) / len(ended) if ended else 0.0
-    return row
+    last = completed[-1] if completed else {"first_episode": 1, "last_episode": 0}
+    ended = [row["success"] for row in rows if last["first_episode"] <= row["episode"] <= last["last_episode"]]
+    return {"episodes": learner.num_episodes if learner else start,
+            "steps": learner.num_timesteps if learner else (completed[-1]["steps_at_end"] if completed else 0),
+            "stages_done": len(completed), "stages": len(spec.curriculum),
+            "stage_success_so_far": sum(current) / len(current) if current else 0.0,
+            "stage_success": sum(ended) / len(ended) if ended else 0.0}
 
 
 def episode_rows(run_dir: str | Path) -> list[dict]:
