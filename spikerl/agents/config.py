@@ -136,12 +136,10 @@ class AgentConfig:
             if isinstance(value, bool) or not (isinstance(value, numbers.Real) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
         try:
-            backend, compile = backends.canonical(self.backend, self.compile) if isinstance(self.backend, str) else (None, None)
-        except ValueError:
-            backend = None
-        if backend is None:
-            raise ValueError(f"backend must be one of the registered backends {backends.available()}, got {self.backend!r}")
-        # an old name of a fused form ("stbp-compiled", as older checkpoints store it) is the backend, compiled
+            # an old name of a fused form ("stbp-compiled", as older checkpoints store it) is the backend, compiled
+            backend, compile = backends.canonical(self.backend, self.compile)
+        except (ValueError, TypeError):  # TypeError: a name that cannot be looked up at all, e.g. a list
+            raise ValueError(f"backend must be one of the registered backends {backends.available()}, got {self.backend!r}") from None
         object.__setattr__(self, "backend", backend)
         object.__setattr__(self, "compile", compile)
         if self.observation_population == 1:

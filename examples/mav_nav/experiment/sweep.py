@@ -75,11 +75,6 @@ def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[in
     return list({cell.name: cell for cell in cells}.values())  # a value given twice must not start two runs in one directory
 
 
-def training_finished(run_dir: Path) -> bool:
-    """Whether the run in ``run_dir`` has completed every stage of its curriculum."""
-    return curriculum_finished(run_dir)
-
-
 def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS, pairs: Optional[int] = None) -> bool:
     """Whether ``run_dir/eval`` holds a summary for every world in ``worlds`` over as many pairs as
     asked for (the first ``pairs`` stored ones, or all): an evaluation on fewer is not finished."""
@@ -120,7 +115,7 @@ def check_cell_dirs(cells: Sequence[Cell], root: Path) -> None:
 def cell_finished(cell: Cell, root: Path, worlds: Sequence[str], pairs: Optional[int]) -> bool:
     """Whether ``cell``'s curriculum and the evaluations asked for are complete."""
     run_dir = root / cell.name
-    return training_finished(run_dir) and (not worlds or evaluation_finished(run_dir, worlds, pairs))
+    return curriculum_finished(run_dir) and (not worlds or evaluation_finished(run_dir, worlds, pairs))
 
 
 def train_cell(config: dict) -> None:
@@ -140,7 +135,7 @@ def train_cell(config: dict) -> None:
 
     run_dir.mkdir(parents=True, exist_ok=True)
     with open(run_dir / "sweep.log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-        if not training_finished(run_dir):
+        if not curriculum_finished(run_dir):
             train(run_dir, spec, resume=(run_dir / "checkpoint.pt").is_file(), progress_bar=False, report=report)
         summaries = {}
         for world in config["worlds"]:
