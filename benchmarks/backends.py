@@ -2,15 +2,17 @@
 
     python -m benchmarks.backends                 # T = 5, 10, 15, 20, 25; batch 256
     python -m benchmarks.backends --steps 5 25 --repeats 10
-    python -m benchmarks.backends --no-compiled       # skip the opt-in torch.compile backends
+    python -m benchmarks.backends --no-eager          # only the defaults (fused where there is a fused form)
 
 For each T: the median time (all cells of a T timed in turns, round-robin) of one forward+backward of the spiking actor 21→512→512→512→4
 (uniform-encoded input spikes, rate decoding, a random upstream gradient on the rates) under
-each backend, its ratio to the same-size ANN actor (ReLU, sigmoid output) timed in the same
-process, the bytes autograd keeps for the backward, and the peak resident memory of one step
-(measured in a fresh child process per cell, so cells don't share a high-water mark). The opt-in
-``*-compiled`` backends are timed too, with the share of their spikes (all layers) that equal
-the eager backend's on the same input.
+each backend as a user gets it by default (``stbp`` and ``slayer`` fused by torch.compile,
+``bptt`` autograd), its ratio to the same-size ANN actor (ReLU, sigmoid output) timed in the
+same process, the bytes autograd keeps for the backward, and the peak resident memory of one
+step (measured in a fresh child process per cell, so cells don't share a high-water mark; a
+fused cell's child compiles first, from the on-disk cache after the first run). The eager forms
+(``compile=False``) are timed too, as ``stbp eager`` and ``slayer eager``; each fused row gives
+the share of its spikes (all layers) that equal its eager form's on the same input.
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from spikerl import TSLIF, SpikingMLP, uniform_encode
 from spikerl.agents import AnnActor, SpikingActor
 
 SIZES = [21, 512, 512, 512, 4]
-BACKENDS = ["stbp", "bptt", "slayer"]
-COMPILED = {"stbp-compiled": "stbp", "slayer-compiled": "slayer"}  # opt-in fused path -> its eager twin
+BACKENDS = ["stbp", "bptt", "slayer"]  # the defaults: stbp and slayer fused
+EAGER = {"stbp eager": "stbp", "slayer eager": "slayer"}  # compile=False -> the backend
 
 
 def make_step(kind: str, time_steps: int, batch: int, seed: int = 0):
@@ -47,7 +49,8 @@ def make_step(kind: str, time_steps: int, batch: int, seed: int = 0):
     if kind == "ann":
         actor = AnnActor(SIZES)
     else:
-        actor = SpikingActor(SIZES, TSLIF(), kind, time_steps, check_inputs=False)
+        actor = SpikingActor(SIZES, TSLIF(), EAGER.get(kind, kind), time_steps, check_inputs=False,
+                             compile=kind not in EAGER)
 
     def loss() -> torch.Tensor:
         return (actor(state, generator) * upstream).sum()
@@ -80,8 +83,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=21, help="timed repeats per cell, taken in turns (median)")
     parser.add_argument("--threads", type=int, default=torch.get_num_threads())
     parser.add_argument("--json", type=Path, help="also write the rows as JSON here")
-    parser.add_argument("--no-compiled", dest="compiled", action="store_false",
-                        help="skip the opt-in torch.compile backends (they compile for a minute first)")
+    parser.add_argument("--no-eager", dest="eager", action="store_false",
+                        help="skip the eager (compile=False) forms of stbp and slayer")
     parser.add_argument("--child-peak", nargs=3, metavar=("KIND", "T", "BATCH"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -91,18 +94,20 @@ def main() -> None:
         return
 
     def child_peak(kind: str, t: int) -> int:
-        cmd = [sys.executable, __file__, "--threads", str(args.threads), "--child-peak", kind, str(t), str(args.batch)]
+        cmd = [sys.executable, "-m", "benchmarks.backends", "--threads", str(args.threads), "--child-peak", kind, str(t),
+               str(args.batch)]
         env = {**os.environ, "MALLOC_MMAP_THRESHOLD_": "131072"}
-        return int(subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout.strip())
+        return int(subprocess.run(cmd, check=True, capture_output=True, text=True, env=env,
+                                  cwd=Path(__file__).resolve().parents[1]).stdout.strip().splitlines()[-1])
 
-    def spike_agreement(kind: str, twin: str, t: int) -> float:
-        """Fraction of all layers' spikes that the fused path emits exactly like its eager twin."""
+    def spike_agreement(backend: str, t: int) -> float:
+        """Fraction of all layers' spikes that the fused form emits exactly like the eager one."""
         generator = torch.Generator().manual_seed(1)
-        net = SpikingMLP(SIZES, backend=twin, check_inputs=False)
+        net = SpikingMLP(SIZES, backend=backend, check_inputs=False, compile=False)
         spikes = uniform_encode(torch.rand(args.batch, SIZES[0], generator=generator), t, generator)
         with torch.no_grad():
             eager = torch.cat([s.flatten() for s in net.layer_spikes(spikes)])
-            net.backend = kind
+            net.compile = True
             fused = torch.cat([s.flatten() for s in net.layer_spikes(spikes)])
         return float((eager == fused).double().mean())
 
@@ -112,7 +117,7 @@ def main() -> None:
     print("-" * len(header))
     rows = []
     for t in args.steps:
-        kinds = ["ann", *BACKENDS, *(COMPILED if args.compiled else [])]
+        kinds = ["ann", *BACKENDS, *(EAGER if args.eager else [])]
         cells = {kind: make_step(kind, t, args.batch) for kind in kinds}
         times = interleaved_median_times({kind: step for kind, (_, step) in cells.items()}, args.repeats)
         ann_ms = 1e3 * times["ann"]
@@ -120,16 +125,16 @@ def main() -> None:
             loss, _ = cells[kind]
             ms = 1e3 * times[kind]
             saved = saved_for_backward_bytes(loss) / 2**20
-            # a fused path keeps what its eager twin keeps; its child would spend its time compiling
-            peak = child_peak(kind, t) / 2**20 if kind in ("ann", *BACKENDS) else float("nan")
-            target = f"<={t}" if kind.startswith("stbp") else ""
+            peak = child_peak(kind, t) / 2**20
+            target = f"<={t}" if kind == "stbp" else ""
             row = {"T": t, "backend": kind, "ms": ms, "ann_ms": ann_ms, "ratio_to_ann": ms / ann_ms,
                    "saved_mib": saved, "peak_mib": peak}
-            if kind in COMPILED:
-                row["spike_agreement_with_eager"] = spike_agreement(kind, COMPILED[kind], t)
+            fused = kind in EAGER.values()
+            if fused:
+                row["spike_agreement_with_eager"] = spike_agreement(kind, t)
             name = "ANN" if kind == "ann" else kind
             print(f"{t:>3} {name:>15} {ms:>10.2f} {ms / ann_ms:>7.2f} {target:>7} {saved:>10.1f} {peak:>9.1f}"
-                  + (f"   spikes equal to {COMPILED[kind]}: {100 * row['spike_agreement_with_eager']:.4f} %" if kind in COMPILED else ""))
+                  + (f"   spikes equal to eager: {100 * row['spike_agreement_with_eager']:.4f} %" if fused else ""))
             rows.append(row)
         by = {r["backend"]: r for r in rows if r["T"] == t}
         print(

@@ -26,8 +26,9 @@ class SpikingMLP(nn.Module):
             callable. It can be changed on a live network; parameters and ``state_dict`` do not
             depend on it.
         compile: run a named backend's fused form (``torch.compile``: the same spikes and
-            gradient; compiled on first use), where it has one, else its eager form. Can be
-            changed on a live network too.
+            gradient, compiled on first use and cached on disk), where it has one, else its
+            eager form; on by default, and eager wherever compiling is unavailable (see
+            :class:`spikerl.backends.common.FusedOrEager`). Can be changed on a live network too.
         check_inputs: scan every input for values other than 0/1. On by default; a training
             loop that feeds the library's own encoder may turn it off.
 
@@ -41,7 +42,7 @@ class SpikingMLP(nn.Module):
         neuron: NeuronSpec = TSLIF(),
         backend: BackendSpec = "stbp",
         check_inputs: bool = True,
-        compile: bool = False,
+        compile: bool = True,
     ):
         super().__init__()
         self.sizes = check_sizes("sizes", sizes)

@@ -276,8 +276,8 @@ def test_draws_are_generic():
 
 def test_stbp_would_catch_a_missing_reset_term():
     """The comparison has teeth: dropping the δv·Uᵗ·ġ·ḣ term of eqs. 21/24 breaks equality."""
-    from spikerl.backends.common import tslif_forward
-    from spikerl.backends.function import TSLIFLayerFunction
+    from spikerl.backends.common import tslif_fire_eagerly
+    from spikerl.backends.function import tslif_layer
 
     def no_reset_term(grad_spikes, voltages, neuron):
         h = neuron.surrogate_fn.derivative(voltages - neuron.threshold)
@@ -290,7 +290,7 @@ def test_stbp_would_catch_a_missing_reset_term():
         return grad
 
     def broken(spikes, weight, bias, neuron):
-        return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, tslif_forward, no_reset_term)
+        return tslif_layer(spikes, weight, bias, neuron, tslif_fire_eagerly, no_reset_term, compile=False)
 
     case = Case([8, 16, 16, 3], 10, 4, TSLIF(0.5, 0.75, 0.5), seed=7)
     net, x, upstream = case.build()
@@ -666,11 +666,15 @@ def test_hand_written_backends_save_compact_tensors(backend):
     layer = backends.get(backend)
     out, saved = saved_tensors(lambda: layer(x, weight, bias, TSLIF()))
     assert all(t.grad_fn is None for t in saved), "an autograd graph was saved"
-    bools = [t for t in saved if t.dtype == torch.bool]
-    assert len(bools) == 1 and bools[0].shape == x.shape
-    assert torch.equal(bools[0], x.detach().bool())
-    # nothing else as large as the input spikes is kept in a wide dtype
-    assert not any(t.shape == x.shape and t.dtype != torch.bool for t in saved)
+    from spikerl.backends.common import unpack_spikes
+
+    packed = [t for t in saved if t.dtype == torch.uint8]
+    assert len(packed) == 1 and packed[0].shape == (time_steps, batch, n_in // 8)  # a bit per input spike
+    assert torch.equal(unpack_spikes(packed[0], torch.float32), x.detach())
+    # nothing as large as the input spikes is kept in a wide dtype; of the output's size, only
+    # the input current (the voltages are recomputed from it)
+    assert not any(t.shape == x.shape and t.dtype != torch.uint8 for t in saved)
+    assert [t.dtype for t in saved if t.shape == (time_steps, batch, n_out)] == [torch.float32]
     # the only graph node is the layer's own Function
     assert out.grad_fn is not None
     nexts = {type(fn).__name__ for fn, _ in out.grad_fn.next_functions if fn is not None}
@@ -689,7 +693,7 @@ def test_stbp_saves_far_less_than_bptt():
         bytes_[backend] = saved_bytes(saved, list(net.parameters()))
         if backend == "stbp":
             assert all(t.grad_fn is None for t in saved)
-            assert sum(t.dtype == torch.bool for t in saved) == 3  # one input per layer
+            assert sum(t.dtype == torch.uint8 for t in saved) == 3  # one packed input per layer
     assert bytes_["stbp"] <= 0.5 * bytes_["bptt"], bytes_
 
 
@@ -738,16 +742,42 @@ def test_saved_input_is_compact_only_for_spikes(binary):
     net = SpikingMLP([4, 5], backend="stbp", check_inputs=False)
     with torch.autograd.graph.saved_tensors_hooks(lambda t: saved.append(t.dtype) or t, lambda t: t):
         net(x)
-    assert saved[0] == (torch.bool if binary else torch.float32)
+    assert saved[0] == (torch.uint8 if binary else torch.float32)  # spikes packed a bit each
 
 
 def test_in_place_forward_equals_the_pure_loop():
     """The eager (in-place) and compile-friendly storage plans run the same steps bit for bit."""
-    from spikerl.backends.common import tslif_forward, tslif_forward_in_place
+    from spikerl.backends.common import tslif_fire, tslif_fire_eagerly, tslif_forward, tslif_forward_in_place
 
     current = torch.randn(9, 4, 7, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+    kept = current.clone()
     neuron = TSLIF(0.3, 0.8, 0.4)
     spikes, voltages = tslif_forward(current, neuron)
     spikes_ip, voltages_ip = tslif_forward_in_place(current.clone(), neuron)
     assert 0 < spikes.mean() < 1
     assert torch.equal(spikes, spikes_ip) and torch.equal(voltages, voltages_ip)
+    # the forward's spikes-only plans: the same spikes, and the current (saved for the backward) untouched
+    assert torch.equal(tslif_fire(current, neuron), spikes) and torch.equal(tslif_fire_eagerly(current, neuron), spikes)
+    assert torch.equal(current, kept)
+
+
+def test_a_second_backward_through_a_spiking_layer_is_refused_not_wrong():
+    """The backward reuses the saved current's buffer for its gradient; autograd must notice."""
+    net = SpikingMLP([4, 6, 2], TSLIF(), backend="stbp", compile=False)
+    x = (torch.rand(3, 2, 4, generator=torch.Generator().manual_seed(0)) < 0.5).float()
+    loss = net(x).sum()
+    loss.backward(retain_graph=True)
+    with pytest.raises(RuntimeError, match="modified by an inplace operation"):
+        loss.backward()
+
+
+@settings(max_examples=60, deadline=None)
+@given(shape=st.lists(st.integers(1, 5), min_size=0, max_size=2), width=st.integers(1, 37), seed=st.integers(0, 2**16))
+def test_packed_spikes_unpack_to_themselves_at_any_width(shape, width, seed):
+    from spikerl.backends.common import pack_spikes, unpack_spikes
+
+    spikes = (torch.rand(*shape, width, generator=torch.Generator().manual_seed(seed)) < 0.5).float()
+    packed = pack_spikes(spikes)
+    assert packed.dtype == torch.uint8 and packed.shape == (*shape, -(-width // 8))
+    assert torch.equal(unpack_spikes(packed, torch.float32)[..., :width], spikes)
+    assert not unpack_spikes(packed, torch.float32)[..., width:].any()  # the padding is zeros

@@ -51,7 +51,9 @@ def test_a_cpu_generator_feeds_any_device_with_the_numbers_it_gives_the_cpu():
 
 @needs_cuda
 @pytest.mark.parametrize("backend, compile", [("bptt", False), ("stbp", False), ("slayer", False), ("stbp", True)])
-def test_every_backend_runs_on_cuda_with_the_cpus_spikes_and_gradient(backend, compile):
+def test_every_backend_runs_on_cuda_with_the_cpus_spikes_and_gradient(backend, compile, request):
+    if compile:
+        request.getfixturevalue("compiled")
     torch.manual_seed(0)
     net = SpikingMLP([6, 24, 3], TSLIF(0.5, 0.75, 0.5), backend=backend, compile=compile)
     with torch.no_grad():

@@ -35,9 +35,11 @@ def test_grid_spans_agent_backend_t_and_seed():
     names = [c.name for c in cells]
     assert names[:2] == ["ddpg-s0", "ddpg-s1"]  # DDPG has no backend or T: one cell per seed
     assert len(cells) == 2 + 2 * 2 * 2 and len(set(names)) == len(names)
-    assert "hddpg-slayer-T25-s1" in names
-    slayer = cells[names.index("hddpg-slayer-T25-s1")].spec
+    assert "hddpg-slayer-compiled-T25-s1" in names  # fused by default, and named so
+    slayer = cells[names.index("hddpg-slayer-compiled-T25-s1")].spec
     assert (slayer.agent, slayer.config.backend, slayer.config.time_steps, slayer.config.seed) == ("hddpg", "slayer", 25, 1)
+    eager = grid(["hddpg"], ["slayer"], [25], [1], overrides={"config.compile": False})[0]
+    assert eager.name == "hddpg-slayer-T25-s1" and eager.spec.config.compile is False
     # every cell is the preset with the sweep's overrides, its own fields on top
     paper = grid(["ddpg"], [], [], [2], "paper", {"task.sensor": "all-pixels"})[0].spec
     assert paper == resolve("paper", {"agent": "ddpg", "config.seed": 2, "task.sensor": "all-pixels"})

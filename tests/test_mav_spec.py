@@ -17,7 +17,7 @@ from mav_nav.task.task_settings import TaskSettings
 
 # A value other than the task preset's for each field a flag sets: applying it must change the field.
 OTHER_VALUES = {
-    "agent": "ddpg", "config.backend": "bptt", "config.compile": True, "config.device": "cuda:1", "config.time_steps": 7, "config.seed": 3, "config.gradient_steps": 2,
+    "agent": "ddpg", "config.backend": "bptt", "config.compile": False, "config.device": "cuda:1", "config.time_steps": 7, "config.seed": 3, "config.gradient_steps": 2,
     "config": {"batch_size": 64, "tau": 0.02}, "num_envs": 3, "max_steps": 99,
     "curriculum": [{"world": "train-2", "episodes": 5}, {"world": "eval-1", "episodes": 1}], "restart_noise": True,
     "task.history": [], "task.collision_distance": 0.75, "task.proximity_penalty": {"weight": 0.3, "band": 1.5, "over_pillars": True},

@@ -83,7 +83,7 @@ class AgentConfig:
     gamma: float = 0.99
     time_steps: int = 5  # T of the spiking actor
     backend: str = "stbp"
-    compile: bool = False  # the backend's fused (torch.compile) form where it has one: same spikes and gradient
+    compile: bool = True  # the backend's fused (torch.compile) form where it has one: same spikes and gradient
     decay_current: float = 0.5
     decay_voltage: float = 0.75
     threshold: float = 0.5

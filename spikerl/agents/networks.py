@@ -16,7 +16,7 @@ class SpikingActor(nn.Module):
     """HDDPG's actor: uniform encoding (eq. 3) → SpikingMLP (eq. 4–5) → rate decoding (eq. 6)."""
 
     def __init__(self, sizes: Sequence[int], neuron: TSLIF, backend: str, time_steps: int, check_inputs: bool = False,
-                 compile: bool = False):
+                 compile: bool = True):
         super().__init__()
         self.net = SpikingMLP(sizes, neuron, backend, check_inputs=check_inputs, compile=compile)
         self.time_steps = time_steps

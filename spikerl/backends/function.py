@@ -1,13 +1,15 @@
 """One hand-written autograd Function for a TS-LIF layer, shared by ``stbp`` and ``slayer``.
 
-The forward runs eq. 5 through :func:`~spikerl.backends.common.tslif_forward`; the backward is
+The forward runs eq. 5 through :func:`~spikerl.backends.common.tslif_fire`; the backward is
 written by hand and records no autograd graph. What differs between the two backends is only the
-*temporal credit*: the map from ∂L/∂Oᵗ (all t) to the gradient of the layer's input current
-Iᵗ = W Oₙ₋₁ᵗ + b (all t). It is passed in as a function.
+*temporal credit*: the map from ∂L/∂Oᵗ (all t) and the voltages Uᵗ to the gradient of the layer's
+input current Iᵗ = W Oₙ₋₁ᵗ + b (all t). It is passed in as a function.
 
-Saved for the backward: the input spikes as bool (one byte each; a graded input is kept as it
-came), the voltages Uᵗ and a reference to the weight — nothing else; output spikes are recomputed as ``U > u_th``, which is exactly how
-the forward produced them.
+Saved for the backward: the input spikes packed a bit each (a graded input is kept as it came), the input current Iᵗ and a reference to the weight — nothing else. The backward recomputes
+the voltages from the current by eq. 5 (fused, in the same pass as the credit; they are never
+stored) and writes ∂L/∂I over the current; output spikes are recomputed as ``U > u_th``, which is
+exactly how the forward produced them. A second backward through the same graph
+(``retain_graph=True``) is refused by autograd's in-place check, since the current is gone.
 """
 
 from __future__ import annotations
@@ -17,13 +19,19 @@ from typing import Callable, Optional
 import torch
 from torch.autograd.function import once_differentiable
 
-from spikerl.backends.common import affine_backward, affine_current, compact_spikes
+from spikerl.backends.common import (TemporalCredit, affine_backward, affine_current, credit_in_place, maybe_fused,
+                                     pack_spikes, unpack_spikes)
 from spikerl.neurons import TSLIF
 
-TemporalCredit = Callable[[torch.Tensor, torch.Tensor, TSLIF], torch.Tensor]
-"""``(grad_spikes [T,B,N], voltages [T,B,N], neuron) -> grad_input_current [T,B,N]``."""
-Recurrence = Callable[[torch.Tensor, TSLIF], tuple[torch.Tensor, torch.Tensor]]
-"""``(input_current [T,B,N], neuron) -> (spikes, voltages)``: eq. 5 over t, eager or compiled."""
+Recurrence = Callable[[torch.Tensor, TSLIF], torch.Tensor]
+"""``(input_current [T,B,N], neuron) -> spikes``: eq. 5 over t, eager or fused, the current unchanged."""
+
+# The packing kernels compiled for each layer width apart: with one kernel for symbolic widths
+# (the input layer's and the hidden layers' differ), unpacking took 4× as long. They run only when
+# a graph is built, so the shapes are few (a training run's batch, T and widths).
+STATIC = False
+
+__all__ = ["Recurrence", "TSLIFLayerFunction", "TemporalCredit", "tslif_layer"]
 
 
 class TSLIFLayerFunction(torch.autograd.Function):
@@ -37,17 +45,19 @@ class TSLIFLayerFunction(torch.autograd.Function):
         bias: Optional[torch.Tensor],
         neuron: TSLIF,
         recurrence: Recurrence,
-        temporal_credit: TemporalCredit,
+        temporal_credit: Callable[[torch.Tensor, torch.Tensor, TSLIF], None],
+        compile: bool,
     ) -> torch.Tensor:
         current = affine_current(spikes, weight, bias)
-        out, voltages = recurrence(current, neuron)
-        compact = compact_spikes(spikes)
         # A graded input (possible when the caller switched the 0/1 scan off) must not be
         # replayed as spikes in eq. 27: keep it as it came. The output of another layer of this
         # kind is 0/1 by construction, so only outside inputs pay for the scan.
         from_layer = isinstance(spikes.grad_fn, TSLIFLayerFunction._backward_cls)
-        saved = compact if from_layer or bool(torch.eq(spikes, compact).all()) else spikes
-        ctx.save_for_backward(saved, weight, voltages)
+        binary = from_layer or bool(((spikes == 0) | (spikes == 1)).all())
+        ctx.save_for_backward(maybe_fused(pack_spikes, compile, STATIC)(spikes) if binary else spikes, weight, current)
+        ctx.packed = binary
+        ctx.compile = compile
+        out = recurrence(current, neuron)  # after packing: its temporaries are gone by then
         ctx.neuron = neuron
         ctx.temporal_credit = temporal_credit
         return out
@@ -55,10 +65,11 @@ class TSLIFLayerFunction(torch.autograd.Function):
     @staticmethod
     @once_differentiable
     def backward(ctx, grad_spikes: torch.Tensor):  # type: ignore[override]
-        spikes_in, weight, voltages = ctx.saved_tensors
-        grad_current = ctx.temporal_credit(grad_spikes.contiguous(), voltages, ctx.neuron)
-        grad_in, grad_w, grad_b = affine_backward(grad_current, spikes_in, weight, ctx.needs_input_grad[:3])
-        return grad_in, grad_w, grad_b, None, None, None
+        spikes_in, weight, current = ctx.saved_tensors
+        ctx.temporal_credit(grad_spikes.contiguous(), current, ctx.neuron)  # current now holds ∂L/∂I
+        unpack = maybe_fused(unpack_spikes, ctx.compile, STATIC) if ctx.packed else None
+        grad_in, grad_w, grad_b = affine_backward(current, spikes_in, weight, ctx.needs_input_grad[:3], unpack)
+        return grad_in, grad_w, grad_b, None, None, None, None
 
 
 def tslif_layer(
@@ -68,12 +79,15 @@ def tslif_layer(
     neuron: TSLIF,
     recurrence: Recurrence,
     temporal_credit: TemporalCredit,
+    compile: bool,
 ) -> torch.Tensor:
-    """A hand-written-backward TS-LIF layer; without a graph to build (no_grad, target or acting
-    networks) only the forward runs and nothing is saved."""
+    """A hand-written-backward TS-LIF layer whose gradient takes ``temporal_credit`` (fused with
+    the voltages' recomputation when ``compile``); without a graph to build (no_grad, target or
+    acting networks) only the forward runs and nothing is saved."""
     wants_graph = torch.is_grad_enabled() and (
         spikes.requires_grad or weight.requires_grad or (bias is not None and bias.requires_grad)
     )
     if not wants_graph:
-        return recurrence(affine_current(spikes, weight, bias), neuron)[0]
-    return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, recurrence, temporal_credit)
+        return recurrence(affine_current(spikes, weight, bias), neuron)
+    return TSLIFLayerFunction.apply(spikes, weight, bias, neuron, recurrence, credit_in_place(temporal_credit, compile),
+                                    compile)

@@ -12,11 +12,11 @@ so the neuron's ``detach_reset`` changes nothing here.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import torch
 
-from spikerl.backends.common import forward_recurrence
+from spikerl.backends.common import fire_recurrence
 from spikerl.backends.function import tslif_layer
 from spikerl.neurons import TSLIF, ExponentialPDF, Surrogate, SurrogateLike, as_surrogate
 
@@ -45,8 +45,8 @@ def causal_kernel_matrix(neuron: TSLIF, time_steps: int, dtype: torch.dtype) -> 
 class SlayerBackend:
     """The ``slayer`` backend; ``surrogate`` is SLAYER's ρ (exponential PDF by default).
 
-    ``compiled=True`` (registered as ``"slayer-compiled"``) runs the forward recurrence through
-    ``torch.compile``, as :class:`~spikerl.backends.stbp.StbpBackend` does.
+    ``compiled=True`` (the registered fused form, the default) fuses the forward recurrence and
+    the backward's credit through ``torch.compile``, as :class:`~spikerl.backends.stbp.StbpBackend` does.
     """
 
     surrogate: SurrogateLike = ExponentialPDF()
@@ -55,10 +55,11 @@ class SlayerBackend:
     def __post_init__(self) -> None:
         object.__setattr__(self, "surrogate", as_surrogate(self.surrogate))
 
-    def current_grad(self, grad_spikes: torch.Tensor, voltages: torch.Tensor, neuron: TSLIF) -> torch.Tensor:
+    def current_grad(self, grad_spikes: torch.Tensor, voltages: Sequence[torch.Tensor], neuron: TSLIF) -> torch.Tensor:
         """∂L/∂Iᵗ = Σₖ εₖ · ρ(Uᵗ⁺ᵏ − u_th) · ∂L/∂Oᵗ⁺ᵏ, one ``[T, T]`` matmul along time."""
         surrogate: Surrogate = self.surrogate  # type: ignore[assignment]
-        grad_linear = grad_spikes * surrogate.derivative(voltages - neuron.threshold)
+        grad_linear = torch.stack([grad_spikes[t] * surrogate.derivative(voltages[t] - neuron.threshold)
+                                   for t in range(grad_spikes.shape[0])])
         kernel = causal_kernel_matrix(neuron, grad_spikes.shape[0], grad_spikes.dtype)
         return (kernel.t() @ grad_linear.view(grad_linear.shape[0], -1)).view_as(grad_linear)
 
@@ -66,5 +67,4 @@ class SlayerBackend:
         self, spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
     ) -> torch.Tensor:
         """One TS-LIF layer: ``[T, B, in]`` spikes → ``[T, B, out]`` spikes, SLAYER gradient."""
-        recurrence = forward_recurrence(self.compiled)
-        return tslif_layer(spikes, weight, bias, neuron, recurrence, self.current_grad)
+        return tslif_layer(spikes, weight, bias, neuron, fire_recurrence(self.compiled), self.current_grad, self.compiled)

@@ -8,16 +8,16 @@ elementwise recurrence over t.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Optional, Sequence
 
 import torch
 
-from spikerl.backends.common import forward_recurrence, maybe_compiled
+from spikerl.backends.common import fire_recurrence
 from spikerl.backends.function import tslif_layer
 from spikerl.neurons import TSLIF
 
 
-def stbp_current_grad(grad_spikes: torch.Tensor, voltages: torch.Tensor, neuron: TSLIF) -> torch.Tensor:
+def stbp_current_grad(grad_spikes: torch.Tensor, voltages: Sequence[torch.Tensor], neuron: TSLIF) -> torch.Tensor:
     """∂L/∂Cᵗ for all t from the spatial ∂L/∂Oᵗ (``grad_spikes``) by eqs. 15–26.
 
     ``grad_spikes[t]`` is the spatial term of ∂L/∂Oᵗ: (1/T)·∂L/∂a at the output layer (eqs. 15,
@@ -59,11 +59,12 @@ def stbp_current_grad(grad_spikes: torch.Tensor, voltages: torch.Tensor, neuron:
 
 @dataclass(frozen=True)
 class StbpBackend:
-    """The ``stbp`` backend. ``compiled=True`` (registered as ``"stbp-compiled"``) runs the same
-    forward recurrence and backward scans through ``torch.compile``, fusing each into one pass;
-    it is opt-in because the first call of each shape compiles for seconds, and because fused
-    float arithmetic is not guaranteed to round like the eager kernels (benchmarks/backends.py
-    measures the spike agreement)."""
+    """The ``stbp`` backend. ``compiled=True`` (the registered fused form, which
+    ``compile=True`` picks and which is the default) runs the same forward recurrence and
+    backward scans through ``torch.compile``, fusing each into one pass, with the eager loops
+    wherever compiling is unavailable. Fused float arithmetic is not guaranteed to round like the
+    eager kernels: tests/test_compiled.py checks equal spikes and gradients to float rounding,
+    and benchmarks/backends.py measures the spike agreement."""
 
     compiled: bool = False
 
@@ -71,10 +72,7 @@ class StbpBackend:
         self, spikes: torch.Tensor, weight: torch.Tensor, bias: Optional[torch.Tensor], neuron: TSLIF
     ) -> torch.Tensor:
         """One TS-LIF layer: ``[T, B, in]`` spikes → ``[T, B, out]`` spikes, STBP gradient."""
-        return tslif_layer(
-            spikes, weight, bias, neuron,
-            forward_recurrence(self.compiled), maybe_compiled(stbp_current_grad, self.compiled),
-        )
+        return tslif_layer(spikes, weight, bias, neuron, fire_recurrence(self.compiled), stbp_current_grad, self.compiled)
 
 
 stbp_layer = StbpBackend()

@@ -84,7 +84,7 @@ class SpikingActorSettings:
     hidden: tuple[int, ...] = (256, 256)
     time_steps: int = 5
     backend: str = "stbp"
-    compile: bool = False
+    compile: bool = True
     observation_population: int = 0
     action_population: int = 1
     decay_current: float = 0.5
@@ -200,7 +200,7 @@ class SpikingTD3Policy(TD3Policy):
 
     - ``hidden`` [(256, 256)]: the actor's hidden widths (``net_arch`` sizes the critics only);
     - ``time_steps`` [5]: T; ``backend`` ["stbp"]: a name from :func:`spikerl.backends.available`
-      (registered in the process that loads the model, too); ``compile`` [False]: its fused form;
+      (registered in the process that loads the model, too); ``compile`` [True]: its fused form where it has one;
     - ``observation_population`` [0]: 0 for eq. 2's channels, K ≥ 2 for K Gaussian receptive
       fields per dimension; ``action_population`` [1]: rate channels per action polarity;
     - ``decay_current``, ``decay_voltage``, ``threshold``, ``surrogate``, ``detach_reset``: the
@@ -235,7 +235,7 @@ class SpikingTD3Policy(TD3Policy):
         hidden: Sequence[int] = (256, 256),
         time_steps: int = 5,
         backend: str = "stbp",
-        compile: bool = False,
+        compile: bool = True,
         observation_population: int = 0,
         action_population: int = 1,
         decay_current: float = 0.5,

@@ -6,7 +6,7 @@
     python -m mav_nav evaluate --checkpoint runs/hddpg-stbp-T5-s0/checkpoint.pt --worlds eval-1 eval-2 --out results/
     python -m mav_nav export --checkpoint examples/mav_nav/policies/hddpg-stbp-T5.pt --out actor.nir
     python -m mav_nav energy --checkpoint examples/mav_nav/policies/hddpg-stbp-T5.pt examples/mav_nav/policies/ddpg.pt
-    python -m mav_nav sweep --spec paper --agents ddpg hddpg --backends stbp bptt slayer --compile --time-steps 5 --seeds 0 1 2
+    python -m mav_nav sweep --spec paper --agents ddpg hddpg --backends stbp bptt slayer --time-steps 5 --seeds 0 1 2
     python -m mav_nav plot --runs runs/* --out figures/
     python -m mav_nav ship --run runs/hddpg-stbp-T5-s0 --out examples/mav_nav/policies/hddpg-stbp-T5.pt --command-line "..."
     python -m mav_nav upgrade runs/old-run                  # embed a spec in runs made before specs
@@ -317,7 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
     axes.add_argument(GRID_AXES["agent"], dest="agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"],
                       help="agents")
     axes.add_argument(GRID_AXES["config.backend"], dest="backends", nargs="+", default=["stbp", "bptt", "slayer"],
-                      help="spiking backends (with --compile, each runs its fused form where it has one)")
+                      help="spiking backends (each runs its fused form where it has one, unless --no-compile)")
     axes.add_argument(GRID_AXES["config.time_steps"], dest="time_steps", type=_positive_int, nargs="+", default=[5, 10, 15, 20, 25],
                       help="T of the spiking actor")
     axes.add_argument(GRID_AXES["config.seed"], dest="seeds", type=int, nargs="+", default=[0, 1, 2], help="seeds")

@@ -313,9 +313,9 @@ def _stage(text: str) -> dict:
     raise argparse.ArgumentTypeError(f"must be WORLD:EPISODES with EPISODES an int >= 1, got {text!r}")
 
 
-def _switch(flag: str, field: str, help: str) -> Flag:
-    """A flag that switches a bool field on (absent: the spec's value stands)."""
-    return Flag(flag, field, help, {"action": "store_true"}, value=lambda parsed: True,
+def _switch(flag: str, field: str, help: str, to: bool = True) -> Flag:
+    """A flag that sets a bool field ``to`` a value (absent: the spec's value stands)."""
+    return Flag(flag, field, help, {"action": "store_true"}, value=lambda parsed: to,
                 tokens=lambda value: [])
 
 
@@ -326,8 +326,9 @@ FLAGS: tuple[Flag, ...] = (
     Flag("--backend", "config.backend", "spiking backend (stbp, bptt, slayer, or one you registered)", {}),
     Flag("--device", "config.device", "where the networks and the updates run: cpu, cuda, cuda:N or auto (the "
          "simulators stay on the CPU; a run may resume on another device)", {}),
-    _switch("--compile", "config.compile", "run the backend's fused torch.compile form where it has one (stbp, slayer): "
-            "the same spikes and gradient, faster after a compile of about 30 s"),
+    _switch("--no-compile", "config.compile", "run the backends' eager loops instead of their fused torch.compile "
+            "forms (stbp, slayer: the same spikes and gradient; the fused form compiles in about 20 s once per "
+            "machine, then about 4 s per process, and is eager wherever compiling is unavailable)", to=False),
     Flag("--time-steps", "config.time_steps", "T of the spiking actor", {"type": _positive_int}),
     Flag("--seed", "config.seed", "seed of the agent's networks, noise and replay sampling", {"type": int}),
     Flag("--gradient-steps", "config.gradient_steps", "gradient updates per vector step", {"type": _positive_int}),
