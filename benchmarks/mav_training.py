@@ -3,9 +3,10 @@
     python -m benchmarks.mav_training                      # 1 and 2 torch threads
     python -m benchmarks.mav_training --run runs/hddpg-stbp-T5-s0 --threads 1
     python -m benchmarks.mav_training --run runs/hddpg-stbp-compiled-T5-s0   # that run's setup (its history, config)
+    python -m benchmarks.mav_training --spec shipped --threads 2 --split   # the shipped recipe, one update split
 
 Times the parts of one vector step of ``python -m mav_nav train`` with the task's config
-(paper sizes, batch 256) for DDPG and HDDPG on the stbp and stbp-compiled backends: stepping
+(paper sizes, batch 256) for DDPG and HDDPG on stbp (fused, the default) and stbp eager: stepping
 ``--envs`` simulators (take-off resets amortized at their measured rate), choosing the
 exploring actions for all of them, one gradient update (``gradient_steps`` per vector step),
 and the logging row every ``log_interval`` steps (amortized). All rows of a thread count are
@@ -32,12 +33,16 @@ from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from mav_nav.task.pieces import check_history, make_env
 from mav_nav.experiment.results import CELL_FIELDS
 from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
-from mav_nav.experiment.spec import resolve
+from mav_nav.experiment.spec import RunSpec, resolve
 from mav_nav.experiment.training import make_agent, run_progress, run_spec
 
 from benchmarks.common import median_time
 
-ROWS = (("DDPG", "ddpg", None), ("HDDPG stbp", "hddpg", "stbp"), ("HDDPG stbp-compiled", "hddpg", "stbp-compiled"))
+ROWS = (("DDPG", "ddpg", {}), ("HDDPG stbp", "hddpg", {"backend": "stbp"}),
+        ("HDDPG stbp eager", "hddpg", {"backend": "stbp", "compile": False}))
+"""(label, agent, config fields): stbp as the agents run it by default (fused), and its eager form."""
+SPLIT = ("sample", "target", "critic", "critic_step", "actor", "actor_step", "soft_update")
+"""The parts of ``train_step``, by their ``torch.profiler`` labels ``update/<part>``."""
 
 
 def simulation_ms(envs: int, steps: int, settings: TaskSettings, world: str = "train-2") -> float:
@@ -56,11 +61,12 @@ def simulation_ms(envs: int, steps: int, settings: TaskSettings, world: str = "t
     return 1e3 * float(np.mean(samples[steps // 10:]))  # mean: resets are rare but part of the cost
 
 
-def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int, settings: TaskSettings,
-                   departures: dict[str, Any]) -> dict[str, float]:
+def agent_parts_ms(agent_name: str, fields: dict[str, Any], envs: int, repeats: int, settings: TaskSettings,
+                   departures: dict[str, Any], split: bool = False) -> dict[str, float]:
     """Median ms of acting for ``envs`` observations, one update (the mean over a cycle of
-    ``policy_delay`` critic updates and its one actor update), and one logging row."""
-    agent = make_agent(resolve(overrides={"agent": agent_name, "config": {**departures, **({"backend": backend} if backend else {})},
+    ``policy_delay`` critic updates and its one actor update), and one logging row; with
+    ``split``, also the mean ms per update of each part of it (:data:`SPLIT`), from the profiler."""
+    agent = make_agent(resolve(overrides={"agent": agent_name, "config": {**departures, **fields},
                                           "task": settings.record()}))
     cfg = agent.config
     space = agent.observation_space
@@ -89,6 +95,13 @@ def agent_parts_ms(agent_name: str, backend: str | None, envs: int, repeats: int
     parts = {name: 1e3 * median_time(fn, repeats) for name, fn in (("act", act), ("update", update), ("log", log_row))}
     parts["log"] *= envs / cfg.log_interval  # one row per log_interval env steps
     parts["update"] *= cfg.gradient_steps / cfg.policy_delay
+    if split:
+        with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as profile:
+            for _ in range(repeats):
+                update()
+        totals = {e.key: e.cpu_time_total for e in profile.key_averages()}
+        updates = repeats * cfg.policy_delay
+        parts |= {f"update/{name}": totals.get(f"update/{name}", 0.0) / 1e3 / updates for name in SPLIT}
     return parts
 
 
@@ -99,10 +112,9 @@ def actual_run(run_dir: Path) -> tuple[int, float]:
     return steps, sum(s["seconds"] for s in progress["completed"])
 
 
-def run_setup(run_dir: Path) -> tuple[TaskSettings, dict[str, Any]]:
-    """A run's task settings and its config's departures from the task's (the grid's cell keys
-    aside), which every timed agent then takes."""
-    spec = run_spec(run_dir)
+def run_setup(spec: RunSpec) -> tuple[TaskSettings, dict[str, Any]]:
+    """A run spec's task settings and its config's departures from the task's (the grid's cell
+    keys aside), which every timed agent then takes."""
     reference = resolve(overrides={"agent": spec.agent}).config.to_dict()
     departures = {k: v for k, v in spec.config.to_dict().items() if k not in CELL_FIELDS and v != reference[k]}
     return spec.task, departures
@@ -118,13 +130,16 @@ def main() -> None:
                         help="the env's history offsets (default: training's; none: the paper's state); not with --run")
     parser.add_argument("--run", type=Path,
                         help="a run directory whose setup to time and whose step count to project the curriculum from")
+    parser.add_argument("--spec", help="a preset (e.g. shipped) or spec file whose setup to time; not with --run")
+    parser.add_argument("--split", action="store_true",
+                        help="also split one update into its parts (profiler labels; the profiler adds a little to each)")
     parser.add_argument("--json", type=Path, help="also write the table as JSON here")
     args = parser.parse_args()
 
-    if args.run and args.history is not None:
-        parser.error("--history: a --run's setup names its own history; give one or the other")
-    if args.run:
-        settings, departures = run_setup(args.run)
+    if sum(x is not None and x is not False for x in (args.run, args.history, args.spec)) > 1:
+        parser.error("--run, --spec and --history each name the setup; give one of them")
+    if args.run or args.spec:
+        settings, departures = run_setup(run_spec(args.run) if args.run else resolve(args.spec))
     else:
         settings, departures = TaskSettings(history=check_history(DEFAULT_HISTORY if args.history is None else args.history)), {}
     sim = simulation_ms(args.envs, args.sim_steps, settings)
@@ -139,9 +154,9 @@ def main() -> None:
     table = []
     for threads in args.threads:
         torch.set_num_threads(threads)
-        for label, name, backend in ROWS:
-            parts = agent_parts_ms(name, backend, args.envs, args.repeats, settings, departures)
-            total = sim + sum(parts.values())
+        for label, name, fields in ROWS:
+            parts = agent_parts_ms(name, fields, args.envs, args.repeats, settings, departures, args.split)
+            total = sim + sum(v for k, v in parts.items() if not k.startswith("update/"))
             row = {"threads": threads, "agent": label, "sim_ms": sim, **{f"{k}_ms": v for k, v in parts.items()},
                    "total_ms": total, "env_steps_per_s": 1e3 * args.envs / total}
             if steps:
@@ -150,6 +165,11 @@ def main() -> None:
             print(f"{threads:>7} {label:>20} {sim:>7.1f} {parts['act']:>7.1f} {parts['update']:>9.1f} {parts['log']:>7.2f} "
                   f"{total:>8.1f} {100 * parts['update'] / total:>7.0f}% {row['env_steps_per_s']:>11.0f}"
                   + (f" {row['projected_minutes']:>13.1f}" if steps else ""), flush=True)
+    if args.split:
+        print(f"\none update split into its parts (mean ms per update; policy_delay averaged in):\n"
+              f"{'threads':>7} {'agent':>20} " + " ".join(f"{name:>11}" for name in SPLIT))
+        for row in table:
+            print(f"{row['threads']:>7} {row['agent']:>20} " + " ".join(f"{row[f'update/{name}_ms']:>11.2f}" for name in SPLIT))
     if args.json:
         args.json.write_text(json.dumps({"envs": args.envs, "history": list(history), "settings": settings.record(),
                                          "config_departures": departures, "run": str(args.run) if args.run else None,

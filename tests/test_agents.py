@@ -163,8 +163,9 @@ def test_inverted_gradients_drop_the_push_past_a_bound_and_keep_the_push_back():
 @pytest.mark.parametrize("cls", [DDPG, HDDPG])
 @pytest.mark.parametrize("invert", [False, True])
 def test_invert_gradients_stands_between_the_actor_and_the_critic_in_the_actor_update(cls, invert, monkeypatch):
-    # a stand-in that cuts the gradient: if its output is what the critic reads, the actor cannot move
-    monkeypatch.setattr(agent_module, "inverted_gradients", lambda rates: rates.detach())
+    # a stand-in that cuts the gradient (to zeros: the loss still has a graph to run backward
+    # through): if its output is what the critic reads, the actor cannot move
+    monkeypatch.setattr(agent_module, "inverted_gradients", lambda rates: rates * 0 + rates.detach())
     env = pendulum()
     agent = make(cls, env, invert_gradients=invert, learning_starts=10**6)
     agent.learn(env, 40, progress_bar=False)
@@ -592,3 +593,29 @@ def test_an_asymmetric_critic_resumes_exactly(cls, tmp_path):
         for p, q in zip(module.state_dict().values(), resumed._modules()[name].state_dict().values()):
             assert torch.equal(p, q), f"{name} differs after resume"
     np.testing.assert_array_equal(whole.replay.next_critic_extras[:90], resumed.replay.next_critic_extras[:90])
+
+
+def test_frozen_stops_weight_gradients_not_the_gradient_through_and_restores_them():
+    from spikerl.agents.losses import frozen
+
+    net = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Linear(4, 1))
+    net[1].bias.requires_grad_(False)  # a parameter frozen by its owner stays frozen
+    x = torch.randn(5, 3, requires_grad=True)
+    with pytest.raises(RuntimeError, match="inside"):
+        with frozen(net):
+            net(x).sum().backward()
+            assert all(p.grad is None for p in net.parameters()) and x.grad is not None
+            raise RuntimeError("inside")
+    assert [p.requires_grad for p in net.parameters()] == [True, True, True, False]
+
+
+def test_the_actor_update_leaves_the_critic_gradient_its_own_loss_made(monkeypatch):
+    env = pendulum()
+    agent = make(DDPG, env, learning_starts=10**6)
+    agent.learn(env, 40, progress_bar=False)
+    steps = []
+    monkeypatch.setattr(agent.critic_optimizer, "step", lambda: steps.append([p.grad.clone() for p in agent.critic.parameters()]))
+    agent.train_step()
+    after_actor = [p.grad for p in agent.critic.parameters()]
+    assert all(torch.equal(a, b) for a, b in zip(steps[0], after_actor))  # the actor's pass added nothing
+    assert all(p.requires_grad for p in agent.critic.parameters())

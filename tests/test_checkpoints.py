@@ -405,3 +405,19 @@ def test_kill_9_then_resume_loses_at_most_the_steps_since_the_last_checkpoint(tm
     # nothing before the checkpoint was lost: the resumed run went on from its steps
     assert saved_steps > 0 and agent.num_timesteps > saved_steps
     assert stale_temporaries(out / "checkpoint.pt") == []
+
+
+def test_a_checkpoint_made_before_adams_fused_step_resumes_with_the_fused_step(tmp_path):
+    agent = trained(DDPG, steps=300, learning_starts=100, batch_size=32)
+    path = agent.save(tmp_path / "a.pt")
+    record, tensors = read_checkpoint(path)
+    for groups in record["optimizers"].values():
+        for group in groups:
+            group["fused"] = None  # what files written by the loop-over-parameters Adam hold
+    save_checkpoint(tmp_path / "old.pt", record, tensors)
+    loaded = DDPG.load(tmp_path / "old.pt")
+    assert all(g["fused"] is True for opt in (loaded.actor_optimizer, loaded.critic_optimizer) for g in opt.param_groups)
+    state = agent.critic_optimizer.state_dict()["state"]
+    assert all(torch.equal(state[i]["exp_avg"], entry["exp_avg"])
+               for i, entry in loaded.critic_optimizer.state_dict()["state"].items())
+    loaded.train_step()  # and the fused step runs on the restored moments

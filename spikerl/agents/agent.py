@@ -18,13 +18,14 @@ from typing import Any, Callable, Optional, Sequence
 import gymnasium as gym
 import numpy as np
 import torch
+from torch.profiler import record_function
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from tqdm.auto import tqdm
 
 from spikerl.agents.checkpoint import CheckpointError, architecture_problems, read_checkpoint, save_checkpoint
 from spikerl.agents.config import AgentConfig, resolve_device
-from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, inverted_gradients, smoothed_rates,
-                                  soft_update_, td_target)
+from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, frozen, inverted_gradients,
+                                  smoothed_rates, soft_update_, td_target)
 from spikerl.agents.metrics import MetricsLogger
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import FIELDS as REPLAY_FIELDS, ReplayBuffer
@@ -35,6 +36,7 @@ from spikerl.validation import check_int
 # 1: a pickle (refused now; spikerl.convert converts it); 2: safetensors and a JSON record.
 CHECKPOINT_FORMAT = 2
 ADAM_STATE = {"step", "exp_avg", "exp_avg_sq"}
+OPTIMIZER_EXECUTION = ("foreach", "fused")  # how Adam's step runs: the loading agent's own, whatever the file says
 COUNTERS = ("num_timesteps", "num_updates", "num_episodes", "exploration_start")  # per parameter, as torch.optim.Adam keeps it (no amsgrad)
 # Where an env puts what only an asymmetric critic sees, in the info of every reset and step.
 CRITIC_OBSERVATION_KEY = "critic_observation"
@@ -127,8 +129,12 @@ class ActorCriticAgent:
         self.twin_critic_target = copy.deepcopy(self.twin_critic)
         for target, _ in self._target_pairs():
             target.requires_grad_(False)
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr)
-        self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr)
+        # Adam's fused kernel (one pass over all parameters) where torch has one: ~7x faster on the
+        # CPU than the loop over parameters, with the same update up to float rounding
+        fused = self.device.type in ("cpu", "cuda")
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=fused)
+        self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr,
+                                                 fused=fused)
         self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim, extra_dim)
         # on the device, so that its draws never cross it
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)  # encoding, noise, exploration
@@ -237,12 +243,17 @@ class ActorCriticAgent:
     # ----------------------------------------------------------------- learning
     def train_step(self) -> dict:
         """One gradient update of the critic(s) on a sampled minibatch; of the actor, then the soft
-        update of the targets, on every ``policy_delay``-th call (every call by default)."""
+        update of the targets, on every ``policy_delay``-th call (every call by default).
+
+        Its parts carry ``torch.profiler`` labels (``update/sample``, ``update/target``,
+        ``update/critic``, ``update/critic_step``, ``update/actor``, ``update/actor_step``,
+        ``update/soft_update``; benchmarks/mav_training.py --split times them)."""
         cfg = self.config
         update = self.num_updates + 1
-        batch = self.replay.sample(cfg.batch_size, self.rng, self.device)
-        critic_states = torch.cat((batch.states, batch.critic_extras), dim=1)
-        with torch.no_grad():
+        with record_function("update/sample"):
+            batch = self.replay.sample(cfg.batch_size, self.rng, self.device)
+            critic_states = torch.cat((batch.states, batch.critic_extras), dim=1)
+        with torch.no_grad(), record_function("update/target"):
             # eq. 10: the target spiking actor sees its own encoding of s′
             next_rates = self.actor_target(batch.next_states, self.generator)
             if cfg.target_noise_std > 0:
@@ -252,27 +263,35 @@ class ActorCriticAgent:
             if self.twin_critic_target is not None:
                 next_q = clipped_double_q(next_q, self.twin_critic_target(next_critic_states, next_rates))
             target = td_target(batch.rewards, batch.terminated, next_q, cfg.gamma)
-        q = self.critic(critic_states, batch.rates)
-        loss_critic = critic_loss(q, target)
-        if self.twin_critic is not None:  # both critics fit the one shared target; the logged loss is their sum
-            loss_critic = loss_critic + critic_loss(self.twin_critic(critic_states, batch.rates), target)
-        self._check_loss("critic", loss_critic, update)
-        self.critic_optimizer.zero_grad(set_to_none=True)
-        loss_critic.backward()
-        self.critic_optimizer.step()
+        with record_function("update/critic"):
+            q = self.critic(critic_states, batch.rates)
+            loss_critic = critic_loss(q, target)
+            if self.twin_critic is not None:  # both critics fit the one shared target; the logged loss is their sum
+                loss_critic = loss_critic + critic_loss(self.twin_critic(critic_states, batch.rates), target)
+            self._check_loss("critic", loss_critic, update)
+            self.critic_optimizer.zero_grad(set_to_none=True)
+            loss_critic.backward()
+        with record_function("update/critic_step"):
+            self.critic_optimizer.step()
         row = {"critic_loss": loss_critic.item(), "mean_q": q.mean().item()}
 
         if update % cfg.policy_delay == 0:
-            rates = self.actor(batch.states, self.generator)
-            if cfg.invert_gradients:
-                rates = inverted_gradients(rates)
-            loss_actor = actor_loss(self.critic(critic_states, rates))
-            self._check_loss("actor", loss_actor, update)
-            self.actor_optimizer.zero_grad(set_to_none=True)
-            loss_actor.backward()
-            self.actor_optimizer.step()
-            for target_module, source in self._target_pairs():
-                soft_update_(target_module, source, cfg.tau)
+            with record_function("update/actor"):
+                rates = self.actor(batch.states, self.generator)
+                if cfg.invert_gradients:
+                    rates = inverted_gradients(rates)
+                # eq. 11 moves the actor alone: the critic's own weight gradients would be computed
+                # only to be thrown away by its next zero_grad, so it is frozen for this pass
+                with frozen(self.critic):
+                    loss_actor = actor_loss(self.critic(critic_states, rates))
+                    self._check_loss("actor", loss_actor, update)
+                    self.actor_optimizer.zero_grad(set_to_none=True)
+                    loss_actor.backward()
+            with record_function("update/actor_step"):
+                self.actor_optimizer.step()
+            with record_function("update/soft_update"):
+                for target_module, source in self._target_pairs():
+                    soft_update_(target_module, source, cfg.tau)
             row["actor_loss"] = loss_actor.item()
         self.num_updates = update
         return row
@@ -671,7 +690,8 @@ class ActorCriticAgent:
                 problems.append(f"optimizer {name} has param groups {stored!r}, not of this agent's networks")
                 continue
             bad_settings = [f"{key}={group.get(key)!r}" for group, own_group in zip(stored, own["param_groups"])
-                            for key, value in own_group.items() if key != "params" and not _same_kind(group.get(key), value)]
+                            for key, value in own_group.items()
+                            if key not in ("params", *OPTIMIZER_EXECUTION) and not _same_kind(group.get(key), value)]
             if bad_settings or any(set(g) != set(o) for g, o in zip(stored, own["param_groups"])):
                 problems.append(f"optimizer {name} has settings {bad_settings or [sorted(g) for g in stored]} that "
                                 f"{type(optimizer).__name__} does not take")
@@ -699,8 +719,11 @@ class ActorCriticAgent:
                         problems.append(f"optimizer {name} state {index}/{field} is not finite")
             # JSON made the betas a list; Adam reads them as a pair either way
             # in parameter order, as the optimizer made it (the tensors come back sorted by name)
+            # how the step runs (fused kernel or not) is this agent's, not the file's: it follows the device
             states[name] = {"state": dict(sorted(entries.items())), "param_groups": [
-                {**g, **({"betas": tuple(g["betas"])} if "betas" in g else {})} for g in stored]}
+                {**g, **({"betas": tuple(g["betas"])} if "betas" in g else {}),
+                 **{key: own_group[key] for key in OPTIMIZER_EXECUTION if key in own_group}}
+                for g, own_group in zip(stored, own["param_groups"])]}
         return states
 
 

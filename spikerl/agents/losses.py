@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+from typing import Iterator
+
 import torch
 from torch import nn
 
@@ -61,7 +64,24 @@ def actor_loss(q: torch.Tensor) -> torch.Tensor:
 
 @torch.no_grad()
 def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
-    """φ′ ← η·φ + (1 − η)·φ′ in place for every parameter, eq. 12."""
-    for t, s in zip(target.parameters(), source.parameters()):
+    """φ′ ← η·φ + (1 − η)·φ′ in place for every parameter, eq. 12 (all parameters in one
+    multi-tensor call each, the same arithmetic as one parameter at a time)."""
+    targets, sources = list(target.parameters()), list(source.parameters())
+    with torch.no_grad():
         # eq. 12
-        t.mul_(1 - tau).add_(s, alpha=tau)
+        torch._foreach_mul_(targets, 1 - tau)
+        torch._foreach_add_(targets, sources, alpha=tau)
+
+
+@contextmanager
+def frozen(module: nn.Module) -> Iterator[None]:
+    """``module``'s parameters with ``requires_grad`` off inside the block (gradients still flow
+    through it to its inputs), restored afterwards."""
+    parameters = [p for p in module.parameters() if p.requires_grad]
+    for p in parameters:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in parameters:
+            p.requires_grad_(True)
