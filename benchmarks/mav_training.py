@@ -38,7 +38,7 @@ from mav_nav.experiment.training import make_agent, run_progress, run_spec
 
 from benchmarks.common import median_time
 
-ROWS = (("DDPG", "ddpg", {}), ("HDDPG stbp", "hddpg", {"backend": "stbp"}),
+ROWS = (("DDPG", "ddpg", {}), ("HDDPG stbp", "hddpg", {"backend": "stbp", "compile": True}),
         ("HDDPG stbp eager", "hddpg", {"backend": "stbp", "compile": False}))
 """(label, agent, config fields): stbp as the agents run it by default (fused), and its eager form."""
 SPLIT = ("sample", "target", "critic", "critic_step", "actor", "actor_step", "soft_update")
