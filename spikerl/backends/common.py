@@ -110,7 +110,8 @@ class FusedOrEager:
             except Exception as error:  # noqa: BLE001 - any failure of the compiler: eager decides below
                 result = self.eager(*args)
                 self.available = False
-                logger.debug("torch.compile failed for %s (%s: %s); running it eagerly", getattr(self.eager, "__name__", self.eager), type(error).__name__, error)
+                logger.debug("torch.compile failed for %s (%s: %s); running it eagerly",
+                             getattr(self.eager, "__name__", self.eager), type(error).__name__, error)
                 return result
         return self.eager(*args)
 
