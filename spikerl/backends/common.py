@@ -97,11 +97,11 @@ class FusedOrEager:
     pure, so a failed compiled call has changed nothing.
     """
 
-    def __init__(self, fused: Callable, eager: Callable, dynamic: Optional[bool] = None) -> None:
+    def __init__(self, fused: Callable, eager: Callable) -> None:
         self.eager = eager
         self.available = True
         use_persistent_compile_cache()
-        self._compiled = torch.compile(fused, dynamic=dynamic)
+        self._compiled = torch.compile(fused)
 
     def __call__(self, *args):
         if self.available:
@@ -117,15 +117,14 @@ class FusedOrEager:
 
 
 @functools.cache
-def fused(fn: Callable, eager: Optional[Callable] = None, dynamic: Optional[bool] = None) -> FusedOrEager:
-    """The fused form of ``fn`` (falling back to ``eager``, default ``fn``), built once per pair;
-    ``dynamic`` is torch.compile's (None: shapes turn symbolic once a second one is seen)."""
-    return FusedOrEager(fn, eager or fn, dynamic)
+def fused(fn: Callable, eager: Optional[Callable] = None) -> FusedOrEager:
+    """The fused form of ``fn`` (falling back to ``eager``, default ``fn``), built once per pair."""
+    return FusedOrEager(fn, eager or fn)
 
 
-def maybe_fused(fn: Callable, compile: bool, dynamic: Optional[bool] = None) -> Callable:
+def maybe_fused(fn: Callable, compile: bool) -> Callable:
     """``fn`` itself, or its fused form when ``compile``."""
-    return fused(fn, dynamic=dynamic) if compile else fn
+    return fused(fn) if compile else fn
 
 
 def fire_recurrence(compile: bool) -> Callable[[torch.Tensor, TSLIF], torch.Tensor]:

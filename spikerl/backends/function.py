@@ -26,11 +26,6 @@ from spikerl.neurons import TSLIF
 Recurrence = Callable[[torch.Tensor, TSLIF], torch.Tensor]
 """``(input_current [T,B,N], neuron) -> spikes``: eq. 5 over t, eager or fused, the current unchanged."""
 
-# The packing kernels compiled for each layer width apart: with one kernel for symbolic widths
-# (the input layer's and the hidden layers' differ), unpacking took 4× as long. They run only when
-# a graph is built, so the shapes are few (a training run's batch, T and widths).
-STATIC = False
-
 __all__ = ["Recurrence", "TSLIFLayerFunction", "TemporalCredit", "tslif_layer"]
 
 
@@ -54,7 +49,7 @@ class TSLIFLayerFunction(torch.autograd.Function):
         # kind is 0/1 by construction, so only outside inputs pay for the scan.
         from_layer = isinstance(spikes.grad_fn, TSLIFLayerFunction._backward_cls)
         binary = from_layer or bool(((spikes == 0) | (spikes == 1)).all())
-        ctx.save_for_backward(maybe_fused(pack_spikes, compile, STATIC)(spikes) if binary else spikes, weight, current)
+        ctx.save_for_backward(maybe_fused(pack_spikes, compile)(spikes) if binary else spikes, weight, current)
         ctx.packed = binary
         ctx.compile = compile
         out = recurrence(current, neuron)  # after packing: its temporaries are gone by then
@@ -67,7 +62,7 @@ class TSLIFLayerFunction(torch.autograd.Function):
     def backward(ctx, grad_spikes: torch.Tensor):  # type: ignore[override]
         spikes_in, weight, current = ctx.saved_tensors
         ctx.temporal_credit(grad_spikes.contiguous(), current, ctx.neuron)  # current now holds ∂L/∂I
-        unpack = maybe_fused(unpack_spikes, ctx.compile, STATIC) if ctx.packed else None
+        unpack = maybe_fused(unpack_spikes, ctx.compile) if ctx.packed else None
         grad_in, grad_w, grad_b = affine_backward(current, spikes_in, weight, ctx.needs_input_grad[:3], unpack)
         return grad_in, grad_w, grad_b, None, None, None, None
 
