@@ -68,6 +68,41 @@ def test_batches_of_any_size_agree():
     assert any(o.outcome == "truncated" for o in whole)  # 60 steps are too few for some pairs
 
 
+def test_a_bounded_pool_of_simulators_flies_every_episode_as_a_simulator_per_pair():
+    whole = evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, max_steps=60)
+    for simulators in (1, 3):
+        counting = CountingPolicy()
+        pooled = evaluate_pairs(counting, "eval-1", PAIRS, max_steps=60, simulators=simulators)
+        for before, after in zip(whole, pooled):
+            assert (after.index, after.outcome, after.steps, after.total_reward, after.path_length) == \
+                   (before.index, before.outcome, before.steps, before.total_reward, before.path_length)
+            np.testing.assert_array_equal(after.trajectory, before.trajectory)
+        assert set(counting.shapes) == {(len(PAIRS), 21)}  # a row per pair at every call, in flight or not
+    assert len(counting.shapes) < sum(o.steps for o in whole)  # 3 simulators: some episodes fly together
+
+
+def test_a_policy_with_per_row_state_is_told_the_rows_in_flight():
+    class Tracking:
+        def __init__(self):
+            self.rows = []
+
+        def reset(self, batch_size):
+            pass
+
+        def in_flight(self, rows):
+            self.rows.append(list(rows))
+
+        def __call__(self, obs):
+            return np.tile([0.05, 0.0, 0.0], (len(obs), 1))
+
+    policy = Tracking()
+    outcomes = evaluate_pairs(policy, "eval-1", PAIRS[:3], max_steps=2, simulators=2)
+    assert [o.steps for o in outcomes] == [2, 2, 2]
+    assert policy.rows == [[0, 1], [0, 1], [2], [2]]  # the third waits for a simulator
+    with pytest.raises(ValueError, match="simulators=2 below the batch size 3 needs a policy with an in_flight"):
+        evaluate_pairs(ScriptedPolicy(), "eval-1", PAIRS[:3], max_steps=2, simulators=2)
+
+
 def test_stateful_policies_are_reset_per_batch():
     class Stateful:
         def __init__(self):
@@ -87,6 +122,8 @@ def test_stateful_policies_are_reset_per_batch():
 def test_bad_sizes_are_named():
     with pytest.raises(ValueError, match="batch_size must be an int >= 1, got 0"):
         evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, batch_size=0)
+    with pytest.raises(ValueError, match="simulators must be an int >= 1, got 0"):
+        evaluate_pairs(StraightLinePolicy(), "eval-1", PAIRS, simulators=0)
     with pytest.raises(TypeError, match="size must be an int >= 1, got bool True"):
         MAVNavBatch("eval-1", True)
     with pytest.raises(ValueError, match="render_mode must be None, got 'human'"):

@@ -1,26 +1,80 @@
 """The main job: fly the shipped pretrained policies over the stored evaluation pairs.
 
-    python -m mav_nav demo                 # both shipped policies, eval-1 and eval-2, 100 pairs each
+    python -m mav_nav demo                 # both shipped policies, eval-1, eval-2 and eval-3, 100 pairs each
 
 Evaluates ``policies/hddpg-stbp-T5.pt`` and ``policies/ddpg.pt`` (made by this project's own
 ``train`` command; each file embeds its run spec and how it was trained), prints the success rate, mean distance
 and mean speed beside the paper's numbers, and writes the trajectory figures (Figs. 12–13 style).
+
+Each (policy, world) evaluation is one job, and the jobs run in ``workers`` processes at once (one
+core each), each flying its world's pairs as one batch on a bounded pool of ``simulators``
+pybullet clients (:func:`~mav_nav.task.batched.evaluate_pairs`): every episode ends as it would in
+one process with a client per pair, and what is printed is the same.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
+
+from tqdm.auto import tqdm
 
 from spikerl.agents.checkpoint import checkpoint_metadata
 
 from mav_nav.experiment.results import PAPER_SUCCESS, digest_evaluation, method_label, spec_variant
 from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, evaluate
+from mav_nav.sim.worlds import load_pairs
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 SHIPPED_POLICIES: tuple[str, ...] = ("hddpg-stbp-T5.pt", "ddpg.pt")
 WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
+# Worker processes: the machine's two cores. Simulators per worker: each pybullet client holds
+# about 30 MB; 20 of them keep two workers and this process under 1.5 GB in all, at the cost of
+# more policy calls than a client per pair (every call has a row per pair, in flight or not).
+WORKERS = 2
+SIMULATORS = 20
+
+_finished: Any = None  # a worker's queue of finished episodes, for the progress bar in the parent
+
+
+def _start_worker(finished: Any) -> None:
+    import torch
+
+    global _finished
+    _finished = finished
+    torch.set_num_threads(1)  # one core per worker; the actions are the same for any thread count
+
+
+def _evaluate_job(checkpoint: Path, world: str, eval_dir: Path, pairs: Optional[int], simulators: int) -> None:
+    evaluate(checkpoint, world, eval_dir, pairs=pairs, simulators=simulators,
+             on_episode=lambda outcome: _finished.put(1))
+
+
+def _evaluate_all(jobs: list[tuple[Path, str, Path]], pairs: Optional[int], workers: int, simulators: int) -> None:
+    """Run the evaluation ``jobs`` (checkpoint, world, output directory) in ``workers`` processes,
+    with one progress bar over all their episodes."""
+    episodes = sum(len(load_pairs(world)[:pairs]) for _, world, _ in jobs)
+    with tqdm(total=episodes, desc=f"flying {len(jobs)} evaluations", unit="episode") as bar:
+        if workers == 1:
+            for checkpoint, world, eval_dir in jobs:
+                evaluate(checkpoint, world, eval_dir, pairs=pairs, simulators=simulators,
+                         on_episode=lambda outcome: bar.update())
+            return
+        # spawn, not fork: the parent has torch loaded, whose threads a forked child would not have
+        context = multiprocessing.get_context("spawn")
+        finished = context.SimpleQueue()
+        with ProcessPoolExecutor(workers, mp_context=context, initializer=_start_worker, initargs=(finished,)) as pool:
+            futures = [pool.submit(_evaluate_job, *job, pairs, simulators) for job in jobs]
+            while not all(f.done() for f in futures) or not finished.empty():
+                while not finished.empty():
+                    finished.get()
+                    bar.update()
+                time.sleep(0.2)
+            for future in futures:
+                future.result()  # a worker's exception, raised here
 
 
 def _paper(method: str, world: str) -> str:
@@ -32,8 +86,10 @@ def _paper(method: str, world: str) -> str:
 
 
 def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path = POLICY_DIR,
-             policies: Sequence[str] = SHIPPED_POLICIES, worlds: Sequence[str] = WORLDS) -> dict:
-    """Evaluate ``policies`` on ``worlds``; print the table; write figures into ``out_dir``.
+             policies: Sequence[str] = SHIPPED_POLICIES, worlds: Sequence[str] = WORLDS, workers: int = WORKERS,
+             simulators: int = SIMULATORS) -> dict:
+    """Evaluate ``policies`` on ``worlds`` in ``workers`` processes (1: in this one) with at most
+    ``simulators`` pybullet clients each; print the table; write figures into ``out_dir``.
 
     Returns the digest-shaped result (``{"runs": [...]}``) the figures were drawn from.
     """
@@ -42,16 +98,16 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
     out_dir = Path(out_dir)
     runs = []
     started = time.monotonic()
-    for name in policies:
-        checkpoint = policy_dir / name
+    checkpoints = [policy_dir / name for name in policies]
+    for checkpoint in checkpoints:
         if not checkpoint.is_file():
             raise FileNotFoundError(f"shipped policy {checkpoint} is missing")
+    _evaluate_all([(checkpoint, world, out_dir / checkpoint.stem) for checkpoint in checkpoints for world in worlds],
+                  pairs, workers, simulators)
+    for name, checkpoint in zip(policies, checkpoints):
         spec = checkpoint_spec(checkpoint)
         spiking = spec.agent != "ddpg"
-        eval_dir = out_dir / Path(name).stem
-        for world in worlds:
-            evaluate(checkpoint, world, eval_dir, pairs=pairs, progress_bar=True)
-        evaluation, kept = digest_evaluation(eval_dir)
+        evaluation, kept = digest_evaluation(out_dir / checkpoint.stem)
         runs.append({"run": Path(name).stem, "method": method_label(spec.agent, spec.config.backend if spiking else None),
                      "time_steps": spec.config.time_steps if spiking else None, "seed": spec.config.seed,
                      "evaluation": evaluation, "trajectories": kept, "variant": spec_variant(spec),

@@ -331,26 +331,40 @@ class EvaluationPolicy:
     """A batched deterministic policy ``obs [B, 21] -> actions [B, 3]`` for :func:`evaluate_pairs`.
 
     Every episode gets its own encoder generator, seeded from ``seed`` and the episode's index
-    in the order :func:`evaluate_pairs` runs the pairs, so a pair's outcome does not depend on the
-    batch size or on which other pairs share its batch.
+    in the order :func:`evaluate_pairs` runs the pairs, and it draws only while its episode is in
+    flight (:meth:`in_flight`; the other rows draw from a spare one), so a pair's outcome does
+    not depend on the batch size, on which other pairs share its batch, or on how many
+    simulators fly them.
     """
 
     def __init__(self, agent: ActorCriticAgent, seed: int = 0):
         self.agent, self.seed = agent, seed
         self.generators: list[torch.Generator] = []
         self.episodes_started = 0
+        self._spare = torch.Generator().manual_seed(seed)
+        self._rows: Optional[Sequence[int]] = None  # None: every row is in flight
 
     def reset(self, batch_size: int) -> None:
         """Called by :func:`evaluate_pairs` before each batch of ``batch_size`` episodes."""
         first = self.episodes_started
         self.generators = [torch.Generator().manual_seed(self.seed * 1_000_003 + first + k) for k in range(batch_size)]
         self.episodes_started += batch_size
+        self._rows = None
+
+    def in_flight(self, rows: Sequence[int]) -> None:
+        """Called by :func:`evaluate_pairs` before each call: the rows whose episodes are flying."""
+        self._rows = rows
 
     def __call__(self, observations: np.ndarray) -> np.ndarray:
         """One batched actor call for all rows of the current batch."""
         if len(self.generators) != len(observations):
             raise RuntimeError(f"reset({len(observations)}) must be called before a batch of {len(observations)} episodes")
-        return self.agent.predict(observations, deterministic=True, generator=self.generators)[0]
+        generators = self.generators
+        if self._rows is not None:
+            generators = [self._spare] * len(generators)
+            for row in self._rows:
+                generators[row] = self.generators[row]
+        return self.agent.predict(observations, deterministic=True, generator=generators)[0]
 
 
 def outcome_record(outcome: EpisodeOutcome) -> dict:
@@ -384,10 +398,13 @@ def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
 
 
 def evaluate(checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Optional[int] = None, seed: int = 0,
-             progress_bar: bool = False) -> dict:
+             progress_bar: bool = False, simulators: Optional[int] = None,
+             on_episode: Optional[Callable[[EpisodeOutcome], None]] = None) -> dict:
     """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all), on
-    the observation its embedded spec names (:func:`checkpoint_spec`); ``progress_bar`` shows
-    the episodes as they end.
+    the observation its embedded spec names (:func:`checkpoint_spec`), all pairs as one batch;
+    ``progress_bar`` shows the episodes as they end and ``on_episode`` is called with each.
+    ``simulators`` caps the pybullet clients alive at once (:func:`evaluate_pairs`; default one
+    per pair, about 30 MB each); the outcomes are the same for any number.
 
     Writes ``episodes-<world name>.jsonl`` (one row per episode, with its trajectory) and
     ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last, and
@@ -401,7 +418,7 @@ def evaluate(checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Opt
     agent = load_for_inference(checkpoint)
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
     outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs=task.observation_kwargs(),
-                              progress_bar=progress_bar)
+                              simulators=simulators, progress_bar=progress_bar, on_episode=on_episode)
     out_dir = Path(out_dir)
     rows = "".join(json.dumps(outcome_record(outcome)) + "\n" for outcome in outcomes).encode()
     atomic_write(out_dir / f"episodes-{name}.jsonl", lambda f: f.write(rows))

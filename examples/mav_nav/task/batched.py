@@ -1,10 +1,11 @@
 """Many episodes at once: a vector of pybullet DIRECT clients and a batched evaluation loop.
 
 :func:`evaluate_pairs` runs a policy over start/goal pairs (a world's 100 stored evaluation pairs
-by default) with exactly one policy call per control step for all episodes still flying, so a
-spiking actor evaluates a whole batch per call. The simulators step one after another in this
-process: on a shared machine that is the honest use of one core, and the aggregate rate is that
-of a single env (``benchmarks/env_speed.py`` measures both).
+by default) with exactly one policy call per control step for all episodes in flight, so a
+spiking actor evaluates a whole batch per call; a bounded pool of simulators may fly a batch's
+episodes in turn, for memory (each pybullet client holds about 30 MB). The simulators step one
+after another in this process: on a shared machine that is the honest use of one core, and the
+aggregate rate is that of a single env (``benchmarks/env_speed.py`` measures both).
 """
 
 from __future__ import annotations
@@ -106,23 +107,36 @@ def evaluate_pairs(
     pairs: Sequence[Pair | Mapping[str, Any]] | None = None,
     *,
     batch_size: int | None = None,
+    simulators: int | None = None,
     max_steps: int = DEFAULT_MAX_STEPS,
     env_kwargs: Mapping[str, Any] | None = None,
     observe: Callable[[np.ndarray], None] | None = None,
     progress_bar: bool = False,
+    on_episode: Callable[[EpisodeOutcome], None] | None = None,
 ) -> list[EpisodeOutcome]:
     """Fly ``policy`` from every pair's start to its goal; one policy call per control step.
 
     ``policy(obs)`` gets the ``[B, 21]`` float32 observations of a batch of B episodes and returns
     ``[B, 3]`` actions (numpy, a CPU tensor, anything ``np.asarray`` takes). Row k is the same
     episode for the whole batch (so a policy may keep per-row memory); rows of episodes that
-    have ended repeat their last observation and their actions are ignored. A policy with a
-    ``reset(batch_size)`` method has it called before each batch. ``pairs`` defaults to the
-    world's stored evaluation pairs. ``batch_size`` (default: all pairs) caps the number of
-    simultaneous simulators; more pairs are run in consecutive batches. ``observe``, if given,
-    is called at every control step with a copy of the observations of the episodes still
-    running (the ones whose actions count). ``progress_bar`` counts the episodes as they end.
-    Returns one :class:`EpisodeOutcome` per pair, in the pairs' order.
+    have ended repeat their last observation, rows of episodes not yet begun are zeros, and
+    their actions are ignored. A policy with a ``reset(batch_size)`` method has it called before
+    each batch. ``pairs`` defaults to the world's stored evaluation pairs. ``batch_size``
+    (default: all pairs) is the number of rows B; more pairs are run in consecutive batches.
+
+    ``simulators`` (default: B) caps the pybullet clients alive at once, each about 30 MB: with
+    fewer than B, a batch's episodes wait in the pairs' order for a simulator that another
+    episode has finished with, and the policy is still called with all B rows, so that a
+    float policy whose matmuls round by batch shape acts on each row as it would with B
+    simulators. A policy that keeps per-row state must then know which rows count: it needs an
+    ``in_flight(rows)`` method, called before every call with the ascending rows of the episodes
+    in flight (the others' state must stay as it is). Every episode's outcome is the same for any
+    ``simulators``; only the number of policy calls grows.
+
+    ``observe``, if given, is called at every control step with a copy of the observations of the
+    episodes in flight (the ones whose actions count). ``progress_bar`` counts the episodes as
+    they end, and ``on_episode`` is called with each as it ends. Returns one
+    :class:`EpisodeOutcome` per pair, in the pairs' order.
     """
     world = load_world(world)
     pairs = load_pairs(world) if pairs is None else [pair_from(p, f"pairs[{i}]") for i, p in enumerate(pairs)]
@@ -130,25 +144,43 @@ def evaluate_pairs(
         raise ValueError("pairs must not be empty")
     size = len(pairs) if batch_size is None else check_int("batch_size", batch_size, minimum=1)
     size = min(size, len(pairs))
-    batch = MAVNavBatch(world, size, max_steps=max_steps, **dict(env_kwargs or {}))
+    pool = size if simulators is None else min(check_int("simulators", simulators, minimum=1), size)
+    tracks_rows = hasattr(policy, "in_flight")
+    if pool < size and hasattr(policy, "reset") and not tracks_rows:
+        raise ValueError(f"simulators={pool} below the batch size {size} needs a policy with an in_flight(rows) "
+                         f"method, since {type(policy).__name__} keeps per-row state (it has reset)")
+    batch = MAVNavBatch(world, pool, max_steps=max_steps, **dict(env_kwargs or {}))
+    channels = batch.envs[0].observation_space.shape
     outcomes: list[EpisodeOutcome] = []
     bar = tqdm(total=len(pairs), desc=f"evaluating on {world.name}", unit="episode", disable=not progress_bar)
     try:
         for first in range(0, len(pairs), size):
             chunk = pairs[first:first + size]
-            obs, infos = batch.reset(chunk)
             if hasattr(policy, "reset"):
                 policy.reset(len(chunk))
-            active = list(range(len(chunk)))
-            trajectories = [[(*info["position"], info["yaw"])] for info in infos]
+            obs = np.zeros((len(chunk), *channels), dtype=np.float32)
+            trajectories: list[list[tuple[float, ...]]] = [[] for _ in chunk]
             rewards = [0.0] * len(chunk)
             finished: dict[int, EpisodeOutcome] = {}
-            while active:
+            waiting = iter(range(len(chunk)))
+            simulator_of: dict[int, int] = {}  # row in flight → its env in the batch
+
+            def begin(row: int, simulator: int) -> None:
+                obs[row], info = batch.envs[simulator].reset(options={"pair": chunk[row]})
+                trajectories[row].append((*info["position"], info["yaw"]))
+                simulator_of[row] = simulator
+
+            for simulator, row in zip(range(pool), waiting):
+                begin(row, simulator)
+            while simulator_of:
+                active = sorted(simulator_of)
                 if observe is not None:
                     observe(obs[active])  # fancy indexing copies: later steps do not change it
+                if tracks_rows:
+                    policy.in_flight(active)
                 actions = _check_actions(policy(obs), obs)
-                step_obs, step_rewards, _, truncated, step_infos = batch.step(actions[active], active)
-                still = []
+                step_obs, step_rewards, _, truncated, step_infos = batch.step(
+                    actions[active], [simulator_of[k] for k in active])
                 for row, k in enumerate(active):
                     info = step_infos[row]
                     obs[k] = step_obs[row]
@@ -156,14 +188,19 @@ def evaluate_pairs(
                     trajectories[k].append((*info["position"], info["yaw"]))
                     outcome = _outcome(info, bool(truncated[row]))
                     if outcome is None:
-                        still.append(k)
                         continue
                     finished[k] = EpisodeOutcome(
                         index=first + k, pair=chunk[k], outcome=outcome, steps=info["steps"],
                         total_reward=rewards[k], path_length=info["path_length"], mean_speed=info["mean_speed"],
                         final_distance=info["distance_to_goal"], trajectory=np.array(trajectories[k]))
+                    trajectories[k] = []
                     bar.update()
-                active = still
+                    if on_episode is not None:
+                        on_episode(finished[k])
+                    simulator = simulator_of.pop(k)
+                    following = next(waiting, None)
+                    if following is not None:
+                        begin(following, simulator)
             outcomes += [finished[k] for k in range(len(chunk))]
     finally:
         bar.close()
