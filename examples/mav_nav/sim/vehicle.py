@@ -112,10 +112,6 @@ def yaw_of(r: tuple[float, ...]) -> float:
     return math.atan2(r[3], r[0])
 
 
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
 def body_velocity_setpoint(v_xy: float, v_z: float, yaw: float) -> tuple[float, float, float]:
     """World-frame velocity setpoint for ``v_xy`` forward along heading ``yaw`` and ``v_z`` up.
 
@@ -163,7 +159,8 @@ def mix(thrust: float, tx: float, ty: float, tz: float, params: VehicleParams) -
         k = min(1.0, room[0] / aq, room[1] / aq)
         k = 0.0 if k < 0.0 else k
         f0, f1, f2, f3 = f0 + k * q, f1 + k * q, f2 - k * q, f3 - k * q
-    return (_clip(f0, 0.0, fmax), _clip(f1, 0.0, fmax), _clip(f2, 0.0, fmax), _clip(f3, 0.0, fmax))
+    return (0.0 if f0 < 0.0 else (fmax if f0 > fmax else f0), 0.0 if f1 < 0.0 else (fmax if f1 > fmax else f1),
+            0.0 if f2 < 0.0 else (fmax if f2 > fmax else f2), 0.0 if f3 < 0.0 else (fmax if f3 > fmax else f3))
 
 
 def unmix(f: tuple[float, float, float, float], params: VehicleParams) -> tuple[float, tuple[float, float, float]]:
@@ -187,10 +184,6 @@ def motor_lag(current: tuple[float, ...], commanded: tuple[float, ...],
     t0, t1, t2, t3 = commanded
     return (c0 + (t0 - c0) * (up if t0 > c0 else down), c1 + (t1 - c1) * (up if t1 > c1 else down),
             c2 + (t2 - c2) * (up if t2 > c2 else down), c3 + (t3 - c3) * (up if t3 > c3 else down))
-
-
-def _clip(x: float, low: float, high: float) -> float:
-    return low if x < low else (high if x > high else x)
 
 
 _SQRT2 = math.sqrt(2.0)
@@ -217,20 +210,29 @@ def controller_update(
     """
     g = gains
     vx, vy, vz = velocity
+    # The clips are written out (low if x < low else (high if x > high else x)), not calls: the
+    # cascade runs 12 times per agent step, and a call costs more than the comparison.
     # -- 1. velocity PID → acceleration setpoint (world) ---------------------------------------
     ex, ey, ez = velocity_setpoint[0] - vx, velocity_setpoint[1] - vy, velocity_setpoint[2] - vz
     lim = g.integral_limit
-    ix = _clip(state.integral[0] + g.vel_i_xy * ex * dt, -lim, lim)
-    iy = _clip(state.integral[1] + g.vel_i_xy * ey * dt, -lim, lim)
-    iz = _clip(state.integral[2] + g.vel_i_z * ez * dt, -lim, lim)
+    integral_x, integral_y, integral_z = state.integral
+    vel_i_xy = g.vel_i_xy
+    ix = integral_x + vel_i_xy * ex * dt
+    ix = -lim if ix < -lim else (lim if ix > lim else ix)
+    iy = integral_y + vel_i_xy * ey * dt
+    iy = -lim if iy < -lim else (lim if iy > lim else iy)
+    iz = integral_z + g.vel_i_z * ez * dt
+    iz = -lim if iz < -lim else (lim if iz > lim else iz)
     lvx, lvy, lvz = state.last_velocity
     # D on the measurement, not the error, so setpoint steps give no derivative kick (as PX4).
-    ax = g.vel_p_xy * ex + ix - g.vel_d_xy * (vx - lvx) / dt
-    ay = g.vel_p_xy * ey + iy - g.vel_d_xy * (vy - lvy) / dt
+    vel_p_xy, vel_d_xy = g.vel_p_xy, g.vel_d_xy
+    ax = vel_p_xy * ex + ix - vel_d_xy * (vx - lvx) / dt
+    ay = vel_p_xy * ey + iy - vel_d_xy * (vy - lvy) / dt
     az = g.vel_p_z * ez + iz - g.vel_d_z * (vz - lvz) / dt
     a_h = math.sqrt(ax * ax + ay * ay)
-    if a_h > g.max_horizontal_accel:
-        ax, ay = ax * g.max_horizontal_accel / a_h, ay * g.max_horizontal_accel / a_h
+    max_accel = g.max_horizontal_accel
+    if a_h > max_accel:
+        ax, ay = ax * max_accel / a_h, ay * max_accel / a_h
     # -- 2. acceleration → thrust direction b3 and collective thrust ---------------------------
     fz = az + GRAVITY
     fz = 0.1 * GRAVITY if fz < 0.1 * GRAVITY else fz  # never ask for a downward-pointing thrust
@@ -240,11 +242,14 @@ def controller_update(
         ax, ay = ax * max_h / f_h, ay * max_h / f_h
     norm = math.sqrt(ax * ax + ay * ay + fz * fz)
     b3x, b3y, b3z = ax / norm, ay / norm, fz / norm
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = r
     # Project on the current body z axis: thrust that is not yet aligned is not wasted sideways.
     max_total = 4 * params.max_motor_thrust
-    thrust = _clip(params.mass * (ax * r[2] + ay * r[5] + fz * r[8]), g.min_thrust_fraction * max_total, max_total)
+    min_total = g.min_thrust_fraction * max_total
+    thrust = params.mass * (ax * r2 + ay * r5 + fz * r8)
+    thrust = min_total if thrust < min_total else (max_total if thrust > max_total else thrust)
     # -- 3. desired attitude R_d = [b1 b2 b3] from b3 and the yaw setpoint ---------------------
-    yaw_sp = _wrap(state.yaw_setpoint + yaw_rate_setpoint * dt)
+    yaw_sp = (state.yaw_setpoint + yaw_rate_setpoint * dt + math.pi) % (2 * math.pi) - math.pi
     cx, cy = math.cos(yaw_sp), math.sin(yaw_sp)
     b2x, b2y, b2z = -b3z * cy, b3z * cx, b3x * cy - b3y * cx  # b3 × (cos ψ, sin ψ, 0)
     n2 = math.sqrt(b2x * b2x + b2y * b2y + b2z * b2z)
@@ -252,27 +257,30 @@ def controller_update(
     b1x, b1y, b1z = b2y * b3z - b2z * b3y, b2z * b3x - b2x * b3z, b2x * b3y - b2y * b3x
     # -- 4. attitude error e_R = ½ vee(R_dᵀR − RᵀR_d) → body-rate setpoint ---------------------
     # m_ij = b_i · (column j of R); R's columns are r[0::3], r[1::3], r[2::3]
-    m01 = b1x * r[1] + b1y * r[4] + b1z * r[7]
-    m02 = b1x * r[2] + b1y * r[5] + b1z * r[8]
-    m10 = b2x * r[0] + b2y * r[3] + b2z * r[6]
-    m12 = b2x * r[2] + b2y * r[5] + b2z * r[8]
-    m20 = b3x * r[0] + b3y * r[3] + b3z * r[6]
-    m21 = b3x * r[1] + b3y * r[4] + b3z * r[7]
+    m01 = b1x * r1 + b1y * r4 + b1z * r7
+    m02 = b1x * r2 + b1y * r5 + b1z * r8
+    m10 = b2x * r0 + b2y * r3 + b2z * r6
+    m12 = b2x * r2 + b2y * r5 + b2z * r8
+    m20 = b3x * r0 + b3y * r3 + b3z * r6
+    m21 = b3x * r1 + b3y * r4 + b3z * r7
     # yaw-rate feedforward in the body frame: Rᵀ (0, 0, ψ̇_sp) = ψ̇_sp · (row 2 of R)
-    kp, wmax = g.att_p, g.max_rate
-    wx_sp = _clip(-kp[0] * 0.5 * (m21 - m12) + r[6] * yaw_rate_setpoint, -wmax[0], wmax[0])
-    wy_sp = _clip(-kp[1] * 0.5 * (m02 - m20) + r[7] * yaw_rate_setpoint, -wmax[1], wmax[1])
-    wz_sp = _clip(-kp[2] * 0.5 * (m10 - m01) + r[8] * yaw_rate_setpoint, -wmax[2], wmax[2])
+    (kp0, kp1, kp2), (wmax0, wmax1, wmax2) = g.att_p, g.max_rate
+    wx_sp = -kp0 * 0.5 * (m21 - m12) + r6 * yaw_rate_setpoint
+    wx_sp = -wmax0 if wx_sp < -wmax0 else (wmax0 if wx_sp > wmax0 else wx_sp)
+    wy_sp = -kp1 * 0.5 * (m02 - m20) + r7 * yaw_rate_setpoint
+    wy_sp = -wmax1 if wy_sp < -wmax1 else (wmax1 if wy_sp > wmax1 else wy_sp)
+    wz_sp = -kp2 * 0.5 * (m10 - m01) + r8 * yaw_rate_setpoint
+    wz_sp = -wmax2 if wz_sp < -wmax2 else (wmax2 if wz_sp > wmax2 else wz_sp)
     # -- 5. rate loop → body torque τ = J K (ω_sp − ω) + ω × Jω ---------------------------------
     owx, owy, owz = angular_velocity
-    wx = r[0] * owx + r[3] * owy + r[6] * owz  # body rates ω_b = Rᵀ ω_world
-    wy = r[1] * owx + r[4] * owy + r[7] * owz
-    wz = r[2] * owx + r[5] * owy + r[8] * owz
+    wx = r0 * owx + r3 * owy + r6 * owz  # body rates ω_b = Rᵀ ω_world
+    wy = r1 * owx + r4 * owy + r7 * owz
+    wz = r2 * owx + r5 * owy + r8 * owz
     jx, jy, jz = params.inertia
-    kr = g.rate_p
-    tx = jx * kr[0] * (wx_sp - wx) + (jz - jy) * wy * wz
-    ty = jy * kr[1] * (wy_sp - wy) + (jx - jz) * wz * wx
-    tz = jz * kr[2] * (wz_sp - wz) + (jy - jx) * wx * wy
+    kr0, kr1, kr2 = g.rate_p
+    tx = jx * kr0 * (wx_sp - wx) + (jz - jy) * wy * wz
+    ty = jy * kr1 * (wy_sp - wy) + (jx - jz) * wz * wx
+    tz = jz * kr2 * (wz_sp - wz) + (jy - jx) * wx * wy
     # -- 6. mixer and motors ---------------------------------------------------------------------
     motors = motor_lag(state.motor_thrust, mix(thrust, tx, ty, tz, params), lag or motor_gains(dt, params))
     total, torque = unmix(motors, params)
