@@ -102,3 +102,34 @@ def test_bad_states_fail():
         normalize_state(np.array([1.0, 0, 0, 0, 0, np.nan] + [1.0] * 12))
     with pytest.raises(ValueError, match=r"6 \+ P"):
         normalize_state(np.ones(5))
+
+
+def plain_normalize_state(state: np.ndarray) -> np.ndarray:
+    """Eq. 2 as its first version computed it, quantity by quantity."""
+    state = np.asarray(state, dtype=np.float64)
+    r, theta, phi, v_xy, v_yaw, v_z = (state[..., i] for i in range(6))
+    out = np.empty(state.shape[:-1] + (state.shape[-1] + 3,))
+
+    def bipolar(x, scale, pair):
+        pair[..., 0] = np.maximum(x, 0.0) / scale
+        pair[..., 1] = np.maximum(-x, 0.0) / scale
+
+    with np.errstate(divide="ignore"):
+        out[..., 0] = observation.R_MIN / r
+        out[..., 1] = theta / math.pi
+        bipolar(phi, math.pi, out[..., 2:4])
+        out[..., 4] = v_xy / observation.V_XY_MAX
+        bipolar(v_yaw, observation.V_YAW_MAX, out[..., 5:7])
+        bipolar(v_z, observation.V_Z_MAX, out[..., 7:9])
+        out[..., 9:] = observation.D_MIN / state[..., 6:]
+    return np.clip(out, 0.0, 1.0).astype(np.float32)
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), batch=st.sampled_from([(), (1,), (7,), (2, 3)]), patches=st.sampled_from([1, 3, 12]))
+def test_normalize_state_matches_its_plain_version_bit_for_bit(seed, batch, patches):
+    rng = np.random.default_rng(seed)
+    state = rng.normal(0.0, 2.0, batch + (6 + patches,)) * rng.choice([0.0, -0.0, 1e-3, 1.0, 30.0], batch + (6 + patches,))
+    state[..., 0] = np.abs(state[..., 0])  # r and the depths are never negative
+    state[..., 6:] = np.abs(state[..., 6:])
+    assert normalize_state(state).tobytes() == plain_normalize_state(state).tobytes()

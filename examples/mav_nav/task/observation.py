@@ -10,6 +10,7 @@ Normalized s̃ (21 channels): [r̃, θ̃, φ̃⁺, φ̃⁻, ṽ_xy, ṽ_yaw⁺, 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -58,17 +59,26 @@ def raw_state(position: tuple[float, float, float], yaw: float, velocity: tuple[
     return np.concatenate((np.asarray(head, dtype=np.float64), np.asarray(depth_features, dtype=np.float64)))
 
 
-def _bipolar(x: np.ndarray, scale: float, out: np.ndarray) -> None:
-    """Eq. 2's bipolar pair of ``x`` into ``out[..., :2]``: max(x, 0)/scale, max(−x, 0)/scale."""
-    out[..., 0] = np.maximum(x, 0.0) / scale
-    out[..., 1] = np.maximum(-x, 0.0) / scale
+@functools.lru_cache(maxsize=None)
+def _eq2_layout(patches: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 2 channel by channel for P = ``patches``: the column of s each channel of s̃ reads, its
+    sign (−1: the negative half of a bipolar pair), whether it is half of a bipolar pair
+    (max(±x, 0)), its scale, and whether the scale is a minimum divided by the value (r̃ = r_min/r,
+    d̃ = d_min/d) rather than a maximum dividing it."""
+    source = [0, 1, 2, 2, 3, 4, 4, 5, 5] + list(range(6, 6 + patches))
+    sign = [1.0, 1.0, 1.0, -1.0, 1.0, 1.0, -1.0, 1.0, -1.0] + [1.0] * patches
+    bipolar = [False, False, True, True, False, True, True, True, True] + [False] * patches
+    scale = [R_MIN, math.pi, math.pi, math.pi, V_XY_MAX, V_YAW_MAX, V_YAW_MAX, V_Z_MAX, V_Z_MAX] + [D_MIN] * patches
+    inverse = [True] + [False] * 8 + [True] * patches
+    return np.array(source), np.array(sign), np.array(bipolar), np.array(scale), np.array(inverse)
 
 
 def normalize_state(state: np.ndarray) -> np.ndarray:
     """Eq. 2 for ``[..., 6 + P]`` states (P depth patches): ``[..., 9 + P]`` float32 in [0, 1].
 
     Layout: [r̃, θ̃, φ̃⁺, φ̃⁻, ṽ_xy, ṽ_yaw⁺, ṽ_yaw⁻, ṽ_z⁺, ṽ_z⁻, d̃₁ … d̃_P] (the ``*_CHANNEL(S)``
-    constants of this module).
+    constants of this module): r̃ = r_min/r, θ̃ = θ/π, φ̃± = max(±φ, 0)/π, ṽ_xy = v_xy/v_xy-max,
+    ṽ_yaw± = max(±v_yaw, 0)/v_yaw-max, ṽ_z± = max(±v_z, 0)/v_z-max, d̃ = d_min/d.
 
     Clipped into [0, 1]: r̃ = r_min/r and d̃ = d_min/d exceed 1 when r < r_min (only at the very
     end of a successful episode, since the goal counts as reached at 0.54 m) or d < d_min (a
@@ -76,26 +86,24 @@ def normalize_state(state: np.ndarray) -> np.ndarray:
     overshoot past the setpoint limits. The Box must hold, and a channel at 1 already spikes at
     every time step under the Bernoulli encoder (eq. 3), so clipping loses nothing the SNN sees.
 
-    This is numpy, not :func:`spikerl.coding.bipolar`: it runs on every env step, and the three
-    bipolar pairs through torch took ~35 µs against ~16 µs for this whole function.
+    This is numpy, not :func:`spikerl.coding.bipolar`, and every channel in the same few array
+    passes (:func:`_eq2_layout`): it runs on every env step, where each numpy call costs about
+    a microsecond whatever its size.
     """
     state = np.asarray(state, dtype=np.float64)
     if state.shape[-1] < 7:
         raise ValueError(f"state must have 6 + P (P >= 1 depth patches) values in its last axis, got shape {state.shape}")
     if not np.isfinite(state).all():
         raise ValueError("state must be finite, got NaN or inf")
-    r, theta, phi, v_xy, v_yaw, v_z = (state[..., i] for i in range(6))
-    normalized = np.empty(state.shape[:-1] + (observation_size(state.shape[-1] - 6),))
+    source, sign, bipolar, scale, inverse = _eq2_layout(state.shape[-1] - 6)
+    values = state[..., source] * sign  # a sign flip is exact: -1·x is −x
+    np.maximum(values, 0.0, out=values, where=bipolar)
+    normalized = np.empty_like(values)
+    # eq. 2
+    np.divide(values, scale, out=normalized, where=~inverse)
     with np.errstate(divide="ignore"):  # r = 0 or d = 0 gives inf, clipped to 1 below
-        # eq. 2
-        normalized[..., R_CHANNEL] = R_MIN / r
-        normalized[..., THETA_CHANNEL] = theta / math.pi
-        _bipolar(phi, math.pi, normalized[..., PHI_CHANNELS])
-        normalized[..., V_XY_CHANNEL] = v_xy / V_XY_MAX
-        _bipolar(v_yaw, V_YAW_MAX, normalized[..., V_YAW_CHANNELS])
-        _bipolar(v_z, V_Z_MAX, normalized[..., V_Z_CHANNELS])
-        normalized[..., DEPTH_CHANNELS] = D_MIN / state[..., 6:]
-    return np.clip(normalized, 0.0, 1.0).astype(np.float32)
+        np.divide(scale, values, out=normalized, where=inverse)
+    return np.clip(normalized, 0.0, 1.0, out=normalized).astype(np.float32)
 
 
 @dataclass(frozen=True)
