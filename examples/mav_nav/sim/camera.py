@@ -169,13 +169,21 @@ def zbuffer_to_metres(zbuffer: np.ndarray, config: CameraConfig) -> np.ndarray:
     sensor), misses read exactly d_max and depths are clipped into [d_min, d_max].
     """
     near, far = config.near, config.d_max
-    depth = far * near / (far - (far - near) * zbuffer)
-    miss = zbuffer > MISS_ZBUFFER
+    # in place, in the dtype of the z-buffer: the operations of far·n / (f − (f − n)·z_b), in order
+    depth = np.multiply(zbuffer, far - near)
+    np.subtract(far, depth, out=depth)
+    np.divide(far * near, depth, out=depth)
     if config.cutoff is None:
-        return np.where(miss, far, np.clip(depth, config.d_min, far))
+        np.clip(depth, config.d_min, far, out=depth)
+        depth[zbuffer > MISS_ZBUFFER] = far
+        return depth
     low, high = config.cutoff
-    valid = ~miss & (depth > low) & (depth < high)
-    return np.where(valid, np.maximum(depth, config.d_min), np.nan).astype(depth.dtype)
+    invalid = zbuffer > MISS_ZBUFFER
+    invalid |= depth <= low
+    invalid |= depth >= high
+    np.maximum(depth, config.d_min, out=depth)
+    depth[invalid] = np.nan
+    return depth
 
 
 def render_depth(client: int, position: tuple[float, float, float], rotation: tuple[float, ...],

@@ -101,6 +101,7 @@ class ObstacleMemory:
         # the frame, which nothing reads, rather than testing the bounds and masking the points.
         self._framed = np.full((shape[0] + 2, shape[1] + 2), -np.inf)
         self.top = self._framed[1:-1, 1:-1]  # the highest point seen per cell; -inf: none
+        self._last_frame = np.array(shape, dtype=np.float64)[:, None]  # per axis, the frame's far side
         self._rays = ray_columns(camera)
         self._window = int(math.ceil(reach / cell))
         # per axis, the cells' centres, as the read-out computes each: origin + (index + ½)·cell
@@ -114,9 +115,16 @@ class ObstacleMemory:
         """Remember the obstacle points of a depth image taken at this body pose (the floor's and
         those off the grid are dropped)."""
         points = depth_points(depth, position, rotation, self.camera, self._rays).T
-        # index + 1 in the framed grid; "clip" puts an index off the grid on the frame
-        cells = np.floor((points[:2] - self.origin[:, None]) / self.cell).astype(np.intp) + 1
-        index = np.ravel_multi_index(cells, self._framed.shape, mode="clip")
+        cells = points[:2] - self.origin[:, None]
+        cells /= self.cell
+        np.floor(cells, out=cells)
+        # a cell off the grid goes onto the frame: -1 or the grid's size along its axis
+        np.clip(cells, -1.0, self._last_frame, out=cells)
+        cells = cells.astype(np.intp)
+        # the flat index of (cell + 1) in the framed grid
+        index = cells[0] * self._framed.shape[1]
+        index += cells[1]
+        index += self._framed.shape[1] + 1
         heights = points[2]
         heights[heights <= FLOOR_HEIGHT] = -np.inf  # the floor raises no cell
         # a flat index is numpy's fast path of ufunc.at (a tuple of index arrays is ~10x slower)

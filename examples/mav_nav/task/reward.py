@@ -38,8 +38,14 @@ def nearest_obstacle(world: World, position: tuple[float, float, float]) -> tupl
 
 def collides(world: World, position: tuple[float, float, float], threshold: float = COLLISION_DISTANCE) -> bool:
     """Fig. 6: a pillar lower than the MAV's height is passable; a taller one (or one of equal
-    height), or a wall, collides when the xy distance to it is under ``threshold``."""
-    return nearest_obstacle(world, position)[0] < threshold
+    height), or a wall, collides when the xy distance to it is under ``threshold``.
+
+    The same answer as ``nearest_obstacle(world, position)[0] < threshold``, without naming the
+    nearest obstacle: it is asked at every step."""
+    x, y, z = position
+    if world.walls and xy_distance_to_boundary(x, y, world) < threshold:
+        return True
+    return any(p.height >= z and xy_distance_to_footprint(x, y, p) < threshold for p in world.pillars)
 
 
 def out_of_bounds(world: World, position: tuple[float, float, float]) -> bool:
