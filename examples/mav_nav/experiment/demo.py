@@ -23,6 +23,7 @@ from typing import Any, Optional, Sequence
 from tqdm.auto import tqdm
 
 from spikerl.agents.checkpoint import checkpoint_metadata
+from spikerl.validation import check_int
 
 from mav_nav.experiment.results import PAPER_SUCCESS, digest_evaluation, method_label, spec_variant
 from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, evaluate
@@ -31,11 +32,14 @@ from mav_nav.sim.worlds import load_pairs
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 SHIPPED_POLICIES: tuple[str, ...] = ("hddpg-stbp-T5.pt", "ddpg.pt")
 WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
-# Worker processes: the machine's two cores. Simulators per worker: each pybullet client holds
-# about 30 MB; 20 of them keep two workers and this process under 1.5 GB in all, at the cost of
-# more policy calls than a client per pair (every call has a row per pair, in flight or not).
+# Worker processes: the machine's two cores. Simulators per worker: a pybullet client holds about
+# 28 MB and a worker about 350 MB besides (torch, the agent); 12 clients a worker keep the two
+# workers and this process at a peak of 1.5 GB (1.49 GB proportional set size, 1.77 GB summed
+# resident). The price is policy calls, each with a row per pair in flight or not: a batch on 12
+# clients takes about (the sum of its episodes' steps) / 12 calls rather than as many as its longest
+# episode has steps (the full demo: 486 s of CPU against 320 s with a client per pair and 4.2 GB).
 WORKERS = 2
-SIMULATORS = 20
+SIMULATORS = 12
 
 _finished: Any = None  # a worker's queue of finished episodes, for the progress bar in the parent
 
@@ -95,6 +99,7 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
     """
     from mav_nav.experiment.plots import trajectories
 
+    workers, simulators = check_int("workers", workers, minimum=1), check_int("simulators", simulators, minimum=1)
     out_dir = Path(out_dir)
     runs = []
     started = time.monotonic()
