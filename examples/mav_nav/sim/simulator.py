@@ -41,6 +41,10 @@ from mav_nav.sim.vehicle import (
 from mav_nav.sim.worlds import World
 
 MAV_RGBA = (0.9, 0.1, 0.1, 1.0)
+# The pybullet calls of the control loop (5 per controller update, 60 per agent step), looked up once.
+_pose, _velocity, _apply_force, _apply_torque, _step = (p.getBasePositionAndOrientation, p.getBaseVelocity,
+                                                        p.applyExternalForce, p.applyExternalTorque, p.stepSimulation)
+_LINK_FRAME, _ORIGIN = p.LINK_FRAME, (0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -212,25 +216,25 @@ class MAVSimulator:
         thrust, torque, self.state = controller_update(r, velocity, angular, velocity_sp, yaw_rate_sp, self.state,
                                                        self._dt, self.params, self.gains, self._lag)
         client, body = self.client, self.body
-        p.applyExternalForce(body, -1, (0.0, 0.0, thrust), (0.0, 0.0, 0.0), p.LINK_FRAME, physicsClientId=client)
-        p.applyExternalTorque(body, -1, torque, p.LINK_FRAME, physicsClientId=client)
+        _apply_force(body, -1, (0.0, 0.0, thrust), _ORIGIN, _LINK_FRAME, physicsClientId=client)
+        _apply_torque(body, -1, torque, _LINK_FRAME, physicsClientId=client)
         if self.timings is None:
-            p.stepSimulation(physicsClientId=client)
+            _step(physicsClientId=client)
         else:
             start = time.perf_counter()
-            p.stepSimulation(physicsClientId=client)
+            _step(physicsClientId=client)
             self.timings.physics += time.perf_counter() - start
         self.time += self._dt
 
     def advance(self, v_xy: float, v_yaw: float, v_z: float) -> None:
         """Hold the setpoint (forward speed, yaw rate, climb rate) for one agent step."""
         start = time.perf_counter() if self.timings is not None else 0.0
-        client, body = self.client, self.body
+        client, body, update = self.client, self.body, self._update
         for _ in range(self.rates.updates_per_action):
-            _, quaternion = p.getBasePositionAndOrientation(body, physicsClientId=client)
-            velocity, angular = p.getBaseVelocity(body, physicsClientId=client)
+            _, quaternion = _pose(body, physicsClientId=client)
+            velocity, angular = _velocity(body, physicsClientId=client)
             r = rotation_matrix(quaternion)
-            self._update(r, velocity, angular, body_velocity_setpoint(v_xy, v_z, yaw_of(r)), v_yaw)
+            update(r, velocity, angular, body_velocity_setpoint(v_xy, v_z, yaw_of(r)), v_yaw)
         if self._marker is not None:
             self._place_marker()
         if self.timings is not None:
