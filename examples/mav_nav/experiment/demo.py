@@ -15,6 +15,7 @@ one process with a client per pair, and what is printed is the same.
 from __future__ import annotations
 
 import multiprocessing
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -38,7 +39,7 @@ WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
 # resident). The price is policy calls, each with a row per pair in flight or not: a batch on 12
 # clients takes about (the sum of its episodes' steps) / 12 calls rather than as many as its longest
 # episode has steps (the full demo: 486 s of CPU against 320 s with a client per pair and 4.2 GB).
-WORKERS = 2
+WORKERS = min(2, os.cpu_count() or 1)
 SIMULATORS = 12
 
 _finished: Any = None  # a worker's queue of finished episodes, for the progress bar in the parent
@@ -94,6 +95,9 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
              simulators: int = SIMULATORS) -> dict:
     """Evaluate ``policies`` on ``worlds`` in ``workers`` processes (1: in this one) with at most
     ``simulators`` pybullet clients each; print the table; write figures into ``out_dir``.
+
+    The workers are started by spawning, which imports the caller's main module again: a script
+    that calls this with ``workers`` > 1 must guard its entry point (``if __name__ == "__main__"``).
 
     Returns the digest-shaped result (``{"runs": [...]}``) the figures were drawn from.
     """
