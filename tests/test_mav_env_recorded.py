@@ -84,6 +84,11 @@ def test_a_seeded_flight_is_the_recorded_one_bit_for_bit(name, world, kwargs, st
         assert row == before, f"{name}: row {step}"
 
 
+def dump(flights: dict[str, list[list]]) -> str:
+    """The recording as JSON with one step a line."""
+    return "{\n" + ",\n".join(f"{json.dumps(name)}: [\n" + ",\n".join(json.dumps(row) for row in rows) + "\n]"
+                               for name, rows in flights.items()) + "\n}\n"
+
+
 if __name__ == "__main__":
-    RECORDED.write_text(json.dumps({name: fly(world, kwargs, steps) for name, world, kwargs, steps in FLIGHTS},
-                                   indent=0) + "\n")
+    RECORDED.write_text(dump({name: fly(world, kwargs, steps) for name, world, kwargs, steps in FLIGHTS}))
