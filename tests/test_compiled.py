@@ -103,3 +103,19 @@ def test_a_failure_the_eager_loop_shares_is_raised_not_swallowed():
     with pytest.raises(ValueError, match="bad input"):
         wrapper(torch.zeros(1))
     assert wrapper.available  # a shared failure says nothing about the compiler
+
+
+def test_many_time_steps_in_one_process_stay_compiled(compiled):
+    """Every T unrolls to a graph of its own; past dynamo's default limit of 8 graphs per function
+    the fused forward would run eagerly."""
+    from torch._dynamo.utils import counters
+
+    from spikerl.backends.common import RECOMPILE_LIMIT
+
+    net = SpikingMLP([3, 4, 2], TSLIF(0.5, 0.75, 0.5))
+    counters.clear()
+    with torch.no_grad():
+        for steps in range(1, 11):
+            net((torch.rand(steps, 2, 3, generator=torch.Generator().manual_seed(steps)) < 0.5).float())
+    assert RECOMPILE_LIMIT >= 10
+    assert counters["frames"]["ok"] >= 10  # a compiled graph for every T, none sent back to eager

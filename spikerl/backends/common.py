@@ -86,6 +86,10 @@ def use_persistent_compile_cache() -> str:
     return os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", str(default))
 
 
+RECOMPILE_LIMIT = 64
+"""Graphs one fused function may compile (T × batch × width × neuron) before it runs eagerly."""
+
+
 class FusedOrEager:
     """``fused`` through ``torch.compile``, or ``eager`` where compiling is unavailable.
 
@@ -101,7 +105,11 @@ class FusedOrEager:
         self.eager = eager
         self.available = True
         use_persistent_compile_cache()
-        self._compiled = torch.compile(fused)
+        # Every T unrolls the loops into a graph of its own, and a batch, width or neuron of its
+        # own may add one: dynamo's default of 8 graphs per function would send a process that
+        # trains or times several T back to eager (with a warning). Each fused function keeps
+        # its own graphs (isolated: the credits of all backends share one code object).
+        self._compiled = torch.compile(fused, recompile_limit=RECOMPILE_LIMIT, isolate_recompiles=True)
 
     def __call__(self, *args):
         if self.available:
