@@ -115,7 +115,7 @@ def test_many_time_steps_in_one_process_stay_compiled(compiled):
     net = SpikingMLP([3, 4, 2], TSLIF(0.5, 0.75, 0.5))
     counters.clear()
     with torch.no_grad():
-        for steps in range(1, 11):
+        for steps in range(31, 41):  # T no other test uses: each needs a graph of its own here
             net((torch.rand(steps, 2, 3, generator=torch.Generator().manual_seed(steps)) < 0.5).float())
     assert RECOMPILE_LIMIT >= 10
     assert counters["frames"]["ok"] >= 10  # a compiled graph for every T, none sent back to eager

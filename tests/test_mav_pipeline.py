@@ -104,7 +104,7 @@ def swept(tmp_path_factory):
     files = write_tiny_files(root)
     cells = grid(["ddpg", "hddpg"], ["stbp"], [5], [0], overrides=tiny_overrides(files))
     status = run_sweep(cells, root / "runs", worlds=["eval-1"], pairs=2)
-    assert status == {"ddpg-s0": "done", "hddpg-stbp-T5-s0": "done"}, [(root / "runs" / n / "sweep.log").read_text() for n in status]
+    assert status == {"ddpg-s0": "done", "hddpg-stbp-compiled-T5-s0": "done"}, [(root / "runs" / n / "sweep.log").read_text() for n in status]
     return root / "runs", cells
 
 
@@ -349,26 +349,26 @@ def test_ship_writes_a_small_policy_that_acts_like_the_run_and_demo_evaluates_it
     runs, _ = swept
     policies = tmp_path / "policies"
     policies.mkdir()
-    main(["ship", "--run", str(runs / "hddpg-stbp-T5-s0"), "--out", str(policies / "hddpg-stbp-T5.pt"),
+    main(["ship", "--run", str(runs / "hddpg-stbp-compiled-T5-s0"), "--out", str(policies / "hddpg-stbp-T5.pt"),
           "--command-line", "python -m mav_nav train ..."])
     main(["ship", "--run", str(runs / "ddpg-s0"), "--out", str(policies / "ddpg.pt"), "--command-line", "ddpg cmd"])
     from spikerl.agents.checkpoint import checkpoint_metadata
 
-    assert checkpoint_spec(policies / "hddpg-stbp-T5.pt") == checkpoint_spec(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt")
+    assert checkpoint_spec(policies / "hddpg-stbp-T5.pt") == checkpoint_spec(runs / "hddpg-stbp-compiled-T5-s0" / "checkpoint.pt")
     assert checkpoint_metadata(policies / "hddpg-stbp-T5.pt")[SHIPPED_KEY]["command"] == "python -m mav_nav train ..."
-    full, shipped = load_agent(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt"), load_agent(policies / "hddpg-stbp-T5.pt")
+    full, shipped = load_agent(runs / "hddpg-stbp-compiled-T5-s0" / "checkpoint.pt"), load_agent(policies / "hddpg-stbp-T5.pt")
     full.observation_space.seed(0)
     observations = np.stack([full.observation_space.sample() for _ in range(6)])
     generator = lambda: [torch.Generator().manual_seed(k) for k in range(6)]  # noqa: E731
     np.testing.assert_array_equal(full.predict(observations, deterministic=True, generator=generator())[0],
                                   shipped.predict(observations, deterministic=True, generator=generator())[0])
-    assert (policies / "hddpg-stbp-T5.pt").stat().st_size < (runs / "hddpg-stbp-T5-s0" / "checkpoint.pt").stat().st_size / 2
+    assert (policies / "hddpg-stbp-T5.pt").stat().st_size < (runs / "hddpg-stbp-compiled-T5-s0" / "checkpoint.pt").stat().st_size / 2
 
     result = run_demo(tmp_path / "demo", pairs=2, policy_dir=policies, worlds=["eval-1"])
     out = capsys.readouterr().out
     assert "| HDDPG-STBP T=5 | eval-1 |" in out and f"| {PAPER_SUCCESS['eval-1']['DDPG']:.1f} |" in out
     # the tiny runs depart from the task's config in their sizes, and the demo says so
-    assert result["runs"][0]["variant"] == spec_variant(checkpoint_spec(runs / "hddpg-stbp-T5-s0" / "checkpoint.pt"))
+    assert result["runs"][0]["variant"] == spec_variant(checkpoint_spec(runs / "hddpg-stbp-compiled-T5-s0" / "checkpoint.pt"))
     assert "actor_hidden=" in result["runs"][0]["variant"] and f"HDDPG-STBP T=5, seed 0: trained with {result['runs'][0]['variant']}" in out
     assert [r["method"] for r in result["runs"]] == ["HDDPG-STBP", "DDPG"]
     assert (tmp_path / "demo" / "trajectories-eval-1.png").read_bytes().startswith(PNG_SIGNATURE)

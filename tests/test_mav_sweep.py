@@ -39,7 +39,7 @@ def test_an_interrupted_sweep_resumes_training_each_cell_once_as_train_would(tmp
     files, root = write_tiny_files(tmp_path), tmp_path / "runs"
     command = tiny_sweep(files, root, "--workers", "1")
     sweep = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    first = root / "hddpg-stbp-T5-s0"
+    first = root / "hddpg-stbp-compiled-T5-s0"
     deadline = time.monotonic() + 240
     while not (first / "checkpoint.pt").exists() and sweep.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -95,8 +95,8 @@ def test_a_sweep_runs_on_an_existing_ray_cluster_by_address(tmp_path):
         command[command.index("--seeds") + 1: command.index("--seeds") + 3] = ["0"]
         swept = subprocess.run(command, capture_output=True, text=True, timeout=300, env=env)
         assert swept.returncode == 0, swept.stdout + swept.stderr
-        assert curriculum_finished(root / "hddpg-stbp-T5-s0")
-        summary = json.loads((root / "hddpg-stbp-T5-s0" / "eval" / "summary-eval-1.json").read_text())
+        assert curriculum_finished(root / "hddpg-stbp-compiled-T5-s0")
+        summary = json.loads((root / "hddpg-stbp-compiled-T5-s0" / "eval" / "summary-eval-1.json").read_text())
         assert summary["episodes"] == 1
     finally:
         head.send_signal(signal.SIGINT)
