@@ -105,17 +105,24 @@ def test_a_failure_the_eager_loop_shares_is_raised_not_swallowed():
     assert wrapper.available  # a shared failure says nothing about the compiler
 
 
-def test_many_time_steps_in_one_process_stay_compiled(compiled):
+MANY_T = """
+import json, torch
+from torch._dynamo.utils import counters
+from spikerl import SpikingMLP, TSLIF
+net = SpikingMLP([3, 4, 2], TSLIF(0.5, 0.75, 0.5))
+with torch.no_grad():
+    for steps in range(1, 11):
+        net((torch.rand(steps, 2, 3, generator=torch.Generator().manual_seed(steps)) < 0.5).float())
+print(json.dumps({"compiled_frames": counters["frames"]["ok"]}))
+"""
+
+
+def test_many_time_steps_in_one_process_stay_compiled(tmp_path):
     """Every T unrolls to a graph of its own; past dynamo's default limit of 8 graphs per function
-    the fused forward would run eagerly."""
-    from torch._dynamo.utils import counters
-
-    from spikerl.backends.common import RECOMPILE_LIMIT
-
-    net = SpikingMLP([3, 4, 2], TSLIF(0.5, 0.75, 0.5))
-    counters.clear()
-    with torch.no_grad():
-        for steps in range(31, 41):  # T no other test uses: each needs a graph of its own here
-            net((torch.rand(steps, 2, 3, generator=torch.Generator().manual_seed(steps)) < 0.5).float())
-    assert RECOMPILE_LIMIT >= 10
-    assert counters["frames"]["ok"] >= 10  # a compiled graph for every T, none sent back to eager
+    the fused forward would run eagerly (a fresh process: one where dynamo has seen the function
+    disabled, as in this suite, skips it for good)."""
+    environment = {**os.environ, "TORCH_COMPILE_DISABLE": "0", "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    environment.pop("TORCHINDUCTOR_CACHE_DIR", None)
+    done = subprocess.run([sys.executable, "-c", MANY_T], capture_output=True, text=True, env=environment,
+                          timeout=600, check=True)
+    assert json.loads(done.stdout.strip().splitlines()[-1])["compiled_frames"] >= 10  # none sent back to eager
