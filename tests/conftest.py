@@ -25,9 +25,3 @@ def compiled(monkeypatch):
     with torch._dynamo.config.patch(disable=False):
         yield
 
-
-def pytest_collection_modifyitems(items):
-    """The tests that compile run first, in their own order: once dynamo has seen a function
-    while disabled, it skips that function's code for the rest of the process, and the fused
-    forms would then run eagerly in those tests."""
-    items.sort(key=lambda item: "compiled" not in getattr(item, "fixturenames", ()))
