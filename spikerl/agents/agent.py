@@ -22,7 +22,8 @@ from torch.profiler import record_function
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from tqdm.auto import tqdm
 
-from spikerl.agents.checkpoint import CheckpointError, architecture_problems, read_checkpoint, save_checkpoint
+from spikerl.agents.checkpoint import (CheckpointError, architecture_problems, box_from_record, box_record, read_checkpoint,
+                                      save_checkpoint)
 from spikerl.agents.config import AgentConfig, resolve_device
 from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, frozen, inverted_gradients,
                                   smoothed_rates, soft_update_, td_target)
@@ -41,15 +42,6 @@ COUNTERS = ("num_timesteps", "num_updates", "num_episodes", "exploration_start")
 # Where an env puts what only an asymmetric critic sees, in the info of every reset and step.
 CRITIC_OBSERVATION_KEY = "critic_observation"
 Callback = Callable[["ActorCriticAgent", dict], Optional[bool]]
-
-
-def _box_spec(space: gym.spaces.Box) -> dict:
-    return {"low": space.low.tolist(), "high": space.high.tolist(), "shape": list(space.shape), "dtype": str(space.dtype)}
-
-
-def _box_from_spec(spec: dict) -> gym.spaces.Box:
-    dtype = np.dtype(spec["dtype"])
-    return gym.spaces.Box(np.array(spec["low"], dtype=dtype), np.array(spec["high"], dtype=dtype), tuple(spec["shape"]), dtype)
 
 
 def _require_box(name: str, space: Any, who: str) -> gym.spaces.Box:
@@ -568,9 +560,9 @@ class ActorCriticAgent:
             config = AgentConfig.from_dict(record["config"])
             critic_space = record["critic_observation_space"]
             agent = cls(
-                _box_from_spec(record["observation_space"]), _box_from_spec(record["action_space"]), config.replace(**overrides),
+                box_from_record(record["observation_space"]), box_from_record(record["action_space"]), config.replace(**overrides),
                 normalizer=coding_from_spec(record["normalizer"]), action_map=coding_from_spec(record["action_map"]),
-                critic_observation_space=None if critic_space is None else _box_from_spec(critic_space),
+                critic_observation_space=None if critic_space is None else box_from_record(critic_space),
             )
         except (ValueError, TypeError, KeyError, AttributeError, IndexError) as error:
             raise CheckpointError(f"{path} does not describe a valid {cls.__name__}: {error}") from None
@@ -602,9 +594,9 @@ class ActorCriticAgent:
     def _description(self) -> dict:
         """The parts of a checkpoint's record that say what agent it is (JSON values)."""
         return json.loads(json.dumps({
-            "config": self.config.to_dict(), "observation_space": _box_spec(self.observation_space),
-            "action_space": _box_spec(self.action_space),
-            "critic_observation_space": None if self.critic_observation_space is None else _box_spec(self.critic_observation_space),
+            "config": self.config.to_dict(), "observation_space": box_record(self.observation_space),
+            "action_space": box_record(self.action_space),
+            "critic_observation_space": None if self.critic_observation_space is None else box_record(self.critic_observation_space),
             "normalizer": coding_spec(self.normalizer), "action_map": coding_spec(self.action_map)}))
 
     def _restore(self, record: dict, tensors: dict[str, torch.Tensor], path: str | Path) -> None:

@@ -10,6 +10,8 @@ import tempfile
 from pathlib import Path
 from typing import BinaryIO, Callable
 
+import gymnasium as gym
+import numpy as np
 import safetensors.torch
 import torch
 from safetensors import SafetensorError
@@ -56,6 +58,18 @@ def remove_stale_temporaries(path: str | Path) -> list[Path]:
     for tmp in removed:
         tmp.unlink(missing_ok=True)
     return removed
+
+
+def box_record(space: gym.spaces.Box) -> dict:
+    """A gymnasium ``Box`` as JSON values (bounds, shape, dtype), as checkpoints record spaces."""
+    return {"low": space.low.tolist(), "high": space.high.tolist(), "shape": list(space.shape), "dtype": str(space.dtype)}
+
+
+def box_from_record(record: dict) -> gym.spaces.Box:
+    """The ``Box`` of a :func:`box_record`."""
+    dtype = np.dtype(record["dtype"])
+    return gym.spaces.Box(np.array(record["low"], dtype=dtype), np.array(record["high"], dtype=dtype),
+                          tuple(record["shape"]), dtype)
 
 
 class CheckpointError(ValueError):

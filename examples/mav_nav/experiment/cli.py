@@ -28,7 +28,7 @@ import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.experiment.spec import DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
+from mav_nav.experiment.spec import AGENTS, DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
 
 
 def _spec_overrides(args: argparse.Namespace, skip: Sequence[str] = ()) -> dict:
@@ -314,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed as Ray Tune trials, resumably",
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     axes = p.add_argument_group("the grid (every combination is one run)")
-    axes.add_argument(GRID_AXES["agent"], dest="agents", nargs="+", choices=["hddpg", "ddpg"], default=["ddpg", "hddpg"],
+    axes.add_argument(GRID_AXES["agent"], dest="agents", nargs="+", choices=list(AGENTS), default=["ddpg", "hddpg"],
                       help="agents")
     axes.add_argument(GRID_AXES["config.backend"], dest="backends", nargs="+", default=["stbp", "bptt", "slayer"],
                       help="spiking backends (each runs its fused form where it has one, unless --no-compile)")

@@ -26,6 +26,7 @@ from tqdm.auto import tqdm
 from spikerl.agents.checkpoint import checkpoint_metadata
 from spikerl.validation import check_int
 
+from mav_nav.experiment.spec import SPIKING_AGENTS
 from mav_nav.experiment.results import PAPER_SUCCESS, digest_evaluation, method_label, spec_variant
 from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, evaluate
 from mav_nav.sim.worlds import load_pairs
@@ -115,7 +116,7 @@ def run_demo(out_dir: str | Path, pairs: Optional[int] = None, policy_dir: Path 
                   pairs, workers, simulators)
     for name, checkpoint in zip(policies, checkpoints):
         spec = checkpoint_spec(checkpoint)
-        spiking = spec.agent != "ddpg"
+        spiking = spec.agent in SPIKING_AGENTS
         evaluation, kept = digest_evaluation(out_dir / checkpoint.stem)
         runs.append({"run": Path(name).stem, "method": method_label(spec.agent, spec.config.backend if spiking else None),
                      "time_steps": spec.config.time_steps if spiking else None, "seed": spec.config.seed,

@@ -17,7 +17,8 @@ import numpy as np
 
 from spikerl import backends
 
-from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, RunSpec, resolve
+from mav_nav.experiment.sb3_baseline import SB3_AGENT
+from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
 from mav_nav.experiment.training import curriculum_finished, episode_rows, run_progress, run_spec
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR
 from mav_nav.sim.worlds import COLLISION_DISTANCE
@@ -35,7 +36,9 @@ TRAJECTORY_STRIDE = 10  # keep every 10th sample (1 s apart at 10 Hz)
 
 
 def method_label(agent: str, backend: Optional[str]) -> str:
-    """``DDPG`` or ``HDDPG-<BACKEND>``; a fused backend (an old ``-compiled`` name) is named after the gradient it computes."""
+    """``DDPG``, ``SB3-TD3`` or ``HDDPG-<BACKEND>``; a fused backend (an old ``-compiled`` name) is named after the gradient it computes."""
+    if agent == SB3_AGENT:
+        return "SB3-TD3"
     if agent.lower() == "ddpg" or backend is None:
         return "DDPG"
     return f"HDDPG-{backend.split('-')[0].upper()}"
@@ -89,7 +92,7 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
     task_preset = resolve(DEFAULT_PRESET, {"agent": agent})
     reference = task_preset.config.to_dict()
     config = IMPLIED_BEFORE_THE_FIELD | config
-    if agent == "ddpg":  # an ANN actor: the spiking fields do not shape it
+    if agent not in SPIKING_AGENTS:  # an ANN actor: the spiking fields do not shape it
         reference |= {k: config[k] for k in ("surrogate", "detach_reset", "decay_current", "decay_voltage",
                                              "threshold", "observation_population", "action_population") if k in config}
     elif backends.own_surrogate(config["backend"]) is not None:
@@ -146,7 +149,7 @@ def digest_run(run_dir: str | Path) -> dict:
     run_dir = Path(run_dir)
     spec, progress = run_spec(run_dir), run_progress(run_dir)
     config = spec.config.to_dict()
-    spiking = spec.agent != "ddpg"
+    spiking = spec.agent in SPIKING_AGENTS
     stages = []
     for stage, rows in zip(progress["completed"], stage_episodes(run_dir, progress)):
         entry = {key: stage[key] for key in ("world", "episodes", "seconds", "steps_at_end", "updates_at_end")}

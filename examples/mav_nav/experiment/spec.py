@@ -22,11 +22,13 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 from spikerl.agents import AgentConfig
 from spikerl.validation import check_int
 
+from mav_nav.experiment.sb3_baseline import SB3_AGENT, config_problems as sb3_config_problems
 from mav_nav.sim.camera import SENSORS
 from mav_nav.task.env import DEFAULT_MAX_STEPS
 from mav_nav.task.task_settings import TaskSettings
 
-AGENTS: tuple[str, ...] = ("hddpg", "ddpg")
+AGENTS: tuple[str, ...] = ("hddpg", "ddpg", SB3_AGENT)
+SPIKING_AGENTS: tuple[str, ...] = ("hddpg",)  # the others have an ANN actor, which the spiking fields do not shape
 PRESETS_DIR = Path(__file__).resolve().parents[1] / "presets"
 DEFAULT_PRESET = "task"
 # Preset keys beyond a spec's own: config fields for one agent only, and the preset it builds on.
@@ -56,7 +58,8 @@ class RunSpec:
     """A training run: agent, config, task settings, curriculum and vector-env shape.
 
     Attributes:
-        agent: ``"hddpg"`` (spiking actor) or ``"ddpg"`` (ANN actor).
+        agent: ``"hddpg"`` (spiking actor), ``"ddpg"`` (ANN actor) or ``"sb3-td3"``
+            (Stable-Baselines3's TD3, a baseline: :mod:`mav_nav.experiment.sb3_baseline`).
         config: every hyperparameter of the agent, the seed included.
         task: the task settings (:class:`~mav_nav.task.task_settings.TaskSettings`).
         curriculum: the stages, trained in order.
@@ -89,6 +92,14 @@ class RunSpec:
         check_int("max_steps", self.max_steps)
         if not isinstance(self.restart_noise, bool):
             raise ValueError(f"restart_noise must be a bool, got {self.restart_noise!r}")
+        if self.agent == SB3_AGENT:
+            problems = sb3_config_problems(self.config)
+            if self.task.privileged_critic:
+                problems.append("task.privileged_critic must be false (SB3's critics see the observation), got true")
+            if self.restart_noise:
+                problems.append("restart_noise must be false (SB3's action noise is constant), got true")
+            if problems:
+                raise ValueError(f"agent {SB3_AGENT}: " + "; ".join(problems))
 
     # ------------------------------------------------------------------ JSON
     def to_json(self) -> dict[str, Any]:
@@ -256,7 +267,7 @@ def resolve(preset: str | Path = DEFAULT_PRESET, overrides: Mapping[str, Any] | 
     agent = overrides.get("agent", layers.get("agent", RunSpec.agent))
     if agent not in AGENTS:
         raise ValueError(f"agent must be one of {list(AGENTS)}, got {agent!r}")
-    data = RunSpec(agent=agent).to_json()
+    data = RunSpec().to_json()
     for key, value in layers.items():
         if key in ("config", "task"):
             data[key] = {**data[key], **value}
@@ -322,7 +333,8 @@ def _switch(flag: str, field: str, help: str, to: bool = True) -> Flag:
 # Every flag that sets a run spec field, in the order they apply. ``train`` takes them all;
 # ``sweep`` takes all but the grid's axes (GRID_AXES), which it takes as lists.
 FLAGS: tuple[Flag, ...] = (
-    Flag("--agent", "agent", "hddpg (spiking actor) or ddpg (ANN actor)", {"choices": list(AGENTS)}),
+    Flag("--agent", "agent", "hddpg (spiking actor), ddpg (ANN actor) or sb3-td3 (Stable-Baselines3's TD3, a "
+         "baseline; needs the sb3 extra)", {"choices": list(AGENTS)}),
     Flag("--backend", "config.backend", "spiking backend (stbp, bptt, slayer, or one you registered)", {}),
     Flag("--device", "config.device", "where the networks and the updates run: cpu, cuda, cuda:N or auto (the "
          "simulators stay on the CPU; a run may resume on another device)", {}),

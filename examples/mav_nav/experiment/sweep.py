@@ -28,7 +28,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 from spikerl import backends
 
-from mav_nav.experiment.spec import DEFAULT_PRESET, RunSpec, resolve
+from mav_nav.experiment.spec import DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
 from mav_nav.experiment.training import (curriculum_finished, evaluate, progress_report, resume_problems, run_progress,
                                         run_spec, train)
 from mav_nav.sim.worlds import load_pairs, load_world
@@ -45,10 +45,10 @@ class Cell:
     @property
     def name(self) -> str:
         """The run directory's name, e.g. ``hddpg-stbp-T5-s0``, ``hddpg-stbp-compiled-T5-s0`` (the
-        backend's fused form) or ``ddpg-s1`` (DDPG has no backend and no T)."""
+        backend's fused form), ``ddpg-s1`` or ``sb3-td3-s1`` (an ANN actor has no backend and no T)."""
         config = self.spec.config
-        if self.spec.agent == "ddpg":
-            return f"ddpg-s{config.seed}"
+        if self.spec.agent not in SPIKING_AGENTS:
+            return f"{self.spec.agent}-s{config.seed}"
         fused = "-compiled" if config.compile and backends.has_fused(config.backend) else ""
         return f"{self.spec.agent}-{config.backend}{fused}-T{config.time_steps}-s{config.seed}"
 
@@ -57,14 +57,14 @@ def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[in
          preset: str | Path = DEFAULT_PRESET, overrides: Optional[Mapping[str, Any]] = None) -> list[Cell]:
     """Every cell of agents × backends × T × seeds, each once, as ``preset`` with ``overrides``
     (:func:`~mav_nav.experiment.spec.resolve`) and the cell's own agent, backend, T and seed;
-    DDPG contributes one cell per seed."""
+    an ANN agent (DDPG, SB3's TD3) contributes one cell per seed."""
     for name, values in (("agents", agents), ("seeds", seeds)):
         if not values:
             raise ValueError(f"{name} must not be empty")
     overrides = dict(overrides or {})
     cells: list[Cell] = []
     for agent in agents:
-        if agent == "ddpg":
+        if agent not in SPIKING_AGENTS:
             cells += [Cell(resolve(preset, {**overrides, "agent": agent, "config.seed": seed})) for seed in seeds]
             continue
         if not backends or not time_steps:

@@ -30,6 +30,7 @@ from spikerl.agents.checkpoint import atomic_write, atomic_write_json, checkpoin
 from spikerl.agents.metrics import truncate_metrics
 from spikerl.validation import check_int
 
+from mav_nav.experiment.sb3_baseline import SB3_AGENT, SB3TD3
 from mav_nav.experiment.spec import RunSpec, resolve, spec_from_progress
 from mav_nav.sim.worlds import load_pairs, load_world
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
@@ -37,17 +38,21 @@ from mav_nav.task.batched import EpisodeOutcome, evaluate_pairs, summarize
 from mav_nav.task.pieces import critic_observation_space, make_env
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
+Learner = ActorCriticAgent | SB3TD3  # what a run trains: spikerl's agents, or SB3's TD3 as a baseline
 SPEC_KEY = "spec"  # the run spec's key in a checkpoint's metadata
 SHIPPED_KEY = "shipped"  # a shipped policy's training record (command, wall time, size) in its metadata
 PROGRESS_KEYS = ("completed", "stage_start_episode", "stage_seconds")  # progress.json's (older ones hold more)
 
 
-def make_agent(spec: RunSpec) -> ActorCriticAgent:
+def make_agent(spec: RunSpec) -> Learner:
     """A fresh agent of ``spec`` for the MAV spaces its task settings make, with the paper's eq. 7
     action map (4 rates → 3 velocities); a privileged critic also sees the env's critic
-    observation (:mod:`mav_nav.task.surroundings`)."""
+    observation (:mod:`mav_nav.task.surroundings`). The ``sb3-td3`` baseline acts on the
+    velocities directly (:mod:`mav_nav.experiment.sb3_baseline`)."""
     env = make_env(spec.curriculum[0].world, **spec.task.observation_kwargs(), critic_observation=spec.task.privileged_critic)
     try:
+        if spec.agent == SB3_AGENT:
+            return SB3TD3.create(env.observation_space, env.action_space, spec.config, spec.num_envs)
         return AGENTS[spec.agent](env.observation_space, env.action_space, spec.config,
                                   action_map=NeuroPlannerVelocityMap(), critic_observation_space=critic_observation_space(env))
     finally:
@@ -175,7 +180,7 @@ def _remove_unstarted(run_dir: Path, made: Sequence[Path]) -> None:
 
 def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = False,
           checkpoint_seconds: float = 300.0, progress_bar: bool = True,
-          report: Optional[Callable[[dict], None]] = None) -> ActorCriticAgent:
+          report: Optional[Callable[[dict], None]] = None) -> Learner:
     """Train the run ``spec`` describes (default: the task preset's, :func:`~mav_nav.experiment.spec.resolve`)
     through its curriculum in ``run_dir``; with ``resume``, continue a stopped run where it was.
 
@@ -211,7 +216,7 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
             spec = stored
             for stage in spec.curriculum:
                 load_world(stage.world)  # an added stage's world fails now, not when its stage begins
-            learner = load_agent(checkpoint, device=spec.config.device, compile=spec.config.compile)
+            learner = load_learner(checkpoint, spec)
             _forget_after_checkpoint(run_dir, learner)
             progress = {key: run_progress(run_dir)[key] for key in PROGRESS_KEYS}
             spec.write(spec_path)  # a run older than specs gets the one its progress.json implied
@@ -246,7 +251,7 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
             earlier_seconds = progress["stage_seconds"]  # spent on this stage before a resume
             started = last_save = time.monotonic()
 
-            def stop_at_target(agent: ActorCriticAgent, info: dict) -> bool:
+            def stop_at_target(agent: Learner, info: dict) -> bool:
                 nonlocal last_save
                 bar.n = min(agent.num_episodes - progress["stage_start_episode"], stage.episodes)
                 bar.refresh()
@@ -275,7 +280,7 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
         return learner
 
 
-def progress_report(run_dir: Path, spec: RunSpec, progress: dict, learner: Optional[ActorCriticAgent] = None) -> dict:
+def progress_report(run_dir: Path, spec: RunSpec, progress: dict, learner: Optional[Learner] = None) -> dict:
     """Where a run stands: episodes, steps and stages done; the success rate of the training
     episodes of the stage in progress so far (``stage_success_so_far``); and that of the last
     completed stage (``stage_success``, 0 before one has ended), which with ``stages_done`` is what
@@ -307,7 +312,7 @@ def episode_rows(run_dir: str | Path) -> list[dict]:
     return [rows[k] for k in sorted(rows)]
 
 
-def _forget_after_checkpoint(run_dir: Path, learner: ActorCriticAgent) -> None:
+def _forget_after_checkpoint(run_dir: Path, learner: Learner) -> None:
     """What a killed run left past its last checkpoint: the metric rows of the steps the resumed run
     takes again, and the temporary files of saves it was killed in (the caller holds the lock)."""
     dropped = truncate_metrics(run_dir / "metrics.jsonl", learner.num_timesteps)
@@ -317,10 +322,22 @@ def _forget_after_checkpoint(run_dir: Path, learner: ActorCriticAgent) -> None:
               + (f", removed unfinished saves {removed}" if removed else ""), file=sys.stderr)
 
 
-def load_for_inference(checkpoint: str | Path) -> ActorCriticAgent:
+def load_learner(checkpoint: str | Path, spec: RunSpec) -> Learner:
+    """The agent of a run's ``checkpoint`` to train on, on the device and compile setting of
+    ``spec`` (the run's spec, with a resume's execution fields)."""
+    if spec.agent == SB3_AGENT:
+        return SB3TD3.load(checkpoint, spec.config, device=spec.config.device, resume=True)
+    return load_agent(checkpoint, device=spec.config.device, compile=spec.config.compile)
+
+
+def load_for_inference(checkpoint: str | Path) -> Learner:
     """Load a checkpoint to fly it, on the CPU beside the simulators: a compiled backend runs its
     eager form, which emits the same spikes (tests/test_compiled.py) without the first call's
-    compile (~20 s) and a recompile whenever the batch of episodes still flying changes size."""
+    compile (~20 s) and a recompile whenever the batch of episodes still flying changes size.
+    A checkpoint of the ``sb3-td3`` baseline (known by its embedded spec) loads as :class:`SB3TD3`."""
+    metadata = checkpoint_metadata(checkpoint)
+    if metadata.get(SPEC_KEY, {}).get("agent") == SB3_AGENT:
+        return SB3TD3.load(checkpoint, checkpoint_spec(checkpoint).config, device="cpu")
     agent = load_agent(checkpoint, device="cpu")
     if agent.spiking and agent.config.compile:
         agent.actor.net.compile = False
@@ -337,7 +354,7 @@ class EvaluationPolicy:
     simulators fly them.
     """
 
-    def __init__(self, agent: ActorCriticAgent, seed: int = 0):
+    def __init__(self, agent: Learner, seed: int = 0):
         self.agent, self.seed = agent, seed
         self.generators: list[torch.Generator] = []
         self.episodes_started = 0
