@@ -205,9 +205,14 @@ class BoxActionMap:
     high/low. ``population`` channels per group (default 1) refine the resolution of a spiking
     actor from 1/T to 1/(population·T). Channels are ordered dimension by dimension, each
     dimension's r⁺ group before its r⁻ group.
+
+    ``pairs=False`` drops the r⁻ group: action = low + range · mean(r), one group per dimension.
+    A sigmoid output read this way is a tanh-squashed action rescaled onto the box
+    (σ(x) = (tanh(x/2) + 1)/2), as Stable-Baselines3's TD3 actor emits it.
     """
 
-    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray, population: int = 1):
+    def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray, population: int = 1,
+                 pairs: bool = True):
         self.low = np.asarray(low, dtype=np.float32).reshape(-1)
         self.high = np.asarray(high, dtype=np.float32).reshape(-1)
         if self.low.shape != self.high.shape:
@@ -218,25 +223,29 @@ class BoxActionMap:
             dims = np.flatnonzero(self.high <= self.low).tolist()
             raise ValueError(f"action space high must exceed low in every dim; dims {dims} do not (low {self.low.tolist()}, high {self.high.tolist()})")
         self.population = check_int("population", population)
-        self.channels = 2 * self.population * self.low.size
+        if not isinstance(pairs, bool):
+            raise ValueError(f"pairs must be a bool, got {pairs!r}")
+        self.pairs = pairs
+        self.channels = (2 if pairs else 1) * self.population * self.low.size
         self._centre = torch.as_tensor((self.high + self.low) / 2, dtype=torch.float64)
         self._half = torch.as_tensor((self.high - self.low) / 2, dtype=torch.float64)
 
     @classmethod
-    def from_space(cls, space, population: int = 1) -> "BoxActionMap":
+    def from_space(cls, space, population: int = 1, pairs: bool = True) -> "BoxActionMap":
         """Build from a gymnasium ``Box`` action space."""
-        return cls(space.low, space.high, population)
+        return cls(space.low, space.high, population, pairs)
 
     def spec(self) -> dict:
         """The constructor's arguments as JSON values (:func:`coding_spec`)."""
         return {"low": self.low.astype(np.float64).tolist(), "high": self.high.astype(np.float64).tolist(),
-                "population": self.population}
+                "population": self.population, "pairs": self.pairs}
 
     def __call__(self, rates: torch.Tensor) -> torch.Tensor:
         """``[B, channels]`` rates in [0, 1] → ``[B, D]`` actions inside the box."""
         check_rates("rates", rates, self.channels)
-        groups = rates.view(rates.shape[0], self.low.size, 2, self.population).mean(-1)
-        difference = groups[:, :, 0] - groups[:, :, 1]
+        groups = rates.view(rates.shape[0], self.low.size, 2 if self.pairs else 1, self.population).mean(-1)
+        # one rate r per dimension is the pair (r, 1 − r): the same affine map
+        difference = groups[:, :, 0] - groups[:, :, 1] if self.pairs else 2 * groups[:, :, 0] - 1
         return self._centre.to(rates.device, rates.dtype) + self._half.to(rates.device, rates.dtype) * difference
 
 

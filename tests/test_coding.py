@@ -474,6 +474,29 @@ def test_box_action_map_population_averages_each_group():
         BoxActionMap([-1.0], [1.0], population=0)
 
 
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(0, 1), min_size=3, max_size=3), st.integers(1, 3))
+def test_box_action_map_without_pairs_reads_one_rate_as_the_pair_r_and_one_minus_r(rates, population):
+    single = BoxActionMap(LOW, HIGH, population, pairs=False)
+    paired = BoxActionMap(LOW, HIGH, population)
+    assert single.channels == 3 * population
+    one = torch.tensor(rates, dtype=F64).repeat_interleave(population)[None]
+    both = torch.stack((one.view(3, population), 1 - one.view(3, population)), 1).reshape(1, -1)
+    np.testing.assert_allclose(single(one).numpy(), paired(both).numpy(), atol=1e-9)
+    np.testing.assert_allclose(single(torch.zeros(1, 3 * population, dtype=F64))[0].numpy(), LOW, atol=1e-9)
+    np.testing.assert_allclose(single(torch.ones(1, 3 * population, dtype=F64))[0].numpy(), HIGH, atol=1e-9)
+
+
+def test_box_action_map_without_pairs_round_trips_as_data_and_refuses_a_non_bool():
+    from spikerl.coding import coding_from_spec, coding_spec
+
+    rebuilt = coding_from_spec(coding_spec(BoxActionMap(LOW, HIGH, pairs=False)))
+    assert (rebuilt.pairs, rebuilt.channels) == (False, 3)
+    assert coding_from_spec({"kind": "box_action", "low": LOW, "high": HIGH, "population": 1}).pairs  # older records
+    with pytest.raises(ValueError, match="pairs must be a bool, got 'no'"):
+        BoxActionMap(LOW, HIGH, pairs="no")
+
+
 def test_encoder_with_one_generator_per_row_makes_rows_independent():
     state = torch.full((3, 5), 0.5)
     rows = [torch.Generator().manual_seed(k) for k in range(3)]

@@ -120,6 +120,22 @@ def test_a_run_records_its_sensor_is_evaluated_through_it_and_refuses_another_on
         train(kinect, tiny_spec(files).replace(task=TaskSettings(sensor="all-pixels")), resume=True)
 
 
+def test_a_box_action_map_gives_ddpg_one_rate_per_velocity_and_the_run_flies_and_labels_it(files):
+    from mav_nav.experiment.results import spec_variant
+
+    out = files / "box"
+    main(train_args(files, out, "--agent", "ddpg", "--action-map", "box"))  # the later --agent wins
+    agent = load_agent(out / "checkpoint.pt")
+    assert agent.actor_sizes[-1] == 3 and agent.action_map.pairs is False  # (v_xy, v_yaw, v_z), one rate each
+    rates = torch.tensor([[0.0, 0.5, 1.0]])
+    np.testing.assert_allclose(agent.action_map(rates).numpy(), [[0.05, 0.0, 0.18]], atol=1e-6)  # low, centre, high
+    assert "one rate per velocity (box action map)" in spec_variant(run_spec(out))
+    main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
+    assert json.loads((out / "eval" / "summary-eval-1.json").read_text())["episodes"] == 1
+    with pytest.raises(SystemExit, match='these differ: task.action_map: "box" → "eq7"'):
+        main(train_args(files, out, "--agent", "ddpg", "--resume", "--action-map", "eq7"))
+
+
 def test_history_alone_trains_on_the_papers_memoryless_state(files):
     out = files / "memoryless"
     main(train_args(files, out, "--history"))

@@ -64,6 +64,7 @@ def test_a_run_resumed_at_a_stage_boundary_repeats_the_run_that_never_stopped(tm
     ({"config.noise_std_final": 0.05}, r"config.noise_std_final must equal config.noise_std .* got 0.05 and 0.3"),
     ({"task.privileged_critic": True}, r"task.privileged_critic must be false"),
     ({"restart_noise": True}, r"restart_noise must be false"),
+    ({"task.action_map": "box"}, r"task.action_map must be 'eq7', which SB3's actor does not read .* got 'box'"),
 ])
 def test_settings_sb3_cannot_honour_are_refused_by_name(overrides, message):
     with pytest.raises(ValueError, match=message):

@@ -139,8 +139,10 @@ def action_map_metadata(action_map: ActionMap) -> dict[str, MetadataValue]:
             "high": action_map.high.astype(np.float64).tolist(),
             "channels": action_map.channels,
             "population": action_map.population,
+            "pairs": action_map.pairs,
             "equation": "action[k] = (high[k] + low[k])/2 + (high[k] - low[k])/2 * (mean(a[k, +]) - mean(a[k, -])), "
-            "channels ordered [dim k][+ then -][population]",
+            "channels ordered [dim k][+ then -][population]" if action_map.pairs else
+            "action[k] = low[k] + (high[k] - low[k]) * mean(a[k]), channels ordered [dim k][population]",
         }
     if callable(getattr(action_map, "metadata", None)):
         return dict(action_map.metadata())

@@ -114,6 +114,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append("obstacle memory")
     if settings.privileged_critic:
         changed.append("privileged critic")
+    if settings.action_map != "eq7":
+        changed.append("one rate per velocity (box action map)")
     if settings.sensor != DEFAULT_SENSOR:
         changed.append(SENSOR_LABELS.get(settings.sensor, f"sensor {settings.sensor}"))
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != [(s.world, s.episodes) for s in CURRICULUM]:

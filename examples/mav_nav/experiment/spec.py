@@ -25,7 +25,7 @@ from spikerl.validation import check_int
 from mav_nav.experiment.sb3_baseline import SB3_AGENT, config_problems as sb3_config_problems
 from mav_nav.sim.camera import SENSORS
 from mav_nav.task.env import DEFAULT_MAX_STEPS
-from mav_nav.task.task_settings import TaskSettings
+from mav_nav.task.task_settings import ACTION_MAPS, TaskSettings
 
 AGENTS: tuple[str, ...] = ("hddpg", "ddpg", SB3_AGENT)
 SPIKING_AGENTS: tuple[str, ...] = ("hddpg",)  # the others have an ANN actor, which the spiking fields do not shape
@@ -98,6 +98,9 @@ class RunSpec:
                 problems.append("task.privileged_critic must be false (SB3's critics see the observation), got true")
             if self.restart_noise:
                 problems.append("restart_noise must be false (SB3's action noise is constant), got true")
+            if self.task.action_map != "eq7":
+                problems.append(f"task.action_map must be 'eq7', which SB3's actor does not read (it acts on the "
+                                f"velocities), got {self.task.action_map!r}")
             if problems:
                 raise ValueError(f"agent {SB3_AGENT}: " + "; ".join(problems))
 
@@ -371,6 +374,9 @@ FLAGS: tuple[Flag, ...] = (
     Flag("--sensor", "task.sensor", "the depth camera: kinect (eq. 1 over the effective pixels of Gazebo's Kinect, "
          "0.4-3 m), kinect-far-5, kinect-far-10 or all-pixels (every pixel, misses at 10 m: earlier runs' sensor)",
          {"choices": sorted(SENSORS)}),
+    Flag("--action-map", "task.action_map", "how the actor's rates become velocities: eq7 (the paper's 4 rates) or "
+         "box (one rate per velocity onto its range; an ANN actor's sigmoid then acts as SB3's tanh-squashed action)",
+         {"choices": list(ACTION_MAPS)}),
 )
 # The sweep's grid: each of these flags takes a list, and every combination is one cell.
 GRID_AXES: dict[str, str] = {"agent": "--agents", "config.backend": "--backends", "config.time_steps": "--time-steps",

@@ -20,6 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Callable, Iterator, Optional, Sequence
 
+import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
@@ -28,6 +29,7 @@ from tqdm.auto import tqdm
 from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, load_agent
 from spikerl.agents.checkpoint import atomic_write, atomic_write_json, checkpoint_metadata, remove_stale_temporaries
 from spikerl.agents.metrics import truncate_metrics
+from spikerl.coding import BoxActionMap
 from spikerl.validation import check_int
 
 from mav_nav.experiment.sb3_baseline import SB3_AGENT, SB3TD3
@@ -54,9 +56,16 @@ def make_agent(spec: RunSpec) -> Learner:
         if spec.agent == SB3_AGENT:
             return SB3TD3.create(env.observation_space, env.action_space, spec.config, spec.num_envs)
         return AGENTS[spec.agent](env.observation_space, env.action_space, spec.config,
-                                  action_map=NeuroPlannerVelocityMap(), critic_observation_space=critic_observation_space(env))
+                                  action_map=action_map(spec.task.action_map, env.action_space),
+                                  critic_observation_space=critic_observation_space(env))
     finally:
         env.close()
+
+
+def action_map(name: str, action_space: gym.spaces.Box) -> NeuroPlannerVelocityMap | BoxActionMap:
+    """The actor's action map a run's ``task.action_map`` names: eq. 7's 4 rates → (v_xy, v_yaw,
+    v_z), or ``"box"``, one rate per velocity onto its range in the env's action Box."""
+    return NeuroPlannerVelocityMap() if name == "eq7" else BoxActionMap.from_space(action_space, pairs=False)
 
 
 def _vector_env(world: str, spec: RunSpec) -> SyncVectorEnv:

@@ -22,6 +22,8 @@ from mav_nav.sim.worlds import COLLISION_DISTANCE
 # distance. Scripted reflexes fly 63 % of eval-1 with such memory and 16 % without, and every
 # memoryless RL run stayed near 20 % (the README's Neuro-Planner results, "Why the history").
 DEFAULT_HISTORY: tuple[int, ...] = (10, 20, 40)
+# The actor's action maps by name: eq. 7 (the paper's), or one rate per velocity onto its range.
+ACTION_MAPS: tuple[str, ...] = ("eq7", "box")
 
 
 def check_collision_distance(collision_distance: float) -> float:
@@ -50,6 +52,9 @@ class TaskSettings:
             the episode's depth images showed (:mod:`mav_nav.task.obstacle_memory`).
         sensor: the depth camera, by name (:data:`mav_nav.sim.camera.SENSORS`): ``"kinect"``, eq. 1
             over the effective pixels, or ``"all-pixels"``, the old sensor of earlier runs.
+        action_map: how the actor's rates become velocity setpoints (:data:`ACTION_MAPS`):
+            ``"eq7"``, the paper's 4 rates, or ``"box"``, one rate per velocity mapped onto its
+            range (for an ANN actor, SB3's tanh-squashed action; not in the paper).
 
     A bad value is refused by name (a ValueError) when the settings are made.
     """
@@ -60,6 +65,7 @@ class TaskSettings:
     privileged_critic: bool = False
     obstacle_memory: bool = False
     sensor: str = DEFAULT_SENSOR
+    action_map: str = "eq7"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "history", check_history(self.history))
@@ -72,27 +78,29 @@ class TaskSettings:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
         sensor_camera(self.sensor)
+        if self.action_map not in ACTION_MAPS:
+            raise ValueError(f"action_map must be one of {list(ACTION_MAPS)}, got {self.action_map!r}")
 
     def record(self) -> dict[str, Any]:
         """The settings as ``progress.json`` stores them (JSON values)."""
         return {"history": list(self.history), "collision_distance": self.collision_distance,
                 "proximity_penalty": None if self.proximity_penalty is None else asdict(self.proximity_penalty),
                 "privileged_critic": self.privileged_critic, "obstacle_memory": self.obstacle_memory,
-                "sensor": self.sensor}
+                "sensor": self.sensor, "action_map": self.action_map}
 
     @classmethod
     def of_record(cls, record: dict) -> "TaskSettings":
         """The settings in a run's ``progress.json`` or a shipped policy's record (as a dict). A
         setting the record lacks is what runs made before it existed had: the paper's memoryless
         state, Table I's collision distance, eq. 13's reward, eq. 9's critic of the state, no
-        obstacle memory and the old all-pixel sensor; a penalty stored before ``over_pillars`` existed was measured in the plane."""
+        obstacle memory, the old all-pixel sensor and eq. 7's action map; a penalty stored before ``over_pillars`` existed was measured in the plane."""
         penalty = record.get("proximity_penalty")
         return cls(history=tuple(record.get("history", ())),
                    collision_distance=record.get("collision_distance", COLLISION_DISTANCE),
                    proximity_penalty=None if penalty is None else ProximityPenalty(**{"over_pillars": False, **penalty}),
                    privileged_critic=record.get("privileged_critic", False),
                    obstacle_memory=record.get("obstacle_memory", False),
-                   sensor=record.get("sensor", OLD_SENSOR))
+                   sensor=record.get("sensor", OLD_SENSOR), action_map=record.get("action_map", "eq7"))
 
     def observation_kwargs(self) -> dict[str, Any]:
         """The :func:`~mav_nav.task.pieces.make_env` arguments that make the actor's observation."""
