@@ -524,3 +524,16 @@ def test_batched_evaluation_of_a_pair_does_not_depend_on_its_batch(checkpoints):
         np.testing.assert_array_equal(a.trajectory, b.trajectory)
     other_seed = evaluate_pairs(EvaluationPolicy(agent, seed=6), "eval-1", pairs[:1], max_steps=40)
     assert not np.array_equal(other_seed[0].trajectory, together[0].trajectory)
+
+
+def test_demo_takes_its_worker_and_simulator_counts_from_the_command_line(tmp_path, monkeypatch):
+    import mav_nav.experiment.demo as demo
+
+    calls = []
+    monkeypatch.setattr(demo, "run_demo", lambda out, **kwargs: calls.append((out, kwargs)))
+    main(["demo", "--out", str(tmp_path), "--pairs", "2", "--workers", "1", "--simulators", "3"])
+    main(["demo", "--out", str(tmp_path)])
+    assert calls == [(tmp_path, {"pairs": 2, "workers": 1, "simulators": 3}),
+                     (tmp_path, {"pairs": None, "workers": demo.WORKERS, "simulators": demo.SIMULATORS})]
+    with pytest.raises(SystemExit):
+        main(["demo", "--workers", "0"])

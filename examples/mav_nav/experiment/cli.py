@@ -28,6 +28,7 @@ import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
+from mav_nav.experiment.demo import SIMULATORS, WORKERS
 from mav_nav.experiment.spec import AGENTS, DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
 
 
@@ -219,7 +220,7 @@ def _plot(args: argparse.Namespace) -> None:
 def _demo(args: argparse.Namespace) -> None:
     from mav_nav.experiment.demo import run_demo
 
-    run_demo(args.out, pairs=args.pairs)
+    run_demo(args.out, pairs=args.pairs, workers=args.workers, simulators=args.simulators)
 
 
 def _ship(args: argparse.Namespace) -> None:
@@ -354,6 +355,10 @@ def build_parser() -> argparse.ArgumentParser:
                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--out", type=Path, default=Path("demo-output"), help="directory for evaluations and figures")
+    p.add_argument("--workers", type=_positive_int, default=WORKERS, help="processes flying the evaluations (the "
+                   "numbers do not depend on it)")
+    p.add_argument("--simulators", type=_positive_int, default=SIMULATORS, help="pybullet clients per worker, about "
+                   "28 MB each (more: fewer policy calls, more memory; the numbers do not depend on it)")
     p.set_defaults(run=_demo)
 
     p = sub.add_parser("ship", help="write a finished run's policy as a small file that embeds its spec",
