@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -15,32 +16,58 @@ from spikerl import SpikingMLP, TSLIF
 from spikerl.backends.common import FusedOrEager, use_persistent_compile_cache
 
 
-@pytest.mark.parametrize("backend,detach_reset", [("stbp", False), ("stbp", True), ("slayer", False)])
-def test_compiled_backend_matches_eager(backend, detach_reset, compiled):
-    generator = torch.Generator().manual_seed(0)
-    torch.manual_seed(0)
-    net = SpikingMLP([6, 24, 3], TSLIF(0.5, 0.75, 0.5, detach_reset=detach_reset), backend=backend)
-    with torch.no_grad():
-        for layer in net.layers:
-            layer.weight.mul_(3.0)  # make the neurons fire
-    x = (torch.rand(7, 5, 6, generator=generator) < 0.5).float()
-    upstream = torch.randn(7, 5, 3, generator=generator)
+# Tests that compile run in fresh child processes: in this suite torch.compile is disabled
+# (tests/conftest.py), and once dynamo has seen a function disabled it skips it for the rest of
+# the process, so an in-process "compiled" run would compare the eager loop with itself.
+def run_script(script: str, cache: Path, *args: str, **env: str) -> tuple[dict, str]:
+    """Run ``script`` in a fresh Python with compiling on and inductor's cache under ``cache``; its
+    last stdout line as JSON, and its stderr."""
+    environment = {**os.environ, "TORCH_COMPILE_DISABLE": "0", "XDG_CACHE_HOME": str(cache), **env}
+    environment.pop("TORCHINDUCTOR_CACHE_DIR", None)
+    done = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, env=environment,
+                          timeout=600, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1]), done.stderr
 
-    def run(compile):
-        net.compile = compile
-        net.zero_grad()
-        spikes = net.layer_spikes(x)
-        (spikes[-1] * upstream).sum().backward()
-        return spikes, [p.grad.clone() for p in net.parameters()]
 
-    spikes_e, grads_e = run(False)
-    spikes_c, grads_c = run(True)
-    assert 0.05 < spikes_e[0].mean() < 0.95
-    for a, b in zip(spikes_e, spikes_c):
-        assert torch.equal(a, b)
-    assert any(g.abs().sum() > 0 for g in grads_e)
-    for a, b in zip(grads_e, grads_c):
-        torch.testing.assert_close(b, a, rtol=1e-5, atol=1e-6)
+MATCH = """
+import json, sys, torch
+from torch._dynamo.utils import counters
+from spikerl import SpikingMLP, TSLIF
+backend, detach_reset = sys.argv[1], sys.argv[2] == "detached"
+generator = torch.Generator().manual_seed(0)
+torch.manual_seed(0)
+net = SpikingMLP([6, 24, 3], TSLIF(0.5, 0.75, 0.5, detach_reset=detach_reset), backend=backend)
+with torch.no_grad():
+    for layer in net.layers:
+        layer.weight.mul_(3.0)  # make the neurons fire
+x = (torch.rand(7, 5, 6, generator=generator) < 0.5).float()
+upstream = torch.randn(7, 5, 3, generator=generator)
+def run(compile):
+    net.compile = compile
+    net.zero_grad()
+    spikes = net.layer_spikes(x)
+    (spikes[-1] * upstream).sum().backward()
+    return spikes, [p.grad.clone() for p in net.parameters()]
+(spikes_e, grads_e), (spikes_c, grads_c) = run(False), run(True)
+print(json.dumps({"firing": spikes_e[0].mean().item(), "spikes_equal": all(torch.equal(a, b) for a, b in zip(spikes_e, spikes_c)),
+                  "grad_sum": sum(g.abs().sum().item() for g in grads_e),
+                  "grads_close": all(torch.allclose(b, a, rtol=1e-5, atol=1e-6) for a, b in zip(grads_e, grads_c)),
+                  "compiled_frames": counters["frames"]["ok"]}))
+"""
+
+
+@pytest.fixture(scope="module")
+def compile_cache(tmp_path_factory) -> Path:
+    """One inductor cache for the module's children: the later ones reuse what the first compiled."""
+    return tmp_path_factory.mktemp("compile-cache")
+
+
+@pytest.mark.parametrize("backend,reset", [("stbp", "attached"), ("stbp", "detached"), ("slayer", "attached")])
+def test_compiled_backend_matches_eager(backend, reset, compile_cache):
+    result, _ = run_script(MATCH, compile_cache, backend, reset)
+    assert result["compiled_frames"] > 0  # the fused form really ran compiled
+    assert 0.05 < result["firing"] < 0.95 and result["grad_sum"] > 0
+    assert result["spikes_equal"] and result["grads_close"]
 
 
 # A child process: a fresh torch compiles for real (nothing cached in this process), so what it
@@ -66,22 +93,14 @@ print(json.dumps({"equal": default == eager, "compiled": fused(tslif_fire, tslif
 """
 
 
-def run_child(tmp_path, **env) -> tuple[dict, str]:
-    environment = {**os.environ, "TORCH_COMPILE_DISABLE": "0", "XDG_CACHE_HOME": str(tmp_path / "cache"), **env}
-    environment.pop("TORCHINDUCTOR_CACHE_DIR", None)
-    done = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True, env=environment,
-                          timeout=600, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1]), done.stderr
-
-
 def test_without_a_cpp_compiler_the_default_runs_eager_silently_with_the_same_spikes_and_gradient(tmp_path):
-    result, stderr = run_child(tmp_path, CXX=str(tmp_path / "no-such-compiler"))
+    result, stderr = run_script(CHILD, tmp_path / "cache", CXX=str(tmp_path / "no-such-compiler"))
     assert result == {"equal": True, "compiled": False}  # bit for bit: the fallback is the eager loop itself
     assert stderr.strip() == ""  # silent: no warning, no traceback
 
 
 def test_the_default_compiles_into_a_cache_folder_that_outlives_the_process(tmp_path):
-    result, _ = run_child(tmp_path)
+    result, _ = run_script(CHILD, tmp_path / "cache")
     assert result["compiled"] is True
     cache = tmp_path / "cache" / "spikerl" / "torchinductor"
     assert any(cache.rglob("*")), "nothing was written to the persistent compile cache"
@@ -121,8 +140,5 @@ def test_many_time_steps_in_one_process_stay_compiled(tmp_path):
     """Every T unrolls to a graph of its own; past dynamo's default limit of 8 graphs per function
     the fused forward would run eagerly (a fresh process: one where dynamo has seen the function
     disabled, as in this suite, skips it for good)."""
-    environment = {**os.environ, "TORCH_COMPILE_DISABLE": "0", "XDG_CACHE_HOME": str(tmp_path / "cache")}
-    environment.pop("TORCHINDUCTOR_CACHE_DIR", None)
-    done = subprocess.run([sys.executable, "-c", MANY_T], capture_output=True, text=True, env=environment,
-                          timeout=600, check=True)
-    assert json.loads(done.stdout.strip().splitlines()[-1])["compiled_frames"] >= 10  # none sent back to eager
+    result, _ = run_script(MANY_T, tmp_path / "cache")
+    assert result["compiled_frames"] >= 10  # none sent back to eager
