@@ -29,20 +29,16 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
-try:
-    from stable_baselines3 import DDPG, TD3
-    from stable_baselines3.common.buffers import ReplayBuffer
-    from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
-    from stable_baselines3.common.vec_env import VecEnv
-    from stable_baselines3.td3.policies import TD3Policy
-except ImportError as error:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "spikerl.integrations.sb3_checkpoint needs Stable-Baselines3: pip install 'spikerl[sb3]' "
-        f"(importing it failed: {error})"
-    ) from error
+# first: without the extra it raises the ImportError that says how to install it
+from spikerl.integrations.sb3 import SpikingTD3Policy
+
+from stable_baselines3 import DDPG, TD3
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.td3.policies import TD3Policy
 
 from spikerl.agents.checkpoint import CheckpointError, box_from_record, box_record, read_checkpoint, save_checkpoint
-from spikerl.integrations.sb3 import SpikingTD3Policy
 
 FORMAT = "spikerl-sb3/1"
 ALGORITHMS: dict[str, type] = {"TD3": TD3, "DDPG": DDPG}
