@@ -136,6 +136,19 @@ def test_a_box_action_map_gives_ddpg_one_rate_per_velocity_and_the_run_flies_and
         main(train_args(files, out, "--agent", "ddpg", "--resume", "--action-map", "eq7"))
 
 
+def test_a_vz_limit_narrows_the_commanded_vertical_speed_of_either_action_map_and_is_recorded(files):
+    from mav_nav.experiment.results import spec_variant
+
+    for name, rates in (("eq7", [[0.5, 0.5, 0.0, 1.0]]), ("box", [[0.5, 0.5, 1.0]])):
+        out = files / name
+        main(train_args(files, out, "--agent", "ddpg", "--action-map", name, "--vz-limit", "0.09"))
+        agent = load_agent(out / "checkpoint.pt")
+        assert agent.action_map(torch.tensor(rates))[0, 2].item() == pytest.approx(0.09)  # full climb: the limit
+        assert stored(out, "task.vz_limit") == 0.09 and "v_z within ±0.09 m/s" in spec_variant(run_spec(out))
+    with pytest.raises(SystemExit, match=r"vz_limit must be a speed in \(0, 0.18\] m/s"):
+        main(train_args(files, files / "faster", "--vz-limit", "0.3"))
+
+
 def test_history_alone_trains_on_the_papers_memoryless_state(files):
     out = files / "memoryless"
     main(train_args(files, out, "--history"))

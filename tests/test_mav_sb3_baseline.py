@@ -65,6 +65,7 @@ def test_a_run_resumed_at_a_stage_boundary_repeats_the_run_that_never_stopped(tm
     ({"task.privileged_critic": True}, r"task.privileged_critic must be false"),
     ({"restart_noise": True}, r"restart_noise must be false"),
     ({"task.action_map": "box"}, r"task.action_map must be 'eq7', which SB3's actor does not read .* got 'box'"),
+    ({"task.vz_limit": 0.1}, r"task.vz_limit must be the env's 0.18: .* got 0.1"),
 ])
 def test_settings_sb3_cannot_honour_are_refused_by_name(overrides, message):
     with pytest.raises(ValueError, match=message):

@@ -22,7 +22,7 @@ from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, SPIKING_AGENTS, 
 from mav_nav.experiment.training import curriculum_finished, episode_rows, run_progress, run_spec
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR
 from mav_nav.sim.worlds import COLLISION_DISTANCE
-from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
+from mav_nav.task.task_settings import DEFAULT_HISTORY, VZ_MAX, TaskSettings
 
 # The paper's success rates (Sec. IV-C, Fig. 10), in %: the text gives these and no distances or
 # speeds (Fig. 11 is not reproduced in the source we have). "best" is the best T of that method.
@@ -116,6 +116,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append("privileged critic")
     if settings.action_map != "eq7":
         changed.append("one rate per velocity (box action map)")
+    if settings.vz_limit != VZ_MAX:
+        changed.append(f"v_z within ±{settings.vz_limit:g} m/s")
     if settings.sensor != DEFAULT_SENSOR:
         changed.append(SENSOR_LABELS.get(settings.sensor, f"sensor {settings.sensor}"))
     if stages is not None and [(s["world"], s["episodes"]) for s in stages] != [(s.world, s.episodes) for s in CURRICULUM]:

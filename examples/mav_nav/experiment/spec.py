@@ -25,7 +25,7 @@ from spikerl.validation import check_int
 from mav_nav.experiment.sb3_baseline import SB3_AGENT, config_problems as sb3_config_problems
 from mav_nav.sim.camera import SENSORS
 from mav_nav.task.env import DEFAULT_MAX_STEPS
-from mav_nav.task.task_settings import ACTION_MAPS, TaskSettings
+from mav_nav.task.task_settings import ACTION_MAPS, VZ_MAX, TaskSettings
 
 AGENTS: tuple[str, ...] = ("hddpg", "ddpg", SB3_AGENT)
 SPIKING_AGENTS: tuple[str, ...] = ("hddpg",)  # the others have an ANN actor, which the spiking fields do not shape
@@ -101,6 +101,9 @@ class RunSpec:
             if self.task.action_map != "eq7":
                 problems.append(f"task.action_map must be 'eq7', which SB3's actor does not read (it acts on the "
                                 f"velocities), got {self.task.action_map!r}")
+            if self.task.vz_limit != VZ_MAX:
+                problems.append(f"task.vz_limit must be the env's {VZ_MAX:g}: SB3's actor acts on the env's action "
+                                f"Box, got {self.task.vz_limit:g}")
             if problems:
                 raise ValueError(f"agent {SB3_AGENT}: " + "; ".join(problems))
 
@@ -377,6 +380,8 @@ FLAGS: tuple[Flag, ...] = (
     Flag("--action-map", "task.action_map", "how the actor's rates become velocities: eq7 (the paper's 4 rates) or "
          "box (one rate per velocity onto its range; an ANN actor's sigmoid then acts as SB3's tanh-squashed action)",
          {"choices": list(ACTION_MAPS)}),
+    Flag("--vz-limit", "task.vz_limit", f"the largest vertical speed the action map commands, m/s (at most the env's "
+         f"{VZ_MAX:g}, eq. 7's alpha_3; not in the paper below it)", {"type": float, "metavar": "M_PER_S"}),
 )
 # The sweep's grid: each of these flags takes a list, and every combination is one cell.
 GRID_AXES: dict[str, str] = {"agent": "--agents", "config.backend": "--backends", "config.time_steps": "--time-steps",

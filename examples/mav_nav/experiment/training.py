@@ -38,6 +38,7 @@ from mav_nav.sim.worlds import load_pairs, load_world
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from mav_nav.task.batched import EpisodeOutcome, evaluate_pairs, summarize
 from mav_nav.task.pieces import critic_observation_space, make_env
+from mav_nav.task.task_settings import TaskSettings
 
 AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 Learner = ActorCriticAgent | SB3TD3  # what a run trains: spikerl's agents, or SB3's TD3 as a baseline
@@ -56,16 +57,22 @@ def make_agent(spec: RunSpec) -> Learner:
         if spec.agent == SB3_AGENT:
             return SB3TD3.create(env.observation_space, env.action_space, spec.config, spec.num_envs)
         return AGENTS[spec.agent](env.observation_space, env.action_space, spec.config,
-                                  action_map=action_map(spec.task.action_map, env.action_space),
+                                  action_map=action_map(spec.task, env.action_space),
                                   critic_observation_space=critic_observation_space(env))
     finally:
         env.close()
 
 
-def action_map(name: str, action_space: gym.spaces.Box) -> NeuroPlannerVelocityMap | BoxActionMap:
-    """The actor's action map a run's ``task.action_map`` names: eq. 7's 4 rates → (v_xy, v_yaw,
-    v_z), or ``"box"``, one rate per velocity onto its range in the env's action Box."""
-    return NeuroPlannerVelocityMap() if name == "eq7" else BoxActionMap.from_space(action_space, pairs=False)
+def action_map(task: TaskSettings, action_space: gym.spaces.Box) -> NeuroPlannerVelocityMap | BoxActionMap:
+    """The actor's action map of a run's task settings: eq. 7's 4 rates → (v_xy, v_yaw, v_z)
+    (``action_map="eq7"``), or one rate per velocity onto its range in the env's action Box
+    (``"box"``); either commands v_z within ±``vz_limit``."""
+    if task.action_map == "eq7":
+        alpha = NeuroPlannerVelocityMap().alpha
+        return NeuroPlannerVelocityMap(alpha=(*alpha[:2], task.vz_limit))
+    low, high = action_space.low.copy(), action_space.high.copy()
+    low[2], high[2] = -task.vz_limit, task.vz_limit
+    return BoxActionMap(low, high, pairs=False)
 
 
 def _vector_env(world: str, spec: RunSpec) -> SyncVectorEnv:

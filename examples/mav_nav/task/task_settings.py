@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any, Optional
 
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR, sensor_camera
+from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from mav_nav.task.pieces import check_history
 from mav_nav.task.reward import ProximityPenalty
 from mav_nav.sim.worlds import COLLISION_DISTANCE
@@ -24,6 +25,7 @@ from mav_nav.sim.worlds import COLLISION_DISTANCE
 DEFAULT_HISTORY: tuple[int, ...] = (10, 20, 40)
 # The actor's action maps by name: eq. 7 (the paper's), or one rate per velocity onto its range.
 ACTION_MAPS: tuple[str, ...] = ("eq7", "box")
+VZ_MAX = NeuroPlannerVelocityMap().alpha[2]  # eq. 7's α₃, the env's vertical speed limit (m/s)
 
 
 def check_collision_distance(collision_distance: float) -> float:
@@ -55,6 +57,9 @@ class TaskSettings:
         action_map: how the actor's rates become velocity setpoints (:data:`ACTION_MAPS`):
             ``"eq7"``, the paper's 4 rates, or ``"box"``, one rate per velocity mapped onto its
             range (for an ANN actor, SB3's tanh-squashed action; not in the paper).
+        vz_limit: the largest vertical speed the action map commands, m/s (eq. 7's α₃; at most
+            the env's :data:`VZ_MAX`, the paper's 0.18); below it, a pinned v_z output leaves the
+            height band more slowly (not in the paper).
 
     A bad value is refused by name (a ValueError) when the settings are made.
     """
@@ -66,6 +71,7 @@ class TaskSettings:
     obstacle_memory: bool = False
     sensor: str = DEFAULT_SENSOR
     action_map: str = "eq7"
+    vz_limit: float = VZ_MAX
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "history", check_history(self.history))
@@ -80,27 +86,32 @@ class TaskSettings:
         sensor_camera(self.sensor)
         if self.action_map not in ACTION_MAPS:
             raise ValueError(f"action_map must be one of {list(ACTION_MAPS)}, got {self.action_map!r}")
+        number = isinstance(self.vz_limit, (int, float)) and not isinstance(self.vz_limit, bool)
+        if not (number and 0 < self.vz_limit <= VZ_MAX):
+            raise ValueError(f"vz_limit must be a speed in (0, {VZ_MAX}] m/s (the env's limit), got {self.vz_limit!r}")
+        object.__setattr__(self, "vz_limit", float(self.vz_limit))
 
     def record(self) -> dict[str, Any]:
         """The settings as ``progress.json`` stores them (JSON values)."""
         return {"history": list(self.history), "collision_distance": self.collision_distance,
                 "proximity_penalty": None if self.proximity_penalty is None else asdict(self.proximity_penalty),
                 "privileged_critic": self.privileged_critic, "obstacle_memory": self.obstacle_memory,
-                "sensor": self.sensor, "action_map": self.action_map}
+                "sensor": self.sensor, "action_map": self.action_map, "vz_limit": self.vz_limit}
 
     @classmethod
     def of_record(cls, record: dict) -> "TaskSettings":
         """The settings in a run's ``progress.json`` or a shipped policy's record (as a dict). A
         setting the record lacks is what runs made before it existed had: the paper's memoryless
         state, Table I's collision distance, eq. 13's reward, eq. 9's critic of the state, no
-        obstacle memory, the old all-pixel sensor and eq. 7's action map; a penalty stored before ``over_pillars`` existed was measured in the plane."""
+        obstacle memory, the old all-pixel sensor and eq. 7's action map with its v_z range; a penalty stored before ``over_pillars`` existed was measured in the plane."""
         penalty = record.get("proximity_penalty")
         return cls(history=tuple(record.get("history", ())),
                    collision_distance=record.get("collision_distance", COLLISION_DISTANCE),
                    proximity_penalty=None if penalty is None else ProximityPenalty(**{"over_pillars": False, **penalty}),
                    privileged_critic=record.get("privileged_critic", False),
                    obstacle_memory=record.get("obstacle_memory", False),
-                   sensor=record.get("sensor", OLD_SENSOR), action_map=record.get("action_map", "eq7"))
+                   sensor=record.get("sensor", OLD_SENSOR), action_map=record.get("action_map", "eq7"),
+                   vz_limit=record.get("vz_limit", VZ_MAX))
 
     def observation_kwargs(self) -> dict[str, Any]:
         """The :func:`~mav_nav.task.pieces.make_env` arguments that make the actor's observation."""
