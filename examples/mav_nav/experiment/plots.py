@@ -24,14 +24,15 @@ if TYPE_CHECKING:
 
 T_GRID = (5, 10, 15, 20, 25)  # the paper's time steps
 VARIANT_DASHES = ("--", "-.", (0, (1, 1)), (0, (5, 1, 1, 1, 1, 1)))
-COLORS = {"DDPG": "black", "HDDPG-STBP": "tab:blue", "HDDPG-BPTT": "tab:orange", "HDDPG-SLAYER": "tab:green"}
+COLORS = {"DDPG": "black", "SB3-TD3": "tab:red", "HDDPG-STBP": "tab:blue", "HDDPG-BPTT": "tab:orange",
+          "HDDPG-SLAYER": "tab:green"}
 # An episode's outcome (the digest's word): its name in legends and titles, and its colour.
 OUTCOMES = {"success": ("success", "tab:blue"), "collision": ("collision", "tab:red"),
             "out_of_bounds": ("out of bounds", "tab:purple"), "truncated": ("timeout (step limit)", "tab:brown")}
 START = {"marker": "o", "color": "k", "ms": 2, "ls": "none"}
 GOAL = {"marker": "*", "color": "gold", "ms": 5, "mec": "k", "mew": 0.3, "ls": "none"}
 LEGEND_FONT = 6
-SPREAD = "mean ± std over seeds (error bars; DDPG's as a shaded band)"  # Figs. 9-11's legend title
+SPREAD = "mean ± std over seeds (error bars; an ANN baseline's as a shaded band)"  # Figs. 9-11's legend title
 
 
 def variant_dashes(index: int) -> object:
@@ -186,7 +187,7 @@ def reward_curves(result: dict, path: Path) -> Path:
 
 
 def training_time_figure(result: dict) -> "matplotlib.figure.Figure":
-    """Fig. 9: total curriculum wall time per method against T, DDPG as a horizontal reference."""
+    """Fig. 9: total curriculum wall time per method against T, the ANN baselines as horizontal references."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(5, 3.2))
     series = _by_method(method_rows(result, worlds=()), lambda r: r["training_minutes"])
@@ -227,7 +228,7 @@ def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list,
     method, setup = key
     name = _without(run_label(method, setup), shared)
     color = COLORS.get(method)
-    if method == "DDPG":
+    if points[0][0] is None:  # an ANN baseline (DDPG, SB3's TD3) has no T: a line across the T axis
         mean, std, n = points[0][1]
         ax.axhline(scale * mean, color=color, ls=dashes, lw=1, label=f"{name} ({n} seeds)")
         if n > 1:
@@ -242,7 +243,7 @@ def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list,
 
 
 def success_rates_figure(result: dict) -> "matplotlib.figure.Figure":
-    """Fig. 10: success rate on each evaluation world against T; DDPG and the paper's DDPG as lines."""
+    """Fig. 10: success rate on each evaluation world against T; the ANN baselines and the paper's DDPG as lines."""
     plt = _pyplot()
     rows, worlds = method_rows(result), evaluated_worlds(result)
     shared = shared_departure(row["variant"] for row in rows)
