@@ -186,3 +186,13 @@ def test_step_response_axes_carry_units():
     legend = fig.axes[1].get_legend()
     assert "tolerance ±0.1 rad/s" in [t.get_text() for t in legend.get_texts()]
     _assert_tick_labels_apart(fig)
+
+
+def test_every_ann_baseline_is_a_line_across_t_at_its_mean():
+    result = _digest()
+    result["runs"] += [_run("SB3-TD3", None, s, success=0.7) for s in (0, 1)]
+    ax = plots.success_rates_figure(result).axes[0]
+    lines = {line.get_label(): line for line in ax.get_lines()}
+    for label, percent in (("SB3-TD3 (2 seeds)", 70.0), ("DDPG (2 seeds)", 40.0)):
+        np.testing.assert_allclose(lines[label].get_ydata(), [percent, percent])  # axhline: both ends at the mean
+    assert not any(c.get_label().startswith("SB3-TD3") for c in ax.containers)  # no error-bar series over T
