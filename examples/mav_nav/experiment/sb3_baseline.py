@@ -69,15 +69,15 @@ def config_problems(config: AgentConfig) -> list[str]:
     return problems
 
 
-def td3_arguments(config: AgentConfig, num_envs: int) -> dict[str, Any]:
+def td3_arguments(config: AgentConfig, num_envs: int, action_dims: int) -> dict[str, Any]:
     """The ``stable_baselines3.TD3`` arguments that ``config`` reads as (module docstring), for
-    ``num_envs`` vector envs; a ValueError naming every field SB3 cannot honour."""
+    ``num_envs`` vector envs and an action of ``action_dims`` dimensions; a ValueError naming
+    every field SB3 cannot honour."""
     from stable_baselines3.common.noise import NormalActionNoise, VectorizedActionNoise
 
     problems = config_problems(config)
     if problems:
         raise ValueError(f"{SB3_AGENT}: " + "; ".join(problems))
-    action_dims = 3  # NeuroPlannerVelocityMap's velocities (v_x, v_y or yaw rate, v_z)
     noise = NormalActionNoise(np.zeros(action_dims), np.full(action_dims, config.noise_std))
     return {"learning_rate": config.actor_lr, "buffer_size": config.buffer_size, "learning_starts": config.learning_starts,
             "batch_size": config.batch_size, "tau": config.tau, "gamma": config.gamma, "train_freq": (1, "step"),
@@ -108,7 +108,7 @@ class SB3TD3:
                num_envs: int) -> "SB3TD3":
         """A fresh TD3 with ``MlpPolicy`` on these spaces, for ``num_envs`` vector envs."""
         sb3, _ = _sb3()
-        model = sb3.TD3("MlpPolicy", None, _init_setup_model=False, **td3_arguments(config, num_envs))
+        model = sb3.TD3("MlpPolicy", None, _init_setup_model=False, **td3_arguments(config, num_envs, action_space.shape[0]))
         model.observation_space, model.action_space, model.n_envs = observation_space, action_space, num_envs
         model._setup_model()  # seeds torch, numpy and random from config.seed, as TD3(env=...) does
         return cls(model, config)

@@ -351,9 +351,9 @@ def load_for_inference(checkpoint: str | Path) -> Learner:
     eager form, which emits the same spikes (tests/test_compiled.py) without the first call's
     compile (~20 s) and a recompile whenever the batch of episodes still flying changes size.
     A checkpoint of the ``sb3-td3`` baseline (known by its embedded spec) loads as :class:`SB3TD3`."""
-    metadata = checkpoint_metadata(checkpoint)
-    if metadata.get(SPEC_KEY, {}).get("agent") == SB3_AGENT:
-        return SB3TD3.load(checkpoint, checkpoint_spec(checkpoint).config, device="cpu")
+    embedded = checkpoint_metadata(checkpoint).get(SPEC_KEY)  # read once: the header holds the spec
+    if embedded is not None and embedded.get("agent") == SB3_AGENT:
+        return SB3TD3.load(checkpoint, RunSpec.from_json(embedded).config, device="cpu")
     agent = load_agent(checkpoint, device="cpu")
     if agent.spiking and agent.config.compile:
         agent.actor.net.compile = False
