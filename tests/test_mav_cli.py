@@ -292,6 +292,36 @@ def test_add_stage_extends_a_finished_run_and_the_digest_names_the_longer_curric
         main(["train", "--out", str(files / "fresh"), "--add-stage", "train-4", "10"])
 
 
+def test_a_run_records_the_code_of_its_start_and_of_every_resume_in_progress_checkpoint_and_digest(files, monkeypatch):
+    from mav_nav.experiment import training
+    from mav_nav.experiment.provenance import code_version
+    from mav_nav.experiment.results import digest_run
+    from spikerl.agents.checkpoint import checkpoint_metadata
+
+    here = code_version()
+    checkout = subprocess.run(["git", "-C", os.path.dirname(__file__), "rev-parse", "HEAD"], capture_output=True, text=True)
+    assert here["commit"] == (checkout.stdout.strip() if checkout.returncode == 0 else None)
+    assert here["spikerl"] and (here["dirty"] is None) == (here["commit"] is None)
+    out = files / "provenance"
+    main(train_args(files, out))
+    episodes = load_agent(out / "checkpoint.pt").num_episodes
+    later = {"spikerl": here["spikerl"], "commit": "f" * 40, "dirty": True}
+    monkeypatch.setattr(training, "code_version", lambda: later)  # the code changed before the resume
+    main(["train", "--out", str(out), "--resume", "--add-stage", str(files / "tiny.json"), "1", "--no-progress"])
+    code = json.loads((out / "progress.json").read_text())["code"]
+    assert code == [{"first_episode": 1, **here}, {"first_episode": episodes + 1, **later}]
+    assert checkpoint_metadata(out / "checkpoint.pt")["code"] == later
+    assert checkpoint_metadata(out / "stage-3-tiny.pt")["code"] == later
+    assert digest_run(out)["code"] == code
+    # a run from before runs recorded their code resumes with its code unknown, not taken for this one
+    progress = json.loads((out / "progress.json").read_text())
+    del progress["code"]
+    (out / "progress.json").write_text(json.dumps(progress))
+    main(["train", "--out", str(out), "--resume", "--add-stage", str(files / "tiny.json"), "1", "--no-progress"])
+    assert [entry["first_episode"] for entry in json.loads((out / "progress.json").read_text())["code"]] \
+        == [load_agent(out / "stage-3-tiny.pt").num_episodes + 1]
+
+
 def test_counts_below_one_are_refused_by_flag_name(files, capsys):
     for command in (["evaluate", "--checkpoint", "x.pt", "--out", "o", "--pairs", "0"],
                     ["sweep", "--pairs", "-5"], ["train", "--out", "o", "--envs", "0"]):

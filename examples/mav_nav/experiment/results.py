@@ -1,7 +1,7 @@
 """Run directories → one small JSON digest → the tables of the paper's Sec. IV.
 
 The digest (``results.json``) is everything the figures and tables need and nothing more: per
-run, its identity, the wall time and size of each curriculum stage, the episode returns averaged
+run, its identity, the code it trained with, the wall time and size of each curriculum stage, the episode returns averaged
 over windows (Fig. 8's "average reward"), the evaluation summaries, and a few success and failure
 trajectories thinned out for plotting. It is small enough to commit, so figures can be redrawn
 without the run directories or any retraining.
@@ -169,6 +169,7 @@ def digest_run(run_dir: str | Path) -> dict:
         "seed": config["seed"], "num_envs": spec.num_envs, "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(run_dir), "stages": stages,
         "training_seconds": float(sum(s["seconds"] for s in progress["completed"])),
+        "code": progress.get("code", []),  # empty: trained before runs recorded their code
         "evaluation": evaluation, "trajectories": trajectories,
     }
 

@@ -4,7 +4,9 @@ A run directory holds everything a run needs to continue: ``checkpoint.pt`` (the
 rewritten atomically every few minutes and at every stage end), ``stage-<k>-<world name>.pt`` (the
 agent at the end of stage k, without its replay buffer), ``spec.json`` (the run's :class:`~mav_nav.experiment.spec.RunSpec`, which every checkpoint also
 embeds), ``progress.json`` (stages done, episode counts and wall time per stage), ``metrics.jsonl`` (the agent's per-episode and training rows) and
-``train.lock`` (held by the process training the run; see :func:`hold_run_dir`).
+``train.lock`` (held by the process training the run; see :func:`hold_run_dir`). ``progress.json``'s
+``code`` lists the code each start and resume ran (:func:`~mav_nav.experiment.provenance.code_version`,
+with the first episode it trained), as does every checkpoint's metadata.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from spikerl.agents.metrics import truncate_metrics
 from spikerl.coding import BoxActionMap
 from spikerl.validation import check_int
 
+from mav_nav.experiment.provenance import code_version
 from mav_nav.experiment.sb3_baseline import SB3_AGENT, SB3TD3
 from mav_nav.experiment.spec import RunSpec, resolve, spec_from_progress
 from mav_nav.sim.worlds import load_pairs, load_world
@@ -44,7 +47,8 @@ AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 Learner = ActorCriticAgent | SB3TD3  # what a run trains: spikerl's agents, or SB3's TD3 as a baseline
 SPEC_KEY = "spec"  # the run spec's key in a checkpoint's metadata
 SHIPPED_KEY = "shipped"  # a shipped policy's training record (command, wall time, size) in its metadata
-PROGRESS_KEYS = ("completed", "stage_start_episode", "stage_seconds")  # progress.json's (older ones hold more)
+PROGRESS_KEYS = ("completed", "stage_start_episode", "stage_seconds", "code")  # progress.json's (older ones hold more)
+CODE_KEY = "code"  # the code a run trained with, in progress.json and in a checkpoint's metadata
 
 
 def make_agent(spec: RunSpec) -> Learner:
@@ -234,19 +238,24 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
                 load_world(stage.world)  # an added stage's world fails now, not when its stage begins
             learner = load_learner(checkpoint, spec)
             _forget_after_checkpoint(run_dir, learner)
-            progress = {key: run_progress(run_dir)[key] for key in PROGRESS_KEYS}
+            stored_progress = run_progress(run_dir)
+            # runs made before code was recorded have no "code": their code is unknown, not this one
+            progress = {key: stored_progress.get(key, []) if key == CODE_KEY else stored_progress[key]
+                        for key in PROGRESS_KEYS}
             spec.write(spec_path)  # a run older than specs gets the one its progress.json implied
         else:
             spec = resolve() if spec is None else spec
             for stage in spec.curriculum:
                 load_world(stage.world)  # fail now on a bad world, not after hours
             learner = make_agent(spec)
-            progress = {"completed": [], "stage_start_episode": 0, "stage_seconds": 0.0}
+            progress = {"completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, CODE_KEY: []}
             spec.write(spec_path)
             # before the first checkpoint: a kill between a checkpoint and its progress.json then
             # leaves an older progress.json, which resume brings up to date, never none
             atomic_write_json(progress, progress_path)
-        metadata = {SPEC_KEY: spec.to_json()}
+        code = code_version()
+        progress[CODE_KEY].append({"first_episode": learner.num_episodes + 1, **code})
+        metadata = {SPEC_KEY: spec.to_json(), CODE_KEY: code}
 
         def save() -> None:
             learner.save(checkpoint, metadata=metadata)
