@@ -43,3 +43,37 @@ def test_band_exits_groups_seeds_of_one_setting_and_sensor_and_never_merges_othe
     assert eval_1["band_exits_mean"] == pytest.approx(10.0) and eval_1["band_exits_max"] == pytest.approx(20.0)
     assert "eval-2" not in task["worlds"]  # seed 2 was not flown there: the world is not compared
     assert by_setting[("", "all-pixels")]["worlds"]["eval-1"]["success_std"] is None  # one seed has no spread
+
+
+def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_refuses_another_observation(tmp_path,
+                                                                                                         monkeypatch):
+    import json
+
+    from mav_nav.experiment.cli import main as mav_nav
+    from mav_nav.studies import actor_saturation
+    from mav_tiny import train_args, write_tiny_files
+
+    def study(args: list[str]) -> None:
+        monkeypatch.setattr(sys, "argv", ["actor_saturation", *args])
+        actor_saturation.main()
+
+    files = write_tiny_files(tmp_path)
+    run, other = tmp_path / "run", tmp_path / "memoryless"
+    mav_nav([*train_args(files, run), "--agent", "ddpg"])  # the last --agent wins: a DDPG run with a buffer
+    snapshot = run / "stage-1-tiny.pt"  # saved without its buffer, as shipped policies are
+    with pytest.raises(SystemExit, match="holds 0 stored transitions"):
+        study(["--checkpoints", str(snapshot), "--states", "40"])
+    out = tmp_path / "saturation.json"
+    study(["--checkpoints", str(snapshot), str(run / "checkpoint.pt"), "--states", "40",
+           "--states-from", str(run / "checkpoint.pt"), "--json", str(out)])
+    measured = json.loads(out.read_text())
+    assert measured["states_from"] == str(run / "checkpoint.pt") and len(measured["rows"]) == 2
+    for row in measured["rows"]:
+        assert len(row["pinned_high"]) == 4 and 0 <= row["pinned"] <= 1 and abs(row["v_z_mean"]) <= 0.18
+    # the run's own buffer under the same seed: the very states --states-from gave it
+    study(["--checkpoints", str(run / "checkpoint.pt"), "--states", "40", "--json", str(out)])
+    assert json.loads(out.read_text())["rows"][0] == measured["rows"][1]
+    mav_nav([*train_args(files, other, "--history"), "--agent", "ddpg"])  # 21 channels, not the history's 84
+    with pytest.raises(SystemExit, match=r"--states-from gives states of shape \(84,\); .* observes \(21,\)"):
+        study(["--checkpoints", str(other / "checkpoint.pt"), "--states", "40",
+               "--states-from", str(run / "checkpoint.pt")])
