@@ -73,7 +73,11 @@ def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_ref
     # the run's own buffer under the same seed: the very states --states-from gave it
     study(["--checkpoints", str(run / "checkpoint.pt"), "--states", "40", "--json", str(out)])
     assert json.loads(out.read_text())["rows"][0] == measured["rows"][1]
-    mav_nav([*train_args(files, other, "--history"), "--agent", "ddpg"])  # 21 channels, not the history's 84
-    with pytest.raises(SystemExit, match=r"--states-from gives states of shape \(84,\); .* observes \(21,\)"):
+    mav_nav([*train_args(files, other, "--history"), "--agent", "ddpg"])  # eq. 2 of 21 channels, not the history's 84
+    with pytest.raises(SystemExit, match=r"coded by a box of 84 channels; .* codes its own by another \(box of 21 channels\)"):
         study(["--checkpoints", str(other / "checkpoint.pt"), "--states", "40",
+               "--states-from", str(run / "checkpoint.pt")])
+    mav_nav(train_args(files, tmp_path / "hddpg"))  # HDDPG's population code of the same observation
+    with pytest.raises(SystemExit, match=r"coded by a box of 84 channels; .* \(population of 840 channels\)"):
+        study(["--checkpoints", str(tmp_path / "hddpg" / "checkpoint.pt"), "--states", "40",
                "--states-from", str(run / "checkpoint.pt")])

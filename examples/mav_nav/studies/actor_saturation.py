@@ -13,6 +13,8 @@ step or never has its membrane mostly far from threshold, where the rectangular 
 thread; the same states per checkpoint. ``--states-from CHECKPOINT`` draws the states from that
 checkpoint's buffer for every actor instead: actors of one observation then meet the very same
 states, and checkpoints saved without a buffer (shipped policies, stage snapshots) can be probed.
+A buffer holds states as its agent's normalizer coded them (eq. 2, or a population code), so an
+actor whose normalizer differs (a population-coded HDDPG against DDPG's eq. 2) is refused.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from typing import Optional
 
 import torch
 
+from spikerl.coding import coding_spec
+
 from mav_nav.studies.common import checkpoint_parser, measure_checkpoints, replay_states
 
 from mav_nav.experiment.training import load_for_inference
@@ -29,15 +33,19 @@ from mav_nav.experiment.training import load_for_inference
 PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
 
 
-def saturation(checkpoint: Path, count: int, seed: int, states: Optional[torch.Tensor] = None) -> dict:
+def saturation(checkpoint: Path, count: int, seed: int, states_from: Optional[tuple[torch.Tensor, dict]] = None) -> dict:
     """The row of one checkpoint: pinned shares per rate channel and the v_z command's statistics,
-    on ``states`` (default: ``count`` of its own replay buffer's)."""
+    on ``count`` states of its own replay buffer, or on ``states_from``'s (states, the coding of
+    the normalizer that made them)."""
     agent = load_for_inference(checkpoint)
-    if states is None:
+    if states_from is None:
         states, _ = replay_states(agent, count, seed, checkpoint)
-    elif states.shape[1:] != agent.observation_space.shape:
-        raise SystemExit(f"--states-from gives states of shape {tuple(states.shape[1:])}; {checkpoint} "
-                         f"observes {agent.observation_space.shape}")
+    else:
+        states, coding = states_from
+        if coding_spec(agent.normalizer) != coding:
+            raise SystemExit(f"--states-from's states were coded by a {coding['kind']} of {states.shape[1]} channels; "
+                             f"{checkpoint} codes its own by another ({coding_spec(agent.normalizer)['kind']} of "
+                             f"{agent.normalizer.num_channels} channels), in which they would mean other states")
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
         v_z = agent.action_map(rates)[:, 2].numpy()
@@ -53,15 +61,17 @@ def main() -> None:
     parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    source = args.states_from
-    states = replay_states(load_for_inference(source), args.states, args.seed, source)[0] if source else None
+    source, states_from = args.states_from, None
+    if source:
+        agent = load_for_inference(source)
+        states_from = replay_states(agent, args.states, args.seed, source)[0], coding_spec(agent.normalizer)
 
     def line(row: dict) -> str:
         high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))
         return (f"{row['checkpoint']:>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "
                 f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f}")
 
-    measure_checkpoints(args.checkpoints, lambda c: saturation(c, args.states, args.seed, states),
+    measure_checkpoints(args.checkpoints, lambda c: saturation(c, args.states, args.seed, states_from),
                         f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
                         f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8}", line, args.json,
                         states=args.states, seed=args.seed, pinned_within=PINNED,
