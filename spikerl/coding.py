@@ -144,6 +144,20 @@ class BoxNormalizer:
                 channels.append((column - self.low[i]) / (self.high[i] - self.low[i]))
         return torch.cat(channels, dim=1).to(torch.get_default_dtype())
 
+    def observations(self, states: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """The inverse of :meth:`__call__`: the ``[B, D]`` float64 observations that ``[B, num_channels]``
+        states code (a bipolar pair reads as h·(positive − negative)), so that states a replay
+        buffer kept in this coding can be coded again by another normalizer of the same space."""
+        coded = torch.as_tensor(states, dtype=torch.float64)
+        if coded.dim() != 2 or coded.shape[1] != self.num_channels:
+            raise ValueError(f"states must be [B, {self.num_channels}] (this normalizer's channels), got {tuple(coded.shape)}")
+        check_finite("states", coded)
+        # each dimension's first channel: bipolar dimensions take two
+        first = torch.cumsum(torch.cat((torch.zeros(1, dtype=torch.long), 1 + self.symmetric[:-1].long())), 0)
+        positive = coded[:, first]
+        negative = torch.where(self.symmetric, coded[:, (first + 1).clamp(max=self.num_channels - 1)], 0.0)
+        return torch.where(self.symmetric, self.high * (positive - negative), self.low + positive * (self.high - self.low))
+
 
 class PopulationNormalizer:
     """Population coding of a bounded ``Box``: each dimension becomes ``size`` channels with

@@ -237,6 +237,30 @@ def test_normalizer_from_gymnasium_box_any_shape():
     assert flat(np.array([0.5, -0.5, 0.0])).tolist() == [[0.5, 0.0, 0.0, 0.5, 0.0, 0.0]]
 
 
+@settings(max_examples=60, deadline=None)
+@given(dims=st.lists(st.tuples(st.booleans(), st.floats(0.01, 100.0), st.floats(-50.0, 50.0)), min_size=1, max_size=6),
+       fractions=st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6))
+def test_normalizer_observations_invert_the_coding_of_any_box(dims, fractions):
+    """Any mix of bipolar and one-channel dims: the coded states read back as the observations."""
+    low = [-span if symmetric else offset for symmetric, span, offset in dims]
+    high = [span if symmetric else offset + span for symmetric, span, offset in dims]
+    norm = BoxNormalizer(low, high)
+    obs = torch.tensor([[lo + f * (hi - lo) for lo, hi, f in zip(low, high, fractions)]], dtype=F64)
+    back = norm.observations(norm(obs))
+    assert back.dtype == F64 and back.shape == obs.shape
+    # the coding's float32 channels carry ~7 digits of each dim's span
+    torch.testing.assert_close(back, obs, rtol=0, atol=1e-6 * max(hi - lo for lo, hi in zip(low, high)))
+
+
+def test_normalizer_observations_refuse_states_of_another_width_or_not_finite():
+    norm = BoxNormalizer([-1.0, 0.0], [1.0, 2.0])
+    assert norm.observations(torch.tensor([[0.0, 0.5, 0.25]])).tolist() == [[-0.5, 0.5]]
+    with pytest.raises(ValueError, match=r"states must be \[B, 3\] \(this normalizer's channels\), got \(1, 2\)"):
+        norm.observations(torch.zeros(1, 2))
+    with pytest.raises(ValueError, match="states"):
+        norm.observations(torch.tensor([[0.0, float("nan"), 0.0]]))
+
+
 @pytest.mark.parametrize("low, high", [([-np.inf, 0.0], [1.0, 1.0]), ([0.0, 0.0], [1.0, np.inf]), ([-np.inf], [np.inf])])
 def test_normalizer_refuses_unbounded(low, high):
     with pytest.raises(ValueError, match="bounded"):

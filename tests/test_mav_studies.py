@@ -70,14 +70,17 @@ def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_ref
     assert measured["states_from"] == str(run / "checkpoint.pt") and len(measured["rows"]) == 2
     for row in measured["rows"]:
         assert len(row["pinned_high"]) == 4 and 0 <= row["pinned"] <= 1 and abs(row["v_z_mean"]) <= 0.18
+        assert row["v_z_limit"] == pytest.approx(0.18) and 0 <= row["v_z_at_limit"] <= 1  # eq. 7's α3
     # the run's own buffer under the same seed: the very states --states-from gave it
     study(["--checkpoints", str(run / "checkpoint.pt"), "--states", "40", "--json", str(out)])
     assert json.loads(out.read_text())["rows"][0] == measured["rows"][1]
-    mav_nav([*train_args(files, other, "--history"), "--agent", "ddpg"])  # eq. 2 of 21 channels, not the history's 84
-    with pytest.raises(SystemExit, match=r"coded by a box of 84 channels; .* codes its own by another \(box of 21 channels\)"):
+    mav_nav(train_args(files, tmp_path / "hddpg"))  # HDDPG codes the same observations by a population code
+    study(["--checkpoints", str(tmp_path / "hddpg" / "checkpoint.pt"), "--states", "40",
+           "--states-from", str(run / "checkpoint.pt"), "--json", str(out)])
+    assert json.loads(out.read_text())["rows"][0]["agent"] == "HDDPG"
+    with pytest.raises(SystemExit, match="coded by a PopulationNormalizer, which cannot be read back as observations"):
+        study(["--checkpoints", str(snapshot), "--states", "40", "--states-from", str(tmp_path / "hddpg" / "checkpoint.pt")])
+    mav_nav([*train_args(files, other, "--history"), "--agent", "ddpg"])  # the paper's 21 values, not the history's 84
+    with pytest.raises(SystemExit, match=r"--states-from's observations are of Box\(.*\(84,\).*observes Box\(.*\(21,\)"):
         study(["--checkpoints", str(other / "checkpoint.pt"), "--states", "40",
-               "--states-from", str(run / "checkpoint.pt")])
-    mav_nav(train_args(files, tmp_path / "hddpg"))  # HDDPG's population code of the same observation
-    with pytest.raises(SystemExit, match=r"coded by a box of 84 channels; .* \(population of 840 channels\)"):
-        study(["--checkpoints", str(tmp_path / "hddpg" / "checkpoint.pt"), "--states", "40",
                "--states-from", str(run / "checkpoint.pt")])

@@ -6,15 +6,18 @@
 For each checkpoint saved with its replay buffer, runs the actor without exploration noise on
 ``--states`` states drawn from the buffer (the last 100 000 transitions the run met: the later
 curriculum worlds) and prints, per rate channel, the share of outputs ≥ 0.99 and ≤ 0.01, and
-the mean and spread of the vertical velocity command (eq. 7: v_z = α3 (a4 − a3)). A sigmoid
+the mean and spread of the vertical velocity command (eq. 7: v_z = α3 (a4 − a3)) and the share of
+states where it is within 1 % of the fastest climb or sink the action map can command. A sigmoid
 output pinned at an end has almost no gradient left; a spiking output neuron that fires at every
 step or never has its membrane mostly far from threshold, where the rectangular surrogate
 (eq. 28) is zero. A share near 1 is an output the actor loss can hardly move any more. One
 thread; the same states per checkpoint. ``--states-from CHECKPOINT`` draws the states from that
-checkpoint's buffer for every actor instead: actors of one observation then meet the very same
-states, and checkpoints saved without a buffer (shipped policies, stage snapshots) can be probed.
-A buffer holds states as its agent's normalizer coded them (eq. 2, or a population code), so an
-actor whose normalizer differs (a population-coded HDDPG against DDPG's eq. 2) is refused.
+checkpoint's buffer for every actor instead: actors of one observation space then meet the very
+same observations, and checkpoints saved without a buffer (shipped policies, stage snapshots) can
+be probed. A buffer keeps states as its agent's normalizer coded them, so that checkpoint's must
+be eq. 2's (a ``BoxNormalizer``, as DDPG's): its states are read back as observations
+(:meth:`~spikerl.coding.BoxNormalizer.observations`) and coded again by each actor's own
+normalizer (a population code for HDDPG). An actor of another observation space is refused.
 """
 
 from __future__ import annotations
@@ -22,9 +25,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
+import gymnasium as gym
+import numpy as np
 import torch
 
-from spikerl.coding import coding_spec
+from spikerl.coding import BoxNormalizer
 
 from mav_nav.studies.common import checkpoint_parser, measure_checkpoints, replay_states
 
@@ -33,27 +38,31 @@ from mav_nav.experiment.training import load_for_inference
 PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
 
 
-def saturation(checkpoint: Path, count: int, seed: int, states_from: Optional[tuple[torch.Tensor, dict]] = None) -> dict:
+def saturation(checkpoint: Path, count: int, seed: int,
+               observations: Optional[tuple[np.ndarray, gym.spaces.Box]] = None) -> dict:
     """The row of one checkpoint: pinned shares per rate channel and the v_z command's statistics,
-    on ``count`` states of its own replay buffer, or on ``states_from``'s (states, the coding of
-    the normalizer that made them)."""
+    on ``count`` states of its own replay buffer, or on ``observations`` (raw observations and
+    the space they are of), coded by its own normalizer."""
     agent = load_for_inference(checkpoint)
-    if states_from is None:
+    if observations is None:
         states, _ = replay_states(agent, count, seed, checkpoint)
     else:
-        states, coding = states_from
-        if coding_spec(agent.normalizer) != coding:
-            raise SystemExit(f"--states-from's states were coded by a {coding['kind']} of {states.shape[1]} channels; "
-                             f"{checkpoint} codes its own by another ({coding_spec(agent.normalizer)['kind']} of "
-                             f"{agent.normalizer.num_channels} channels), in which they would mean other states")
+        values, space = observations
+        if agent.observation_space != space:
+            raise SystemExit(f"--states-from's observations are of {space}; {checkpoint} observes {agent.observation_space}")
+        states = agent.normalizer(values).to(torch.float32)
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
         v_z = agent.action_map(rates)[:, 2].numpy()
+        # the map is affine in each rate, so the fastest climb or sink it can command is at a corner
+        corners = torch.cartesian_prod(*[torch.tensor([0.0, 1.0])] * rates.shape[1]).reshape(-1, rates.shape[1])
+        v_z_limit = float(agent.action_map(corners)[:, 2].abs().max())
     rates = rates.numpy()
     return {"checkpoint": str(checkpoint), "agent": type(agent).__name__,
             "pinned_high": (rates >= 1 - PINNED).mean(0).tolist(), "pinned_low": (rates <= PINNED).mean(0).tolist(),
             "pinned": float(((rates >= 1 - PINNED) | (rates <= PINNED)).mean()),
-            "v_z_mean": float(v_z.mean()), "v_z_std": float(v_z.std())}
+            "v_z_mean": float(v_z.mean()), "v_z_std": float(v_z.std()),
+            "v_z_at_limit": float((np.abs(v_z) >= (1 - PINNED) * v_z_limit).mean()), "v_z_limit": v_z_limit}
 
 
 def main() -> None:
@@ -61,19 +70,25 @@ def main() -> None:
     parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    source, states_from = args.states_from, None
+    source, observations = args.states_from, None
     if source:
         agent = load_for_inference(source)
-        states_from = replay_states(agent, args.states, args.seed, source)[0], coding_spec(agent.normalizer)
+        if not isinstance(agent.normalizer, BoxNormalizer):
+            raise SystemExit(f"--states-from {source}: its buffer's states are coded by a {type(agent.normalizer).__name__}, "
+                             "which cannot be read back as observations; give a checkpoint with eq. 2's BoxNormalizer (DDPG)")
+        states, _ = replay_states(agent, args.states, args.seed, source)
+        space = agent.observation_space
+        # float rounding may leave a read-back value a hair outside the box, which a normalizer refuses
+        observations = np.clip(agent.normalizer.observations(states).numpy(), space.low, space.high), space
 
     def line(row: dict) -> str:
         high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))
         return (f"{row['checkpoint']:>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "
-                f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f}")
+                f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f} {100 * row['v_z_at_limit']:>9.0f}%")
 
-    measure_checkpoints(args.checkpoints, lambda c: saturation(c, args.states, args.seed, states_from),
+    measure_checkpoints(args.checkpoints, lambda c: saturation(c, args.states, args.seed, observations),
                         f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
-                        f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8}", line, args.json,
+                        f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8} {'v_z at ±max':>10}", line, args.json,
                         states=args.states, seed=args.seed, pinned_within=PINNED,
                         states_from=str(source) if source else None)
 
