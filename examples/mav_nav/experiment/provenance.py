@@ -1,5 +1,5 @@
-"""Which code trained a run: spikerl's version and, in a git checkout, the commit and whether the
-tracked files differed from it.
+"""Which code trained a run: spikerl's version and, in a git checkout, the commit and whether a
+tracked Python source differed from it.
 
 A run records this each time it starts or resumes (``progress.json``'s ``code``), so that runs of
 different code are never averaged unknowingly: two rows are comparable only if their code is,
@@ -29,8 +29,9 @@ def _git(*args: str) -> Optional[str]:
 
 def code_version() -> dict:
     """``{"spikerl": version, "commit": sha or None, "dirty": bool or None}``: ``dirty`` is whether
-    a tracked file differed from the commit (untracked files, such as run directories, do not
-    count); both are None where the code is not a git checkout."""
+    a tracked Python source differed from the commit (results, figures and run directories do not
+    count, and the spec records every setting a preset gave); both are None where the code is not
+    a git checkout."""
     commit = _git("rev-parse", "HEAD")
-    status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
+    status = _git("status", "--porcelain", "--untracked-files=no", "--", "*.py") if commit else None
     return {"spikerl": spikerl.__version__, "commit": commit or None, "dirty": None if status is None else bool(status)}
