@@ -19,7 +19,7 @@ from spikerl import backends
 
 from mav_nav.experiment.sb3_baseline import SB3_AGENT
 from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
-from mav_nav.experiment.training import curriculum_finished, episode_rows, run_progress, run_spec
+from mav_nav.experiment.training import CODE_KEY, curriculum_finished, episode_rows, run_progress, run_spec
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR
 from mav_nav.sim.worlds import COLLISION_DISTANCE
 from mav_nav.task.task_settings import DEFAULT_HISTORY, VZ_MAX, TaskSettings
@@ -169,7 +169,7 @@ def digest_run(run_dir: str | Path) -> dict:
         "seed": config["seed"], "num_envs": spec.num_envs, "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(run_dir), "stages": stages,
         "training_seconds": float(sum(s["seconds"] for s in progress["completed"])),
-        "code": progress.get("code", []),  # empty: trained before runs recorded their code
+        "code": progress.get(CODE_KEY, []),  # empty: trained before runs recorded their code
         "evaluation": evaluation, "trajectories": trajectories,
     }
 

@@ -47,8 +47,8 @@ AGENTS: dict[str, type[ActorCriticAgent]] = {"hddpg": HDDPG, "ddpg": DDPG}
 Learner = ActorCriticAgent | SB3TD3  # what a run trains: spikerl's agents, or SB3's TD3 as a baseline
 SPEC_KEY = "spec"  # the run spec's key in a checkpoint's metadata
 SHIPPED_KEY = "shipped"  # a shipped policy's training record (command, wall time, size) in its metadata
-PROGRESS_KEYS = ("completed", "stage_start_episode", "stage_seconds", "code")  # progress.json's (older ones hold more)
 CODE_KEY = "code"  # the code a run trained with, in progress.json and in a checkpoint's metadata
+PROGRESS_KEYS = ("completed", "stage_start_episode", "stage_seconds", CODE_KEY)  # progress.json's (older ones hold more)
 
 
 def make_agent(spec: RunSpec) -> Learner:
