@@ -294,25 +294,25 @@ def test_add_stage_extends_a_finished_run_and_the_digest_names_the_longer_curric
 
 def test_a_run_records_the_code_of_its_start_and_of_every_resume_in_progress_checkpoint_and_digest(files, monkeypatch):
     from mav_nav.experiment import training
-    from mav_nav.experiment.provenance import code_version
+    from mav_nav.experiment.provenance import TRAINING_CODE, code_version, training_code
     from mav_nav.experiment.results import digest_run
     from spikerl.agents.checkpoint import checkpoint_metadata
 
     here = code_version()
     checkout = subprocess.run(["git", "-C", os.path.dirname(__file__), "rev-parse", "HEAD"], capture_output=True, text=True)
     assert here["commit"] == (checkout.stdout.strip() if checkout.returncode == 0 else None)
-    assert here["spikerl"] and (here["dirty"] is None) == (here["commit"] is None)
+    assert here["spikerl"] and (here["dirty"] is None) == (here["commit"] is None) and here["training_code"] == TRAINING_CODE
     out = files / "provenance"
     main(train_args(files, out))
     episodes = load_agent(out / "checkpoint.pt").num_episodes
-    later = {"spikerl": here["spikerl"], "commit": "f" * 40, "dirty": True}
+    later = {"spikerl": here["spikerl"], "training_code": "2099-01-01", "commit": "f" * 40, "dirty": True}
     monkeypatch.setattr(training, "code_version", lambda: later)  # the code changed before the resume
     main(["train", "--out", str(out), "--resume", "--add-stage", str(files / "tiny.json"), "1", "--no-progress"])
     code = json.loads((out / "progress.json").read_text())["code"]
     assert code == [{"first_episode": 1, **here}, {"first_episode": episodes + 1, **later}]
     assert checkpoint_metadata(out / "checkpoint.pt")["code"] == later
     assert checkpoint_metadata(out / "stage-3-tiny.pt")["code"] == later
-    assert digest_run(out)["code"] == code
+    assert digest_run(out)["code"] == code and training_code(code) == f"{TRAINING_CODE} → 2099-01-01"
     # a run from before runs recorded their code resumes with its code unknown, not taken for this one
     progress = json.loads((out / "progress.json").read_text())
     del progress["code"]

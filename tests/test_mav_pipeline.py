@@ -271,8 +271,30 @@ def test_merging_digests_replaces_a_run_of_the_same_method_variant_t_and_seed_an
         ("", 0, 0.3), ("", 1, 0.2), ("", 2, 0.4), ("noise_std=0.2", 0, 0.5)]
     assert replaced == [_evaluated(0, 0.1)] and merged["paper_success"] == PAPER_SUCCESS
     assert len(old["runs"]) == 3  # the old digest is left as it was
-    with pytest.raises(ValueError, match="each method, variant, T and seed once"):
+    with pytest.raises(ValueError, match="each method, variant, T, seed and code once"):
         merge_digests(old, {"runs": [_evaluated(0, 0.3), _evaluated(0, 0.4)]})
+
+
+def test_runs_of_different_training_code_are_never_averaged_nor_replace_one_another():
+    from mav_nav.experiment.provenance import FIRST_RECORDED_REVISION
+
+    def on(revision, seed, success):  # a run whose progress.json recorded this revision of the training code
+        return {**_evaluated(seed, success), "code": [{"first_episode": 1, "training_code": revision, "commit": "a" * 40}]}
+
+    unrecorded = [_evaluated(0, 0.2), _evaluated(1, 0.4)]  # trained before runs recorded their code
+    older = {**_evaluated(2, 0.6), "code": [{"first_episode": 1, "commit": "b" * 40}]}  # a record without a revision
+    merged, replaced = merge_digests({"runs": unrecorded + [older]}, {"runs": [on("2027-01-05", 0, 0.9), on("2027-01-05", 1, 0.7)]})
+    assert replaced == [] and len(merged["runs"]) == 5  # retrained on new code: new runs, the old ones kept
+    rows = method_rows(merged)
+    assert [(r["variant"], r["seeds"]) for r in rows] == [
+        ("", [0, 1]), (f"code of {FIRST_RECORDED_REVISION}", [2]), ("code of 2027-01-05", [0, 1])]
+    assert rows[2]["eval-1"]["success_rate"][0] == pytest.approx(0.8)
+    assert "| DDPG (code of 2027-01-05) | – | 0,1 | 80.0 ± 14.1 |" in markdown_table(merged)
+    # a run trained further on other code is the same run: it replaces its entry, and its row names both revisions
+    resumed = {**on("2027-01-05", 0, 0.95), "code": on("2027-01-05", 0, 0)["code"] + [{"first_episode": 9, "training_code": "2027-02-01"}]}
+    merged, replaced = merge_digests(merged, {"runs": [resumed]})
+    assert [r["evaluation"]["eval-1"]["success_rate"] for r in replaced] == [0.9]
+    assert ("code of 2027-01-05 → 2027-02-01", [0]) in [(r["variant"], r["seeds"]) for r in method_rows(merged)]
 
 
 def test_every_variant_of_a_figure_gets_its_own_dashes():

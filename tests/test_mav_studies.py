@@ -45,6 +45,23 @@ def test_band_exits_groups_seeds_of_one_setting_and_sensor_and_never_merges_othe
     assert by_setting[("", "all-pixels")]["worlds"]["eval-1"]["success_std"] is None  # one seed has no spread
 
 
+def test_band_exits_keeps_runs_of_different_training_code_apart(tmp_path):
+    import json
+
+    from mav_nav.studies.band_exits import digest_rows, groups
+
+    def run(seed, code):
+        return {"run": f"ddpg-s{seed}", "method": "DDPG", "variant": "obstacle memory", "sensor": "kinect",
+                "time_steps": None, "seed": seed, "finished": True, "code": code,
+                "evaluation": {"eval-1": {"success_rate": 0.5, "out_of_bounds_rate": 0.1}}}
+
+    recorded = [{"first_episode": 1, "training_code": "2027-01-05", "commit": "a" * 40}]
+    digest = tmp_path / "results.json"
+    digest.write_text(json.dumps({"runs": [run(0, []), run(1, []), run(0, recorded)]}))
+    assert [(g["variant"], g["seeds"]) for g in groups(digest_rows(digest))] == [
+        ("obstacle memory", [0, 1]), ("obstacle memory, code of 2027-01-05", [0])]
+
+
 def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_refuses_another_observation(tmp_path,
                                                                                                          monkeypatch):
     import json

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
-from mav_nav.experiment.results import REWARD_WINDOW, evaluated_worlds, method_rows, run_label
+from mav_nav.experiment.results import REWARD_WINDOW, evaluated_worlds, method_rows, run_label, run_setup
 from mav_nav.studies.world_map import draw as draw_top_view
 from mav_nav.studies.world_map import legend_handles as top_view_handles
 from mav_nav.studies.world_map import metre_ticks
@@ -134,7 +134,7 @@ def stage_curves(result: dict) -> tuple[list[Panel], dict[tuple[str, str, int | 
         for index, stage in enumerate(run["stages"]):
             for key in ("reward_curve", "success_curve"):
                 if key in stage:
-                    name = run_label(run["method"], run["variant"])
+                    name = run_label(run["method"], run_setup(run))
                     curves.setdefault((key, name, run["time_steps"], (index, stage["world"])), []).append(stage[key])
     panels = sorted({(index, stage["world"]) for run in result["runs"] for index, stage in enumerate(run["stages"])})
     return panels, curves
@@ -151,7 +151,7 @@ def reward_curves_figure(result: dict) -> "matplotlib.figure.Figure":
     if not panels:
         raise ValueError("result has no completed curriculum stage to draw: every run is still in its first")
     rows = ["reward_curve"] + (["success_curve"] if any(k[0] == "success_curve" for k in curves) else [])
-    shared = shared_departure(run["variant"] for run in result["runs"] if run["stages"])
+    shared = shared_departure(run_setup(run) for run in result["runs"] if run["stages"])
     short = {m: _without(m, shared) for _, m, _, _ in curves}
     # the task config's runs solid (T above 5 dotted); each variant (a departure from it) its own dash pattern
     variants = sorted({(m, t) for _, m, t, _ in curves if "(" in short[m]})

@@ -17,6 +17,7 @@ import numpy as np
 
 from spikerl import backends
 
+from mav_nav.experiment.provenance import training_code
 from mav_nav.experiment.sb3_baseline import SB3_AGENT
 from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
 from mav_nav.experiment.training import CODE_KEY, curriculum_finished, episode_rows, run_progress, run_spec
@@ -75,6 +76,20 @@ CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs", 
 # option existed every gradient went through the reset, and every update was DDPG's, unscaled).
 IMPLIED_BEFORE_THE_FIELD = {"detach_reset": False, "twin_critics": False, "target_noise_std": 0.0,
                             "target_noise_clip": 0.25, "policy_delay": 1, "invert_gradients": False}
+
+
+def code_note(records: Sequence[dict]) -> str:
+    """How the code a run trained on reads in its row: ``"code of <revision>"``
+    (:func:`~mav_nav.experiment.provenance.training_code`), or ``""`` for a run trained before runs
+    recorded their code."""
+    revision = training_code(records)
+    return f"code of {revision}" if revision else ""
+
+
+def run_setup(run: dict) -> str:
+    """A digest entry's setup as its row names it: its variant and the revision of its code.
+    Every table, figure and study groups runs by it, so runs of different code are never averaged."""
+    return ", ".join(filter(None, (run["variant"], code_note(run.get(CODE_KEY, [])))))  # digests older than the key have none
 
 
 def spec_variant(spec: RunSpec) -> str:
@@ -175,9 +190,10 @@ def digest_run(run_dir: str | Path) -> dict:
 
 
 def run_identity(run: dict) -> tuple:
-    """What one digest entry stands for: its method, variant, T and seed (run directories of
-    different roots share names, e.g. ``hddpg-stbp-compiled-T5-s0``, so the name is not it)."""
-    return run["method"], run["variant"], run["time_steps"] or 0, run["seed"]
+    """What one digest entry stands for: its method, variant, T, seed and the code it started on
+    (run directories of different roots share names, e.g. ``hddpg-stbp-compiled-T5-s0``, so the
+    name is not it; a run retrained on new code is another run, one trained further is not)."""
+    return run["method"], run["variant"], run["time_steps"] or 0, run["seed"], code_note(run.get(CODE_KEY, [])[:1])
 
 
 def _digest_of(runs: list[dict]) -> dict:
@@ -196,12 +212,12 @@ def merge_digests(result: dict, added: dict) -> tuple[dict, list[dict]]:
     """``result`` with ``added``'s runs in it, and the runs of ``result`` they replaced.
 
     A run of ``added`` replaces the one of ``result`` with the same :func:`run_identity` (a run
-    trained further, or trained again); every other run of ``result`` is kept. This is how a
+    trained further, or trained again on the same code); every other run of ``result`` is kept. This is how a
     digest grows across sessions whose run directories did not survive.
     """
     new = {run_identity(run) for run in added["runs"]}
     if len(new) != len(added["runs"]):
-        raise ValueError("added must hold each method, variant, T and seed once")
+        raise ValueError("added must hold each method, variant, T, seed and code once")
     replaced = [run for run in result["runs"] if run_identity(run) in new]
     kept = [run for run in result["runs"] if run_identity(run) not in new]
     return _digest_of(kept + added["runs"]), replaced
@@ -254,15 +270,16 @@ def _pairs_note(run: dict, worlds: Sequence[str], full: dict[str, int]) -> str:
 
 
 def method_rows(result: dict, worlds: Optional[Sequence[str]] = None) -> list[dict]:
-    """Mean and std over seeds per (method, T, variant) of the finished runs evaluated on all
-    ``worlds`` (default: :func:`evaluated_worlds`). Runs evaluated on fewer pairs than the most
-    any run of the digest flew on a world are grouped apart, the shortfall named in the variant."""
+    """Mean and std over seeds per (method, T, setup: :func:`run_setup`) of the finished runs
+    evaluated on all ``worlds`` (default: :func:`evaluated_worlds`). Runs evaluated on fewer pairs
+    than the most any run of the digest flew on a world are grouped apart, the shortfall named in
+    the row's variant."""
     worlds = evaluated_worlds(result) if worlds is None else worlds
     chosen = [run for run in result["runs"] if run["finished"] and all(w in run["evaluation"] for w in worlds)]
     full = {w: max(run["evaluation"][w]["episodes"] for run in chosen) for w in worlds} if chosen else {}
     groups: dict[tuple[str, Optional[int], str], list[dict]] = {}
     for run in chosen:
-        setup = ", ".join(filter(None, (run["variant"], _pairs_note(run, worlds, full))))
+        setup = ", ".join(filter(None, (run_setup(run), _pairs_note(run, worlds, full))))
         groups.setdefault((run["method"], run["time_steps"], setup), []).append(run)
     rows = []
     for (method, t, setup), runs in sorted(groups.items(), key=lambda kv: (kv[0][0] != "DDPG", kv[0][0], kv[0][2], kv[0][1] or 0)):

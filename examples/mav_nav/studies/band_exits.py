@@ -5,10 +5,11 @@
 
 A policy "exits the band" when its episode ends out of bounds: the MAV left the world's height
 band (or its arena) without colliding. For every group of runs that share a method, a setting
-(the digest's variant: each departure from the task preset, named) and a sensor, this prints
+(the digest's variant: each departure from the task preset, named, and the revision of the
+training code where the run recorded it) and a sensor, this prints
 the seeds, the success on each evaluation world (mean ± sample std over the seeds, and each
 seed's), and the share of evaluation episodes that exited the band (mean over seeds, and the
-largest one seed had). Groups are never merged across settings or sensors; a group with one
+largest one seed had). Groups are never merged across settings, code or sensors; a group with one
 seed has no std. Rows come from the digest (``results.json``) and from run directories (their
 ``eval/summary-*.json``, or summaries beside the run's spec as the committed result folders
 keep them); a run in both counts once, by its run directory.
@@ -22,9 +23,9 @@ import statistics
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from mav_nav.experiment.results import method_label, spec_variant
+from mav_nav.experiment.results import method_label, run_setup, spec_variant
 from mav_nav.experiment.spec import SPIKING_AGENTS
-from mav_nav.experiment.training import run_spec
+from mav_nav.experiment.training import CODE_KEY, run_progress, run_spec
 
 WORLDS = ("eval-1", "eval-2", "eval-3")
 
@@ -40,14 +41,15 @@ def run_row(run_dir: Path) -> dict:
             summary = json.loads(path.read_text())
             evaluation[world] = {"success_rate": summary["success_rate"], "out_of_bounds_rate": summary["out_of_bounds_rate"]}
     backend = spec.config.backend if spec.agent in SPIKING_AGENTS else None
-    return {"run": str(run_dir), "method": method_label(spec.agent, backend), "variant": spec_variant(spec),
+    setup = run_setup({"variant": spec_variant(spec), CODE_KEY: run_progress(run_dir).get(CODE_KEY, [])})
+    return {"run": str(run_dir), "method": method_label(spec.agent, backend), "variant": setup,
             "sensor": spec.task.sensor, "time_steps": spec.config.time_steps if backend else None,
             "seed": spec.config.seed, "evaluation": evaluation}
 
 
 def digest_rows(path: Path) -> list[dict]:
     """The finished runs of a digest, as :func:`run_row` rows."""
-    return [{"run": run["run"], "method": run["method"], "variant": run["variant"], "sensor": run["sensor"],
+    return [{"run": run["run"], "method": run["method"], "variant": run_setup(run), "sensor": run["sensor"],
              "time_steps": run["time_steps"], "seed": run["seed"], "evaluation": run["evaluation"]}
             for run in json.loads(path.read_text())["runs"] if run["finished"] and run["evaluation"]]
 
