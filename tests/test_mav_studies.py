@@ -4,7 +4,11 @@ import importlib
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mav_nav.studies.__main__ import STUDIES, main
 
@@ -101,3 +105,57 @@ def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_ref
     with pytest.raises(SystemExit, match=r"--states-from's observations are of Box\(.*\(84,\).*observes Box\(.*\(21,\)"):
         study(["--checkpoints", str(other / "checkpoint.pt"), "--states", "40",
                "--states-from", str(run / "checkpoint.pt")])
+
+
+@settings(max_examples=50, deadline=None)
+@given(rates=st.lists(st.floats(0.25, 0.75), min_size=4, max_size=4), step=st.floats(-0.25, 0.25))
+def test_the_direction_eq7_ignores_changes_no_velocity_and_is_the_sum_of_the_v_z_pair(rates, step):
+    from mav_nav.studies.ignored_action import map_directions
+    from mav_nav.task.action_map import NeuroPlannerVelocityMap
+
+    eq7 = NeuroPlannerVelocityMap()
+    ignored, v_z = map_directions(eq7, 4)
+    assert ignored == pytest.approx(np.array([0, 0, 1, 1]) / np.sqrt(2), abs=1e-12)
+    assert v_z == pytest.approx(np.array([0, 0, -1, 1]) / np.sqrt(2), abs=1e-12)
+    r = torch.tensor([rates], dtype=torch.float64)
+    assert torch.allclose(eq7(r + step * torch.as_tensor(ignored)), eq7(r), atol=1e-12)
+
+
+def test_ignored_action_measures_eq7_runs_and_refuses_a_map_that_ignores_nothing_or_a_file_without_critic(tmp_path,
+                                                                                                          monkeypatch):
+    import json
+
+    from mav_nav.experiment.cli import main as mav_nav
+    from mav_nav.experiment.training import load_agent
+    from mav_nav.studies import ignored_action
+    from mav_nav.studies.ignored_action import map_directions
+    from mav_tiny import train_args, write_tiny_files
+    from spikerl.coding import BoxActionMap
+
+    with pytest.raises(ValueError, match="must ignore exactly one direction of its 3 rates, it ignores 0"):
+        map_directions(BoxActionMap([0.05, -1.8, -0.18], [0.5, 1.8, 0.18], pairs=False), 3)  # --action-map box
+    with pytest.raises(ValueError, match="of its 6 rates, it ignores 3"):  # a pair per velocity: each pair's sum
+        map_directions(BoxActionMap([0.05, -1.8, -0.18], [0.5, 1.8, 0.18]), 6)
+
+    def study(args: list[str]) -> None:
+        monkeypatch.setattr(sys, "argv", ["ignored_action", *args])
+        ignored_action.main()
+
+    files = write_tiny_files(tmp_path)
+    run, box = tmp_path / "run", tmp_path / "box"
+    mav_nav([*train_args(files, run), "--agent", "ddpg"])
+    out = tmp_path / "ignored.json"
+    study(["--checkpoints", str(run / "checkpoint.pt"), str(run / "stage-1-tiny.pt"), "--states", "40",
+           "--states-from", str(run / "checkpoint.pt"), "--json", str(out)])
+    rows = json.loads(out.read_text())["rows"]
+    assert len(rows) == 2 and rows[0]["ignored"] == pytest.approx([0, 0, 0.7071, 0.7071])
+    for row in rows:
+        assert 0 <= row["pair_pinned_apart"] <= row["pair_pinned"] <= 1 and 0 <= row["pair_level_mean"] <= 1
+        assert 0 <= row["slope_ratio_median"] <= row["slope_ratio_p90"]
+    policy = tmp_path / "policy.pt"
+    load_agent(run / "checkpoint.pt").save_policy(policy)
+    with pytest.raises(SystemExit, match="saved without its critic"):
+        study(["--checkpoints", str(policy), "--states", "40", "--states-from", str(run / "checkpoint.pt")])
+    mav_nav([*train_args(files, box, "--action-map", "box"), "--agent", "ddpg"])
+    with pytest.raises(SystemExit, match="it ignores 0"):
+        study(["--checkpoints", str(box / "checkpoint.pt"), "--states", "40"])

@@ -29,11 +29,8 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from spikerl.coding import BoxNormalizer
-
-from mav_nav.studies.common import checkpoint_parser, measure_checkpoints, replay_states
-
 from mav_nav.experiment.training import load_for_inference
+from mav_nav.studies.common import buffer_observations, checkpoint_parser, measure_checkpoints, probe_states
 
 PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
 
@@ -44,13 +41,7 @@ def saturation(checkpoint: Path, count: int, seed: int,
     on ``count`` states of its own replay buffer, or on ``observations`` (raw observations and
     the space they are of), coded by its own normalizer."""
     agent = load_for_inference(checkpoint)
-    if observations is None:
-        states, _ = replay_states(agent, count, seed, checkpoint)
-    else:
-        values, space = observations
-        if agent.observation_space != space:
-            raise SystemExit(f"--states-from's observations are of {space}; {checkpoint} observes {agent.observation_space}")
-        states = agent.normalizer(values).to(torch.float32)
+    states, _ = probe_states(agent, checkpoint, count, seed, observations)
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
         v_z = agent.action_map(rates)[:, 2].numpy()
@@ -70,16 +61,8 @@ def main() -> None:
     parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    source, observations = args.states_from, None
-    if source:
-        agent = load_for_inference(source)
-        if not isinstance(agent.normalizer, BoxNormalizer):
-            raise SystemExit(f"--states-from {source}: its buffer's states are coded by a {type(agent.normalizer).__name__}, "
-                             "which cannot be read back as observations; give a checkpoint with eq. 2's BoxNormalizer (DDPG)")
-        states, _ = replay_states(agent, args.states, args.seed, source)
-        space = agent.observation_space
-        # float rounding may leave a read-back value a hair outside the box, which a normalizer refuses
-        observations = np.clip(agent.normalizer.observations(states).numpy(), space.low, space.high), space
+    source = args.states_from
+    observations = buffer_observations(source, args.states, args.seed) if source else None
 
     def line(row: dict) -> str:
         high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))

@@ -1,15 +1,21 @@
 """What the studies that measure trained checkpoints share: their command line, the states they
-measure on (from a checkpoint's replay buffer), and how their rows are printed and stored."""
+measure on (from a checkpoint's replay buffer, or one buffer's states for every checkpoint), and
+how their rows are printed and stored."""
 
 from __future__ import annotations
 
 import argparse
 import json
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Optional, Sequence
 
+import gymnasium as gym
 import numpy as np
 import torch
+
+from spikerl.coding import BoxNormalizer
+
+from mav_nav.experiment.training import load_for_inference
 
 
 def checkpoint_parser(description: str, states: int, what: str) -> argparse.ArgumentParser:
@@ -32,6 +38,39 @@ def replay_states(agent, count: int, seed: int, checkpoint: Path) -> tuple[torch
     index = np.random.default_rng(seed).choice(len(agent.replay), count, replace=False)
     states = torch.as_tensor(agent.replay.states[index])
     return states, torch.cat((states, torch.as_tensor(agent.replay.critic_extras[index])), dim=1)
+
+
+def buffer_observations(source: Path, count: int, seed: int) -> tuple[np.ndarray, gym.spaces.Box]:
+    """``count`` states of ``source``'s replay buffer (:func:`replay_states`) read back as raw
+    observations, and the space they are of, so that actors of any coding meet the very same
+    observations. A buffer keeps states as its agent's normalizer coded them, so ``source``'s
+    must be eq. 2's (a ``BoxNormalizer``, as DDPG's: :meth:`~spikerl.coding.BoxNormalizer.observations`)."""
+    agent = load_for_inference(source)
+    if not isinstance(agent.normalizer, BoxNormalizer):
+        raise SystemExit(f"--states-from {source}: its buffer's states are coded by a {type(agent.normalizer).__name__}, "
+                         "which cannot be read back as observations; give a checkpoint with eq. 2's BoxNormalizer (DDPG)")
+    states, _ = replay_states(agent, count, seed, source)
+    space = agent.observation_space
+    # float rounding may leave a read-back value a hair outside the box, which a normalizer refuses
+    return np.clip(agent.normalizer.observations(states).numpy(), space.low, space.high), space
+
+
+def probe_states(agent, checkpoint: Path, count: int, seed: int,
+                 observations: Optional[tuple[np.ndarray, gym.spaces.Box]] = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The (actor states, critic inputs) ``agent``, loaded from ``checkpoint``, is probed on:
+    ``count`` of its own buffer (:func:`replay_states`), or ``observations`` (from
+    :func:`buffer_observations`) coded by its own normalizer. An actor of another observation
+    space is refused, and so is an asymmetric critic on read-back observations, which lack what
+    only it sees."""
+    if observations is None:
+        return replay_states(agent, count, seed, checkpoint)
+    values, space = observations
+    if agent.observation_space != space:
+        raise SystemExit(f"--states-from's observations are of {space}; {checkpoint} observes {agent.observation_space}")
+    if agent.critic_normalizer is not None:
+        raise SystemExit(f"{checkpoint} has an asymmetric critic, whose extra inputs --states-from's observations lack")
+    states = agent.normalizer(values).to(torch.float32)
+    return states, states
 
 
 def measure_checkpoints(checkpoints: Sequence[Path], measure: Callable[[Path], dict], header: str,
