@@ -121,8 +121,8 @@ def test_the_direction_eq7_ignores_changes_no_velocity_and_is_the_sum_of_the_v_z
     assert torch.allclose(eq7(r + step * torch.as_tensor(ignored)), eq7(r), atol=1e-12)
 
 
-def test_ignored_action_measures_eq7_runs_and_refuses_a_map_that_ignores_nothing_or_a_file_without_critic(tmp_path,
-                                                                                                          monkeypatch):
+def test_ignored_action_measures_eq7_runs_with_or_without_their_critic_and_refuses_a_map_that_ignores_nothing(
+        tmp_path, monkeypatch):
     import json
 
     from mav_nav.experiment.cli import main as mav_nav
@@ -152,10 +152,11 @@ def test_ignored_action_measures_eq7_runs_and_refuses_a_map_that_ignores_nothing
     for row in rows:
         assert 0 <= row["pair_pinned_apart"] <= row["pair_pinned"] <= 1 and 0 <= row["pair_level_mean"] <= 1
         assert 0 <= row["slope_ratio_median"] <= row["slope_ratio_p90"]
-    policy = tmp_path / "policy.pt"
+    policy = tmp_path / "policy.pt"  # a shipped policy: its actor is measured, its untrained critic is not
     load_agent(run / "checkpoint.pt").save_policy(policy)
-    with pytest.raises(SystemExit, match="saved without its critic"):
-        study(["--checkpoints", str(policy), "--states", "40", "--states-from", str(run / "checkpoint.pt")])
+    study(["--checkpoints", str(policy), "--states", "40", "--states-from", str(run / "checkpoint.pt"), "--json", str(out)])
+    (row,) = json.loads(out.read_text())["rows"]
+    assert row["pair_pinned"] == rows[0]["pair_pinned"] and row["slope_ratio_median"] is row["slope_ratio_p90"] is None
     mav_nav([*train_args(files, box, "--action-map", "box"), "--agent", "ddpg"])
     with pytest.raises(SystemExit, match="it ignores 0"):
         study(["--checkpoints", str(box / "checkpoint.pt"), "--states", "40"])

@@ -11,8 +11,7 @@ ignored direction wherever the critic's slope along it is not zero, until both v
 pinned, where the sigmoid (or the spiking output's surrogate) passes almost no gradient to
 either, and the v_z command can no longer be corrected.
 
-For each checkpoint saved with its critic (a training checkpoint or a stage snapshot; a shipped
-policy has no critic), on the same states as ``actor_saturation`` (its own buffer, or
+For each checkpoint, on the same states as ``actor_saturation`` (its own buffer, or
 ``--states-from``'s read back as observations), with the actor's rates a = π(s) without
 exploration noise:
 
@@ -24,7 +23,8 @@ exploration noise:
   1), and ``pair_pinned_apart`` where they are pinned at opposite ends (v_z at its fastest);
 - ``slope_ratio``: the critic's slope along n over its slope along w, |∇ₐQ · n| / |∇ₐQ · w| at
   (s, π(s)), median and 90th percentile over the states (0 for a critic that learned that n does not
-  matter; ~1 where it weighs n as much as v_z itself).
+  matter; ~1 where it weighs n as much as v_z itself); None for a checkpoint saved without its
+  critic (a shipped policy), whose actor is still measured.
 
 One thread; a map that ignores no direction (one rate per velocity) is refused by name.
 """
@@ -64,8 +64,7 @@ def map_directions(action_map, channels: int) -> tuple[np.ndarray, np.ndarray]:
 def ignored_action(checkpoint: Path, count: int, seed: int,
                    observations: Optional[tuple[np.ndarray, gym.spaces.Box]] = None) -> dict:
     """The row of one checkpoint (the module docstring names its columns)."""
-    if "critic" not in read_checkpoint(checkpoint)[0]["modules"]:
-        raise SystemExit(f"{checkpoint} was saved without its critic (a policy file); give a training checkpoint or a stage snapshot")
+    has_critic = "critic" in read_checkpoint(checkpoint)[0]["modules"]  # a policy file loads with an untrained one
     agent = load_for_inference(checkpoint)
     try:
         ignored, v_z = map_directions(agent.action_map, agent.action_map.channels)
@@ -74,10 +73,13 @@ def ignored_action(checkpoint: Path, count: int, seed: int,
     states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations)
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
-    rates = rates.detach().requires_grad_(True)
-    agent.critic(critic_inputs, rates).sum().backward()  # each state's Q depends on its own rates only
-    slope = rates.grad.double().numpy()
-    ratio = np.abs(slope @ ignored) / np.maximum(np.abs(slope @ v_z), 1e-12)
+    slopes = {"slope_ratio_median": None, "slope_ratio_p90": None}
+    if has_critic:
+        rates.requires_grad_(True)
+        agent.critic(critic_inputs, rates).sum().backward()  # each state's Q depends on its own rates only
+        slope = rates.grad.double().numpy()
+        ratio = np.abs(slope @ ignored) / np.maximum(np.abs(slope @ v_z), 1e-12)
+        slopes = {"slope_ratio_median": float(np.median(ratio)), "slope_ratio_p90": float(np.quantile(ratio, 0.9))}
     pair = np.abs(ignored) > 1e-9
     values = rates.detach().numpy()[:, pair]
     high, low = values >= 1 - PINNED, values <= PINNED
@@ -86,11 +88,11 @@ def ignored_action(checkpoint: Path, count: int, seed: int,
             "ignored": np.round(ignored, 4).tolist(), "v_z_direction": np.round(v_z, 4).tolist(),
             "pair_level_mean": float(values.mean()), "pair_level_std": float(values.mean(1).std()),
             "pair_pinned": float(pinned.mean()), "pair_pinned_apart": float((pinned & high.any(1) & low.any(1)).mean()),
-            "slope_ratio_median": float(np.median(ratio)), "slope_ratio_p90": float(np.quantile(ratio, 0.9))}
+            **slopes}
 
 
 def main() -> None:
-    parser = checkpoint_parser(__doc__, 3000, "checkpoints saved with their critic (and their buffer, unless --states-from)")
+    parser = checkpoint_parser(__doc__, 3000, "checkpoints (saved with their buffer, unless --states-from)")
     parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -98,9 +100,9 @@ def main() -> None:
     observations = buffer_observations(source, args.states, args.seed) if source else None
 
     def line(row: dict) -> str:
+        slopes = " ".join("–".rjust(8) if row[k] is None else f"{row[k]:>8.2f}" for k in ("slope_ratio_median", "slope_ratio_p90"))
         return (f"{row['checkpoint']:>48} {row['agent']:>6} {row['pair_level_mean']:>6.2f} ± {row['pair_level_std']:<5.2f}"
-                f" {100 * row['pair_pinned']:>7.0f}% {100 * row['pair_pinned_apart']:>7.0f}%"
-                f" {row['slope_ratio_median']:>8.2f} {row['slope_ratio_p90']:>8.2f}")
+                f" {100 * row['pair_pinned']:>7.0f}% {100 * row['pair_pinned_apart']:>7.0f}% {slopes}")
 
     measure_checkpoints(args.checkpoints, lambda c: ignored_action(c, args.states, args.seed, observations),
                         f"{'checkpoint':>48} {'agent':>6} {'pair level':>14} {'pinned':>8} {'apart':>8}"
