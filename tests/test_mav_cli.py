@@ -322,6 +322,20 @@ def test_a_run_records_the_code_of_its_start_and_of_every_resume_in_progress_che
         == [load_agent(out / "stage-3-tiny.pt").num_episodes + 1]
 
 
+def test_every_flag_names_its_default_once_in_its_help():
+    import argparse
+
+    from mav_nav.experiment.cli import build_parser
+
+    commands = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for name, command in commands.items():
+        formatter = command._get_formatter()
+        for action in command._actions:
+            if action.help and action.help is not argparse.SUPPRESS:
+                text = formatter._expand_help(action) if "%" in action.help else formatter._get_help_string(action)
+                assert text.count("(default:") <= 1, f"{name} {action.option_strings}: {text!r}"
+
+
 def test_counts_below_one_are_refused_by_flag_name(files, capsys):
     for command in (["evaluate", "--checkpoint", "x.pt", "--out", "o", "--pairs", "0"],
                     ["sweep", "--pairs", "-5"], ["train", "--out", "o", "--envs", "0"]):

@@ -32,6 +32,13 @@ from mav_nav.experiment.demo import SIMULATORS, WORKERS
 from mav_nav.experiment.spec import AGENTS, DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
 
 
+class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """argparse's formatter that shows each flag's default, except where its help already says it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        return text if "(default:" in text else super()._get_help_string(action)
+
 def _spec_overrides(args: argparse.Namespace, skip: Sequence[str] = ()) -> dict:
     """The spec overrides of a command's flags and ``--set`` assignments (:func:`flag_overrides`)."""
     from mav_nav.experiment.spec import flag_overrides
@@ -298,7 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="train HDDPG or DDPG through a curriculum (resumable)",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     _add_spec_options(p)
     run = p.add_argument_group("the run")
     run.add_argument("--out", type=Path, required=True, help="run directory")
@@ -313,7 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_train)
 
     p = sub.add_parser("sweep", help="train and evaluate the grid agent x backend x T x seed as Ray Tune trials, resumably",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     axes = p.add_argument_group("the grid (every combination is one run)")
     axes.add_argument(GRID_AXES["agent"], dest="agents", nargs="+", choices=list(AGENTS), default=["ddpg", "hddpg"],
                       help="agents")
@@ -338,7 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_sweep)
 
     p = sub.add_parser("plot", help="Figs. 8-13 and the results table from run directories or a results digest",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     p.add_argument("--runs", type=Path, nargs="*", default=[], help="run directories (their eval/ folders included)")
     p.add_argument("--results", type=Path, help="digest JSON: written from --runs, or read when no --runs are given")
     p.add_argument("--add", action="store_true",
@@ -352,7 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_plot)
 
     p = sub.add_parser("demo", help="evaluate the shipped HDDPG-STBP T=5 and DDPG policies (the main job)",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--out", type=Path, default=Path("demo-output"), help="directory for evaluations and figures")
     p.add_argument("--workers", type=_positive_int, default=WORKERS, help="processes flying the evaluations (the "
@@ -362,14 +369,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_demo)
 
     p = sub.add_parser("ship", help="write a finished run's policy as a small file that embeds its spec",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     p.add_argument("--run", dest="run_dir", type=Path, required=True, help="a finished run directory")
     p.add_argument("--out", type=Path, help="policy file (default: examples/mav_nav/policies/<run name>.pt)")
     p.add_argument("--command-line", required=True, help="the train command that made the run, for the record")
     p.set_defaults(run=_ship)
 
     p = sub.add_parser("evaluate", help="evaluate checkpoints on the stored start/goal pairs, each on the observation "
-                                        "its embedded spec names", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                        "its embedded spec names", formatter_class=DefaultsFormatter)
     p.add_argument("--checkpoint", nargs="+", required=True, help="checkpoints or shipped policy files")
     p.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2", "eval-3"], help="evaluation worlds")
     p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
@@ -379,19 +386,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=_evaluate)
 
     p = sub.add_parser("upgrade", help="embed a run spec in runs and policy files made before specs existed",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     p.add_argument("paths", type=Path, nargs="+", help="run directories, policy folders or checkpoint files")
     p.set_defaults(run=_upgrade)
 
     p = sub.add_parser("export", help="export a spiking actor to a NIR graph (HDF5)",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     p.add_argument("--checkpoint", required=True, help="a spiking agent's checkpoint or policy file")
     p.add_argument("--out", type=Path, required=True, help="the NIR graph (HDF5) to write")
     p.add_argument("--dt", type=float, default=1e-3, help="seconds per network time step in the NIR graph")
     p.set_defaults(run=_export)
 
     p = sub.add_parser("energy", help="SOP/MAC energy estimate on real observations from an evaluation world",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                       formatter_class=DefaultsFormatter)
     p.add_argument("--checkpoint", nargs="+", required=True, help="spiking and/or ANN checkpoints; the first flies")
     p.add_argument("--world", default="eval-1", help="the world whose stored pairs the first checkpoint flies")
     p.add_argument("--pairs", type=_positive_int, default=10, help="stored pairs to fly for observations")
