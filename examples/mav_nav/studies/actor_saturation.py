@@ -25,18 +25,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-import gymnasium as gym
 import numpy as np
 import torch
 
 from mav_nav.experiment.training import load_for_inference
-from mav_nav.studies.common import buffer_observations, checkpoint_parser, measure_checkpoints, probe_states
+from mav_nav.studies.common import Observations, probe_checkpoints, probe_states
 
 PINNED = 0.01  # an output within this of 0 or 1 counts as pinned
 
 
 def saturation(checkpoint: Path, count: int, seed: int,
-               observations: Optional[tuple[np.ndarray, gym.spaces.Box]] = None) -> dict:
+               observations: Optional[Observations] = None) -> dict:
     """The row of one checkpoint: pinned shares per rate channel and the v_z command's statistics,
     on ``count`` states of its own replay buffer, or on ``observations`` (raw observations and
     the space they are of), coded by its own normalizer."""
@@ -57,23 +56,14 @@ def saturation(checkpoint: Path, count: int, seed: int,
 
 
 def main() -> None:
-    parser = checkpoint_parser(__doc__, 3000, "checkpoints (saved with their buffer, unless --states-from)")
-    parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
-    args = parser.parse_args()
-    torch.set_num_threads(1)
-    source = args.states_from
-    observations = buffer_observations(source, args.states, args.seed) if source else None
-
     def line(row: dict) -> str:
         high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))
         return (f"{row['checkpoint']:>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "
                 f"{row['v_z_mean']:>9.3f} {row['v_z_std']:>8.3f} {100 * row['v_z_at_limit']:>9.0f}%")
 
-    measure_checkpoints(args.checkpoints, lambda c: saturation(c, args.states, args.seed, observations),
-                        f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
-                        f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8} {'v_z at ±max':>10}", line, args.json,
-                        states=args.states, seed=args.seed, pinned_within=PINNED,
-                        states_from=str(source) if source else None)
+    probe_checkpoints(__doc__, saturation,
+                      f"{'checkpoint':>48} {'agent':>6} {'pinned at 1 (a1..a4)':>22} {'pinned at 0 (a1..a4)':>22} "
+                      f"{'pinned':>7} {'v_z mean':>9} {'v_z std':>8} {'v_z at ±max':>10}", line, pinned_within=PINNED)
 
 
 if __name__ == "__main__":

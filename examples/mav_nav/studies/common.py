@@ -17,6 +17,8 @@ from spikerl.coding import BoxNormalizer
 
 from mav_nav.experiment.training import load_for_inference
 
+Observations = tuple[np.ndarray, gym.spaces.Box]  # raw observations and their space (buffer_observations)
+
 
 def checkpoint_parser(description: str, states: int, what: str) -> argparse.ArgumentParser:
     """The command line of a script that measures trained checkpoints on states from their replay
@@ -40,7 +42,7 @@ def replay_states(agent, count: int, seed: int, checkpoint: Path) -> tuple[torch
     return states, torch.cat((states, torch.as_tensor(agent.replay.critic_extras[index])), dim=1)
 
 
-def buffer_observations(source: Path, count: int, seed: int) -> tuple[np.ndarray, gym.spaces.Box]:
+def buffer_observations(source: Path, count: int, seed: int) -> Observations:
     """``count`` states of ``source``'s replay buffer (:func:`replay_states`) read back as raw
     observations, and the space they are of, so that actors of any coding meet the very same
     observations. A buffer keeps states as its agent's normalizer coded them, so ``source``'s
@@ -56,7 +58,7 @@ def buffer_observations(source: Path, count: int, seed: int) -> tuple[np.ndarray
 
 
 def probe_states(agent, checkpoint: Path, count: int, seed: int,
-                 observations: Optional[tuple[np.ndarray, gym.spaces.Box]] = None) -> tuple[torch.Tensor, torch.Tensor]:
+                 observations: Optional[Observations] = None) -> tuple[torch.Tensor, torch.Tensor]:
     """The (actor states, critic inputs) ``agent``, loaded from ``checkpoint``, is probed on:
     ``count`` of its own buffer (:func:`replay_states`), or ``observations`` (from
     :func:`buffer_observations`) coded by its own normalizer. An actor of another observation
@@ -85,3 +87,20 @@ def measure_checkpoints(checkpoints: Sequence[Path], measure: Callable[[Path], d
     if json_path:
         json_path.write_text(json.dumps({**settings, "rows": rows}, indent=1))
     return rows
+
+
+def probe_checkpoints(description: str, measure: Callable[[Path, int, int, Optional[Observations]], dict],
+                      header: str, line: Callable[[dict], str], **settings: object) -> list[dict]:
+    """The whole command line of a study that probes actors on states (:func:`probe_states`):
+    ``--checkpoints``, ``--states`` (3 000), ``--seed``, ``--json`` and ``--states-from``; one
+    thread; ``measure(checkpoint, states, seed, observations)`` gives each row, and ``settings``
+    are stored beside the rows (:func:`measure_checkpoints`)."""
+    parser = checkpoint_parser(description, 3000, "checkpoints (saved with their buffer, unless --states-from)")
+    parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    source = args.states_from
+    observations = buffer_observations(source, args.states, args.seed) if source else None
+    return measure_checkpoints(args.checkpoints, lambda c: measure(c, args.states, args.seed, observations), header,
+                               line, args.json, states=args.states, seed=args.seed,
+                               states_from=str(source) if source else None, **settings)

@@ -34,7 +34,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-import gymnasium as gym
 import numpy as np
 import torch
 
@@ -42,7 +41,7 @@ from spikerl.agents.checkpoint import read_checkpoint
 
 from mav_nav.experiment.training import load_for_inference
 from mav_nav.studies.actor_saturation import PINNED
-from mav_nav.studies.common import buffer_observations, checkpoint_parser, measure_checkpoints, probe_states
+from mav_nav.studies.common import Observations, probe_checkpoints, probe_states
 
 
 def map_directions(action_map, channels: int) -> tuple[np.ndarray, np.ndarray]:
@@ -62,7 +61,7 @@ def map_directions(action_map, channels: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def ignored_action(checkpoint: Path, count: int, seed: int,
-                   observations: Optional[tuple[np.ndarray, gym.spaces.Box]] = None) -> dict:
+                   observations: Optional[Observations] = None) -> dict:
     """The row of one checkpoint (the module docstring names its columns)."""
     has_critic = "critic" in read_checkpoint(checkpoint)[0]["modules"]  # a policy file loads with an untrained one
     agent = load_for_inference(checkpoint)
@@ -92,23 +91,14 @@ def ignored_action(checkpoint: Path, count: int, seed: int,
 
 
 def main() -> None:
-    parser = checkpoint_parser(__doc__, 3000, "checkpoints (saved with their buffer, unless --states-from)")
-    parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
-    args = parser.parse_args()
-    torch.set_num_threads(1)
-    source = args.states_from
-    observations = buffer_observations(source, args.states, args.seed) if source else None
-
     def line(row: dict) -> str:
         slopes = " ".join("–".rjust(8) if row[k] is None else f"{row[k]:>8.2f}" for k in ("slope_ratio_median", "slope_ratio_p90"))
         return (f"{row['checkpoint']:>48} {row['agent']:>6} {row['pair_level_mean']:>6.2f} ± {row['pair_level_std']:<5.2f}"
                 f" {100 * row['pair_pinned']:>7.0f}% {100 * row['pair_pinned_apart']:>7.0f}% {slopes}")
 
-    measure_checkpoints(args.checkpoints, lambda c: ignored_action(c, args.states, args.seed, observations),
-                        f"{'checkpoint':>48} {'agent':>6} {'pair level':>14} {'pinned':>8} {'apart':>8}"
-                        f" {'slope n/w':>8} {'p90':>8}", line, args.json,
-                        states=args.states, seed=args.seed, pinned_within=PINNED,
-                        states_from=str(source) if source else None)
+    probe_checkpoints(__doc__, ignored_action,
+                      f"{'checkpoint':>48} {'agent':>6} {'pair level':>14} {'pinned':>8} {'apart':>8}"
+                      f" {'slope n/w':>8} {'p90':>8}", line, pinned_within=PINNED)
 
 
 if __name__ == "__main__":
