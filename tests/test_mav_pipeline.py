@@ -18,6 +18,7 @@ from mav_nav.task.task_settings import TaskSettings
 from mav_nav.experiment.spec import CURRICULUM, RunSpec, resolve
 from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, observation_settings
 from mav_nav.experiment.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo
+from mav_nav.experiment.provenance import TRAINING_CODE
 from mav_nav.experiment.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
                              method_label, method_rows, select_variants, spec_variant, variant)
 from mav_nav.experiment.plots import variant_dashes
@@ -138,7 +139,7 @@ def test_digest_and_table_aggregate_runs_by_method(swept):
     assert hddpg["variant"] == tiny  # every departure from the task's config, so unlike runs are not averaged
     table = markdown_table(result, worlds=["eval-1"])
     assert table.splitlines()[0].startswith("| method | T | seeds | eval-1 success %")
-    assert f"| HDDPG-STBP ({tiny}) | 5 | 0 |" in table
+    assert f"| HDDPG-STBP ({tiny}, code of {TRAINING_CODE}) | 5 | 0 |" in table  # the code it trained on, too
     assert result["paper_success"] == PAPER_SUCCESS
     with pytest.raises(FileNotFoundError, match="no spec.json"):
         digest([runs])
