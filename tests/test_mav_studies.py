@@ -160,3 +160,38 @@ def test_ignored_action_measures_eq7_runs_with_or_without_their_critic_and_refus
     mav_nav([*train_args(files, box, "--action-map", "box"), "--agent", "ddpg"])
     with pytest.raises(SystemExit, match="it ignores 0"):
         study(["--checkpoints", str(box / "checkpoint.pt"), "--states", "40"])
+
+
+def test_band_exit_anatomy_tells_top_bottom_and_side_exits_and_how_they_were_flown(tmp_path, capsys):
+    import json
+
+    from mav_nav.sim.worlds import load_world
+    from mav_nav.studies.band_exit_anatomy import anatomy, main as study
+
+    world = load_world("eval-2")  # height band 0.3-3.6 m, arena ±10 m
+    low, high = world.height_band
+
+    def episode(outcome, end, climb, goal_z):  # 40 steps at 10 Hz ending at ``end``, climbing at ``climb`` m/s
+        z = end[2] - climb * 0.1 * np.arange(40)[::-1]
+        return {"outcome": outcome, "goal": [0.0, 0.0, goal_z],
+                "trajectory": [[end[0], end[1], float(h), 0.0] for h in z]}
+
+    episodes = [episode("out_of_bounds", (0, 0, high + 0.01), 0.2, 3.5),  # climbs on toward a high goal
+                episode("out_of_bounds", (0, 0, low - 0.01), -0.1, 2.0),  # sinks away from its goal
+                episode("out_of_bounds", (10.05, 0, 1.5), 0.0, 1.5),  # out of the arena's side
+                episode("success", (0, 0, 1.0), 0.3, 1.0)]
+    row = anatomy(world, episodes, window_seconds=3.0)
+    assert (row["episodes"], row["band_exits"], row["top"], row["bottom"], row["side"]) == (4, 3, 1, 1, 1)
+    assert row["median_vertical_speed"] == pytest.approx(0.05)  # the median of +0.2 and -0.1
+    assert row["toward_goal_height"] == pytest.approx(0.5)
+    assert anatomy(world, episodes[3:], 3.0)["median_vertical_speed"] is None  # no exit: nothing to take
+    folder = tmp_path / "eval"
+    folder.mkdir()
+    (folder / "episodes-eval-2.jsonl").write_text("\n".join(json.dumps(e) for e in episodes) + "\n")
+    study(["--eval", str(folder), "--json", str(tmp_path / "anatomy.json")])
+    assert json.loads((tmp_path / "anatomy.json").read_text())["rows"][0] == {"eval": str(folder), "world": "eval-2", **row}
+    with pytest.raises(SystemExit, match="holds no episodes-<world>.jsonl"):
+        study(["--eval", str(tmp_path)])
+    with pytest.raises(SystemExit):
+        study(["--eval", str(folder), "--window", "0"])
+    assert "--window: must be > 0 seconds, got 0.0" in capsys.readouterr().err
