@@ -39,6 +39,7 @@ class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
         text = action.help or ""
         return text if "(default:" in text else super()._get_help_string(action)
 
+
 def _spec_overrides(args: argparse.Namespace, skip: Sequence[str] = ()) -> dict:
     """The spec overrides of a command's flags and ``--set`` assignments (:func:`flag_overrides`)."""
     from mav_nav.experiment.spec import flag_overrides
