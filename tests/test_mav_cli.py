@@ -302,6 +302,7 @@ def test_a_run_records_the_code_of_its_start_and_of_every_resume_in_progress_che
     checkout = subprocess.run(["git", "-C", os.path.dirname(__file__), "rev-parse", "HEAD"], capture_output=True, text=True)
     assert here["commit"] == (checkout.stdout.strip() if checkout.returncode == 0 else None)
     assert here["spikerl"] and (here["dirty"] is None) == (here["commit"] is None) and here["training_code"] == TRAINING_CODE
+    assert here["libraries"]["torch"] == torch.__version__ and here["libraries"]["pybullet"]
     out = files / "provenance"
     main(train_args(files, out))
     episodes = load_agent(out / "checkpoint.pt").num_episodes

@@ -11,6 +11,7 @@ revision (:data:`TRAINING_CODE`), and the digest groups runs by it (:func:`train
 from __future__ import annotations
 
 import subprocess
+from importlib import metadata
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -26,6 +27,9 @@ TRAINING_CODE = "2026-12-18"
 # Records made before they named the revision: every one of them ran the code of 2026-12-18
 # (commits 9cbd018 on), the revision current when runs began to record their code.
 FIRST_RECORDED_REVISION = "2026-12-18"
+# The libraries whose versions change what a run computes (the physics, the networks' kernels,
+# the SB3 baseline's learner): recorded beside the code, since a pin can be lifted.
+LIBRARIES = ("torch", "numpy", "pybullet", "stable-baselines3")
 
 
 def _git(*args: str) -> Optional[str]:
@@ -40,14 +44,22 @@ def _git(*args: str) -> Optional[str]:
 
 def code_version() -> dict:
     """``{"spikerl": version, "training_code": TRAINING_CODE, "commit": sha or None, "dirty": bool
-    or None}``: ``dirty`` is whether
-    a tracked Python source differed from the commit (results, figures and run directories do not
-    count, and the spec records every setting a preset gave); both are None where the code is not
-    a git checkout."""
+    or None, "libraries": {name: version}}``: ``dirty`` is whether a tracked Python source differed
+    from the commit (results, figures and run directories do not count, and the spec records every
+    setting a preset gave), both None where the code is not a git checkout; ``libraries`` are the
+    versions of those that compute a run's numbers beside spikerl (None: not installed)."""
     commit = _git("rev-parse", "HEAD")
     status = _git("status", "--porcelain", "--untracked-files=no", "--", "*.py") if commit else None
     return {"spikerl": spikerl.__version__, "training_code": TRAINING_CODE, "commit": commit or None,
-            "dirty": None if status is None else bool(status)}
+            "dirty": None if status is None else bool(status),
+            "libraries": {name: _installed_version(name) for name in LIBRARIES}}
+
+
+def _installed_version(distribution: str) -> Optional[str]:
+    try:
+        return metadata.version(distribution)
+    except metadata.PackageNotFoundError:
+        return None
 
 
 def training_code(records: Sequence[dict]) -> Optional[str]:
