@@ -173,7 +173,7 @@ def test_band_exit_anatomy_tells_top_bottom_and_side_exits_and_how_they_were_flo
 
     def episode(outcome, end, climb, goal_z):  # 40 steps at 10 Hz ending at ``end``, climbing at ``climb`` m/s
         z = end[2] - climb * 0.1 * np.arange(40)[::-1]
-        return {"outcome": outcome, "goal": [0.0, 0.0, goal_z],
+        return {"outcome": outcome, "goal": [0.0, 0.0, goal_z], "steps": 39,
                 "trajectory": [[end[0], end[1], float(h), 0.0] for h in z]}
 
     episodes = [episode("out_of_bounds", (0, 0, high + 0.01), 0.2, 3.5),  # climbs on toward a high goal
@@ -184,7 +184,7 @@ def test_band_exit_anatomy_tells_top_bottom_and_side_exits_and_how_they_were_flo
     assert (row["episodes"], row["band_exits"], row["top"], row["bottom"], row["side"]) == (4, 3, 1, 1, 1)
     assert row["median_vertical_speed"] == pytest.approx(0.05)  # the median of +0.2 and -0.1
     assert row["toward_goal_height"] == pytest.approx(0.5)
-    assert row["median_exit_seconds"] == row["median_success_seconds"] == pytest.approx(4.0)  # 40 steps at 10 Hz
+    assert row["median_exit_seconds"] == row["median_success_seconds"] == pytest.approx(3.9)  # 39 steps at 10 Hz
     assert anatomy(world, episodes[3:], 3.0)["median_vertical_speed"] is None  # no exit: nothing to take
     folder = tmp_path / "eval"
     folder.mkdir()

@@ -46,12 +46,12 @@ def anatomy(world: World, episodes: Sequence[dict], window_seconds: float) -> di
     steps = max(1, round(window_seconds * hz))
     counts = dict.fromkeys(SIDES, 0)
     speeds, toward_goal, exit_seconds = [], [], []
-    success_seconds = [len(e["trajectory"]) / hz for e in episodes if e["outcome"] == "success"]
+    success_seconds = [e["steps"] / hz for e in episodes if e["outcome"] == "success"]
     for episode in episodes:
         if episode["outcome"] != "out_of_bounds":
             continue
         trajectory = np.asarray(episode["trajectory"], dtype=float)
-        exit_seconds.append(len(trajectory) / hz)
+        exit_seconds.append(episode["steps"] / hz)
         side = exit_side(world, trajectory[-1, :3])
         counts[side] += 1
         if side == "side":
