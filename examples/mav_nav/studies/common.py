@@ -58,21 +58,19 @@ def buffer_observations(source: Path, count: int, seed: int) -> Observations:
 
 
 def probe_states(agent, checkpoint: Path, count: int, seed: int,
-                 observations: Optional[Observations] = None) -> tuple[torch.Tensor, torch.Tensor]:
+                 observations: Optional[Observations] = None) -> tuple[torch.Tensor, Optional[torch.Tensor]]:
     """The (actor states, critic inputs) ``agent``, loaded from ``checkpoint``, is probed on:
     ``count`` of its own buffer (:func:`replay_states`), or ``observations`` (from
     :func:`buffer_observations`) coded by its own normalizer. An actor of another observation
-    space is refused, and so is an asymmetric critic on read-back observations, which lack what
-    only it sees."""
+    space is refused. Read-back observations lack what only an asymmetric critic sees, so its
+    critic inputs are None there."""
     if observations is None:
         return replay_states(agent, count, seed, checkpoint)
     values, space = observations
     if agent.observation_space != space:
         raise SystemExit(f"--states-from's observations are of {space}; {checkpoint} observes {agent.observation_space}")
-    if agent.critic_normalizer is not None:
-        raise SystemExit(f"{checkpoint} has an asymmetric critic, whose extra inputs --states-from's observations lack")
     states = agent.normalizer(values).to(torch.float32)
-    return states, states
+    return states, None if agent.critic_normalizer is not None else states
 
 
 def measure_checkpoints(checkpoints: Sequence[Path], measure: Callable[[Path], dict], header: str,

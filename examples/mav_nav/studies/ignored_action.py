@@ -70,6 +70,8 @@ def ignored_action(checkpoint: Path, count: int, seed: int,
     except ValueError as error:
         raise SystemExit(f"{checkpoint}: {error}") from None
     states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations)
+    if has_critic and critic_inputs is None:
+        raise SystemExit(f"{checkpoint} has an asymmetric critic, whose extra inputs --states-from's observations lack")
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
     slopes = {"slope_ratio_median": None, "slope_ratio_p90": None}
