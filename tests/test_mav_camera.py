@@ -6,10 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from mav_nav.sim.bullet import p
-from mav_nav.sim.camera import (KINECT_CUTOFF, OLD_SENSOR, SENSORS, CameraConfig, pixel_rays, pool_depth, projection_matrix,
-                            render_depth, sensor_camera, zbuffer_to_metres)
+from mav_nav.sim.camera import (KINECT_CUTOFF, OLD_SENSOR, SENSORS, CameraConfig, patch_edges, pixel_rays, pool_depth,
+                                projection_matrix, render_depth, sensor_camera, zbuffer_to_metres)
 from mav_nav.task.env import MAVNavEnv
 from mav_nav.sim.simulator import MAVSimulator, build_scene
 from mav_nav.sim.vehicle import rotation_matrix
@@ -189,13 +190,38 @@ def test_pooling_is_the_mean_of_valid_pixels():
     pooled = pool_depth(image, (3, 4), 10.0)
     assert pooled[0] == 1.0 and pooled[1] == 3.5 and pooled[7] == 10.0
     assert pool_depth(image, (1, 1), 10.0).shape == (1,)
-    with pytest.raises(ValueError, match=r"grid \(5, 4\) must divide the depth image"):
-        pool_depth(image, (5, 4), 10.0)
+    with pytest.raises(ValueError, match=r"grid \(49, 4\) must have 1 to 48 rows and 1 to 64 columns"):
+        pool_depth(image, (49, 4), 10.0)
+
+
+def test_a_grid_that_does_not_divide_the_image_pools_patches_a_pixel_apart():
+    """2 × 6 over 64 columns: patches 11, 10, 11, 11, 10, 11 px wide, each the mean of its own pixels."""
+    assert np.diff(patch_edges(64, 6), append=64).tolist() == [11, 10, 11, 11, 10, 11]
+    widths = [11, 10, 11, 11, 10, 11]
+    image = np.repeat(np.arange(6, dtype=np.float32)[None, :] + 1, widths, axis=1).repeat(48, axis=0)
+    image[24:] += 10  # the bottom row of patches
+    assert pool_depth(image, (2, 6), 99.0).tolist() == [1, 2, 3, 4, 5, 6, 11, 12, 13, 14, 15, 16]
+    image[:24, 11:21] = np.nan  # patch 1 has no valid pixel
+    image[:12, 21:32] = 7.0  # half of patch 2 at 7, half at 3
+    pooled = pool_depth(image, (2, 6), 99.0)
+    assert pooled[1] == 99.0 and pooled[2] == 5.0 and pooled[3] == 4.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(pixels=st.integers(1, 2000), data=st.data())
+def test_patch_edges_split_every_pixel_once_into_patches_at_most_a_pixel_apart(pixels, data):
+    patches = data.draw(st.integers(1, pixels))
+    sizes = np.diff(patch_edges(pixels, patches), append=pixels)
+    assert sizes.sum() == pixels and sizes.min() >= 1 and sizes.max() - sizes.min() <= 1
+    if pixels % patches == 0:
+        assert (sizes == pixels // patches).all()
+    with pytest.raises(ValueError, match=f"patches must be in \\[1, {pixels}\\]"):
+        patch_edges(pixels, pixels + 1)
 
 
 def test_camera_config_validation():
-    with pytest.raises(ValueError, match="must divide the image 48x64"):
-        CameraConfig(grid=(5, 4))
+    with pytest.raises(ValueError, match=r"needs 1 to 48 rows and 1 to 64 columns .* got \(3, 65\)"):
+        CameraConfig(grid=(3, 65))
     with pytest.raises(ValueError, match="0 < near < d_min < d_max"):
         CameraConfig(d_min=20.0)
     with pytest.raises(ValueError, match="camera width must be an int >= 1, got 0"):
@@ -272,6 +298,9 @@ def test_a_pillar_beside_the_mav_reads_its_own_distance_not_the_walls(client):
     assert features[1, 0] == pytest.approx(pillar_depth.mean(), abs=0.05)  # the patch reads the pillar
     assert old[1, 0] > 2 * features[1, 0]  # where averaging every pixel read the wall 6 m away into it
     assert (features[1, 1:] == KINECT.far_reading).all()  # nothing else within 3 m at this height
+    # on 1 × 12 columns (5-6 px wide) the pillar is in the leftmost ones only, at its own distance
+    columns = pool_depth(kinect, SENSORS["kinect-1x12"].grid, KINECT.far_reading)
+    assert 1.0 <= columns[0] <= 3.0 and (columns[6:] == KINECT.far_reading).all()
 
 
 def test_the_old_sensor_reproduces_the_old_features_bit_for_bit():
@@ -290,6 +319,7 @@ def test_the_old_sensor_reproduces_the_old_features_bit_for_bit():
 def test_named_sensors_and_a_bad_cutoff_are_refused_by_name():
     assert SENSORS[OLD_SENSOR].cutoff is None and SENSORS["kinect"] == KINECT
     assert SENSORS["kinect-far-5"].far_reading == 5.0
+    assert SENSORS["kinect-2x6"] == CameraConfig(grid=(2, 6)) and SENSORS["kinect-1x12"].patches == 12
     with pytest.raises(ValueError, match="sensor must be one of .*got 'sonar'"):
         sensor_camera("sonar")
     with pytest.raises(ValueError, match=r"camera cutoff \(near, far\) needs .* got \(0.4, 12.0\)"):

@@ -28,6 +28,16 @@ def test_the_runner_lists_the_studies_and_refuses_an_unknown_one():
     assert shown.returncode == 0 and "usage: python -m mav_nav.studies sensor_sensitivity" in shown.stdout, shown.stderr
 
 
+
+def test_the_sensor_study_flies_only_sensors_on_the_grid_the_scripted_reflexes_read():
+    from mav_nav.sim.camera import SENSORS
+    from mav_nav.studies.sensor_sensitivity import KINECT_60, cameras
+
+    chosen = cameras(with_fov=True)
+    assert {"kinect", "all-pixels", "kinect-far-5", KINECT_60} <= set(chosen)
+    assert "kinect-2x6" in SENSORS and "kinect-2x6" not in chosen and "kinect-1x12" not in chosen
+    assert all(camera.grid == (3, 4) for camera in chosen.values())
+
 def test_band_exits_groups_seeds_of_one_setting_and_sensor_and_never_merges_others():
     from mav_nav.studies.band_exits import groups
 

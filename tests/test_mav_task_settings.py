@@ -77,7 +77,7 @@ def test_differences_name_the_settings_that_differ_in_field_order():
      "ProximityPenalty band must exceed the collision distance 0.75 m, got 0.6"),
     ({"privileged_critic": 1}, "privileged_critic must be a bool, got 1"),
     ({"obstacle_memory": "yes"}, "obstacle_memory must be a bool, got 'yes'"),
-    ({"sensor": "lidar"}, "sensor must be one of \\['all-pixels', 'kinect', 'kinect-far-10', 'kinect-far-5'\\], got 'lidar'"),
+    ({"sensor": "lidar"}, "sensor must be one of \\['all-pixels', 'kinect', 'kinect-1x12', 'kinect-2x6', 'kinect-far-10', 'kinect-far-5'\\], got 'lidar'"),
 ])
 def test_bad_settings_are_refused_by_name(fields, message):
     with pytest.raises(ValueError, match=message):

@@ -68,7 +68,8 @@ def run_label(method: str, setup: str) -> str:
 
 # How a run's sensor departs from the task's, in the digest's words.
 SENSOR_LABELS = {OLD_SENSOR: "old sensor: all pixels, misses at 10 m", "kinect-far-5": "far cutoff 5 m",
-                 "kinect-far-10": "far cutoff 10 m"}
+                 "kinect-far-10": "far cutoff 10 m", "kinect-2x6": "2 × 6 depth patches",
+                 "kinect-1x12": "1 × 12 depth patches"}
 
 # Fields that name a run's cell rather than its setup: not a departure from the task's config.
 CELL_FIELDS = {"seed", "backend", "time_steps", "log_interval", "check_inputs", "compile", "device"}  # same maths

@@ -13,6 +13,7 @@ symmetric.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Optional
@@ -47,7 +48,8 @@ class CameraConfig:
     ``d_min``/``d_max`` bound the reported depths: they are clipped into [d_min, d_max] (``d_min``
     = 0.5 m matches eq. 2's d_min, so the normalized d̃ = d_min/d stays in (0, 1]); ``d_max`` is
     also the render's far plane. ``grid`` = (rows, columns) of the eq. 1 pooling; the default
-    3 × 4 gives the paper's 12 patches (16 × 16 px each) with 4 bearings and 3 elevations.
+    3 × 4 gives the paper's 12 patches (16 × 16 px each) with 4 bearings and 3 elevations. A grid
+    that does not divide the image evenly gets patches a pixel apart in size (:func:`patch_edges`).
     """
 
     width: int = 64
@@ -68,8 +70,9 @@ class CameraConfig:
         if not 0 < self.near < self.d_min < self.d_max:
             raise ValueError(f"camera needs 0 < near < d_min < d_max, got near={self.near}, d_min={self.d_min}, d_max={self.d_max}")
         rows, cols = self.grid
-        if rows < 1 or cols < 1 or self.height % rows or self.width % cols:
-            raise ValueError(f"camera grid (rows, cols) must divide the image {self.height}x{self.width} into equal patches, got {self.grid}")
+        if not (1 <= rows <= self.height and 1 <= cols <= self.width):
+            raise ValueError(f"camera grid (rows, cols) needs 1 to {self.height} rows and 1 to {self.width} columns "
+                             f"(a pixel per patch at least) for the image {self.height}x{self.width}, got {self.grid}")
         if self.cutoff is not None:
             low, high = self.cutoff
             if not self.near <= low < self.d_min < high <= self.d_max:
@@ -100,11 +103,15 @@ class CameraConfig:
 
 # Named sensors, as a run records them (``TaskSettings.sensor``). ``"kinect"`` is the task's: eq. 1
 # over the effective pixels of Gazebo's Kinect. The far-cutoff variants serve the sensitivity study;
-# ``"all-pixels"`` is the sensor every run made before the cutoff existed had.
+# ``"all-pixels"`` is the sensor every run made before the cutoff existed had. The paper gives eq. 1
+# 12 patches but not their shape: ``"kinect-2x6"`` and ``"kinect-1x12"`` trade elevations for
+# bearings (6 or 12 columns of the 64-pixel-wide image, 10-11 or 5-6 px each).
 SENSORS: dict[str, CameraConfig] = {
     "kinect": CameraConfig(),
     "kinect-far-5": CameraConfig(cutoff=(KINECT_CUTOFF[0], 5.0)),
     "kinect-far-10": CameraConfig(cutoff=(KINECT_CUTOFF[0], 10.0)),
+    "kinect-2x6": CameraConfig(grid=(2, 6)),
+    "kinect-1x12": CameraConfig(grid=(1, 12)),
     "all-pixels": CameraConfig(cutoff=None),
 }
 DEFAULT_SENSOR = "kinect"
@@ -198,21 +205,49 @@ def render_depth(client: int, position: tuple[float, float, float], rotation: tu
     return zbuffer_to_metres(zbuffer, config)
 
 
+def patch_edges(pixels: int, patches: int) -> np.ndarray:
+    """The first pixel of each of ``patches`` runs that split ``pixels`` pixels as evenly as whole
+    pixels allow: patch k starts at round(k · pixels / patches), so sizes differ by a pixel at most,
+    and an even split gives equal patches."""
+    if not 1 <= patches <= pixels:
+        raise ValueError(f"patches must be in [1, {pixels}] to split {pixels} pixels, got {patches}")
+    return np.floor(np.arange(patches) * (pixels / patches) + 0.5).astype(np.intp)
+
+
+@functools.lru_cache(maxsize=16)
+def _patch_layout(height: int, width: int, rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row edges, column edges and [rows, cols] pixel counts of a grid, made once per shape: at
+    ~1 000 frames a second their making would cost more than the pooling."""
+    row_edges, col_edges = patch_edges(height, rows), patch_edges(width, cols)
+    sizes = np.outer(np.diff(row_edges, append=height), np.diff(col_edges, append=width))
+    for array in (row_edges, col_edges, sizes):
+        array.flags.writeable = False  # shared by every call
+    return row_edges, col_edges, sizes
+
+
 def pool_depth(depth: np.ndarray, grid: tuple[int, int], empty_value: float) -> np.ndarray:
-    """Eq. 1: split ``[H, W]`` depth into ``grid`` = (rows, cols) patches, row-major, and return each
-    patch's mean over its effective (finite) pixels; a patch with none reads ``empty_value``
-    (:attr:`CameraConfig.far_reading`). NaN marks an invalid pixel, as a Kinect's depth image does.
+    """Eq. 1: split ``[H, W]`` depth into ``grid`` = (rows, cols) patches (:func:`patch_edges`),
+    row-major, and return each patch's mean over its effective (finite) pixels; a patch with none
+    reads ``empty_value`` (:attr:`CameraConfig.far_reading`). NaN marks an invalid pixel, as a
+    Kinect's depth image does.
+
+    The sums are in float64, which holds a patch's float32 depths (0.05–10 m, at most 3 072 of
+    them) exactly, so any grid and any summation order give the same bits.
     """
     rows, cols = grid
     h, w = depth.shape
-    if h % rows or w % cols:
-        raise ValueError(f"grid {grid} must divide the depth image {depth.shape} into equal patches")
-    blocks = depth.reshape(rows, h // rows, cols, w // cols)
+    if not (1 <= rows <= h and 1 <= cols <= w):
+        raise ValueError(f"grid {grid} must have 1 to {h} rows and 1 to {w} columns for the depth image {depth.shape}")
+    row_edges, col_edges, sizes = _patch_layout(h, w, rows, cols)
+
+    def patch_sums(values: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(np.add.reduceat(values, row_edges, axis=0, dtype=np.float64), col_edges, axis=1)
+
     if np.isfinite(depth.sum()):  # the rendered case, all pixels valid: skip the masking
-        sums, counts = blocks.sum(axis=(1, 3), dtype=np.float64), (h // rows) * (w // cols)
+        sums, counts = patch_sums(depth), sizes
     else:
-        valid = np.isfinite(blocks)
-        sums, counts = np.where(valid, blocks, 0.0).sum(axis=(1, 3), dtype=np.float64), valid.sum(axis=(1, 3))
+        valid = np.isfinite(depth)
+        sums, counts = patch_sums(np.where(valid, depth, 0.0)), patch_sums(valid)
     # eq. 1
     means = np.where(counts > 0, sums / np.maximum(counts, 1), empty_value)
     return means.reshape(-1)

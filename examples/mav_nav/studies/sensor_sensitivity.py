@@ -6,7 +6,8 @@
 The scripted baseline (with its 4 s side memory and without it) and the straight-line policy fly
 every stored pair of eval-1 and eval-2 through each named sensor (``mav_nav.sim.camera.SENSORS``):
 the Kinect's effective pixels within 0.4–3 m (the task's), the same with the far cutoff at 5 m and
-at 10 m, and the old sensor that averages every pixel with misses at 10 m. Each row is judged
+at 10 m, and the old sensor that averages every pixel with misses at 10 m (the other grid shapes
+are left out: the reflexes read a 3 × 4 grid). Each row is judged
 with collisions at 0.5 m (Table I) and, as a diagnostic, at 0.35 and 0.25 m. With ``--fov`` the
 Gazebo Kinect's 60° horizontal field of view (46.8° vertical at 4:3) replaces our 45° vertical
 (57.8° horizontal) on the Kinect sensor. The straight-line policy never reads the camera, so it
@@ -26,7 +27,7 @@ from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.studies.collision_judgment import judged_at  # a row flown and judged as that study flies it
 from mav_nav.sim.camera import SENSORS
-from mav_nav.task.scripted import ScriptedPolicy, StraightLinePolicy
+from mav_nav.task.scripted import SCRIPTED_GRID, ScriptedPolicy, StraightLinePolicy
 
 POLICIES = {
     "scripted": ScriptedPolicy,
@@ -37,8 +38,9 @@ KINECT_60 = "kinect, 60° horizontal FOV"
 
 
 def cameras(with_fov: bool) -> dict:
-    """The sensors of the study by name: every named one, and with ``with_fov`` the 60° Kinect."""
-    chosen = dict(SENSORS)
+    """The sensors of the study by name: every named one on the 3 × 4 grid that the scripted
+    reflexes read (:func:`mav_nav.task.scripted.decode`), and with ``with_fov`` the 60° Kinect."""
+    chosen = {name: camera for name, camera in SENSORS.items() if camera.grid == SCRIPTED_GRID}
     if with_fov:
         vertical = math.degrees(2 * math.atan(math.tan(math.radians(30.0)) * 48 / 64))
         chosen[KINECT_60] = dataclasses.replace(SENSORS["kinect"], vertical_fov_deg=vertical)

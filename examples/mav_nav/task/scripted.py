@@ -27,6 +27,10 @@ V_YAW_LIMIT = float(_EQ7.high[1])
 V_Z_LIMIT = float(_EQ7.high[2])
 
 
+# The grid the reflexes read: their rows are elevations, their columns bearings.
+SCRIPTED_GRID: tuple[int, int] = (3, 4)
+
+
 @dataclass(frozen=True)
 class Decoded:
     """The physical quantities a policy can recover from a ``[B, 21]`` observation (3 × 4 grid)."""
@@ -37,7 +41,7 @@ class Decoded:
     depth: np.ndarray  # [B, 3, 4] patch depths (m), row 0 the top of the image
 
 
-def decode(obs: np.ndarray, grid: tuple[int, int] = (3, 4)) -> Decoded:
+def decode(obs: np.ndarray, grid: tuple[int, int] = SCRIPTED_GRID) -> Decoded:
     """Invert eq. 2 on a batch of observations (see :mod:`mav_nav.task.observation` for the layout)."""
     obs = np.asarray(obs)
     channels = observation_size(grid[0] * grid[1])

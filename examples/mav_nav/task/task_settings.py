@@ -53,7 +53,8 @@ class TaskSettings:
         obstacle_memory: whether the actor also sees the nearest obstacle per sector among those
             the episode's depth images showed (:mod:`mav_nav.task.obstacle_memory`).
         sensor: the depth camera, by name (:data:`mav_nav.sim.camera.SENSORS`): ``"kinect"``, eq. 1
-            over the effective pixels, or ``"all-pixels"``, the old sensor of earlier runs.
+            over the effective pixels on a 3 × 4 grid, ``"kinect-2x6"`` or ``"kinect-1x12"`` on
+            other grids, or ``"all-pixels"``, the old sensor of earlier runs.
         action_map: how the actor's rates become velocity setpoints (:data:`ACTION_MAPS`):
             ``"eq7"``, the paper's 4 rates, or ``"box"``, one rate per velocity mapped onto its
             range (for an ANN actor, SB3's tanh-squashed action; not in the paper).
