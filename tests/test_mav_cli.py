@@ -118,6 +118,9 @@ def test_a_run_records_its_sensor_is_evaluated_through_it_and_refuses_another_on
         main(train_args(files, old, "--resume", "--sensor", "kinect"))
     with pytest.raises(ValueError, match='these differ: task.sensor: "kinect" → "all-pixels"'):
         train(kinect, tiny_spec(files).replace(task=TaskSettings(sensor="all-pixels")), resume=True)
+    grid = files / "grid-2x6"  # another patch grid trains and flies through the same path
+    main(train_args(files, grid, "--sensor", "kinect-2x6"))
+    assert stored(grid, "task.sensor") == "kinect-2x6"
 
 
 def test_a_box_action_map_gives_ddpg_one_rate_per_velocity_and_the_run_flies_and_labels_it(files):

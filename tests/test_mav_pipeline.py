@@ -217,6 +217,8 @@ def test_variant_names_every_departure_from_the_task_setup():
     ddpg = resolve(overrides={"agent": "ddpg"}).config.to_dict()
     stored = {"history": [10, 20, 40], "sensor": "kinect"}
     assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record(stored)) == ""  # as stored
+    assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record({**stored, "sensor": "kinect-1x12"})) == (
+        "1 × 12 depth patches")
     # a run from before the sensor was recorded had the all-pixel one, and says so
     assert variant("ddpg", ddpg, DEFAULT_ENVS, settings=TaskSettings.of_record({"history": [10, 20, 40]})) == (
         "old sensor: all pixels, misses at 10 m")

@@ -375,7 +375,8 @@ FLAGS: tuple[Flag, ...] = (
     _switch("--obstacle-memory", "task.obstacle_memory", "append the nearest obstacle per 45° sector among those the "
             "episode's depth images showed (not in the paper)"),
     Flag("--sensor", "task.sensor", "the depth camera: kinect (eq. 1 over the effective pixels of Gazebo's Kinect, "
-         "0.4-3 m), kinect-far-5, kinect-far-10 or all-pixels (every pixel, misses at 10 m: earlier runs' sensor)",
+         "0.4-3 m, 3 x 4 patches), kinect-far-5, kinect-far-10, kinect-2x6 and kinect-1x12 (other patch grids) "
+         "or all-pixels (every pixel, misses at 10 m: earlier runs' sensor)",
          {"choices": sorted(SENSORS)}),
     Flag("--action-map", "task.action_map", "how the actor's rates become velocities: eq7 (the paper's 4 rates) or "
          "box (one rate per velocity onto its range; an ANN actor's sigmoid then acts as SB3's tanh-squashed action)",
