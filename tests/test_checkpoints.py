@@ -256,6 +256,14 @@ def test_nan_weights_are_refused_on_predict_not_acted_on_as_silence():
         agent.predict(np.zeros(3, np.float32))
     with pytest.raises(FloatingPointError, match="refusing to save: actor.net.layers.0.weight is not finite"):
         agent.save("/nonexistent/never-written.pt")
+    with torch.no_grad():
+        agent.actor.net.layers[0].weight[0, 0] = 3e38  # finite, but the weights' norm overflows
+        agent.actor.net.layers[1].bias[0] = -float("inf")
+    with pytest.raises(FloatingPointError, match="actor parameter net.layers.1.bias is not finite"):
+        agent.predict(np.zeros(3, np.float32))
+    with torch.no_grad():
+        agent.actor.net.layers[1].bias[0] = 0.0
+    assert agent.predict(np.zeros(3, np.float32))[0].shape == agent.action_space.shape  # huge is not broken
 
 
 def test_an_empty_batch_predicts_no_actions():

@@ -228,6 +228,11 @@ class ActorCriticAgent:
 
     def _check_actor_finite(self) -> None:
         # A spike is U > u_th, which is False for NaN: a broken actor would act as a silent one.
+        # Any NaN or inf weight makes the weights' one fused norm non-finite, at a tenth of the
+        # cost of scanning each weight (the scan cost a policy call of the shipped HDDPG 40 %
+        # more); only then (or when huge finite weights overflow it) are they scanned one by one.
+        if bool(torch.isfinite(torch.nn.utils.get_total_norm(list(self.actor.parameters())))):
+            return
         for name, parameter in self.actor.named_parameters():
             if not bool(torch.isfinite(parameter).all()):
                 raise FloatingPointError(f"actor parameter {name} is not finite: this policy cannot act")
