@@ -104,6 +104,12 @@ class BoxNormalizer:
         # exact: a Box declared symmetric stores bounds that negate exactly, in any float width
         self.symmetric = low_t == -high_t
         self.num_channels = int(low_t.numel() + self.symmetric.sum())
+        # each dimension's first channel (a bipolar one takes two), and the columns of the
+        # bipolar pairs and of the one-channel dims in that layout
+        self._first_channel = torch.cumsum(torch.cat((torch.zeros(1, dtype=torch.long), 1 + self.symmetric[:-1].long())), 0)
+        pairs = self._first_channel[self.symmetric]
+        self._pair_columns = torch.stack((pairs, pairs + 1), dim=1).flatten()
+        self._single_columns = self._first_channel[~self.symmetric]
 
     @classmethod
     def from_space(cls, space, out_of_bounds: str = "raise") -> "BoxNormalizer":
@@ -135,14 +141,13 @@ class BoxNormalizer:
     def __call__(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
         """Return the ``[B, num_channels]`` normalized state for ``[B, *shape]`` observations."""
         obs = self.checked(observation)
-        channels = []
-        for i in range(obs.shape[1]):
-            column = obs[:, i : i + 1]
-            if self.symmetric[i]:
-                channels.append(bipolar(column, self.high[i]))  # eq. 2
-            else:
-                channels.append((column - self.low[i]) / (self.high[i] - self.low[i]))
-        return torch.cat(channels, dim=1).to(torch.get_default_dtype())
+        # all dims of a kind at once (a loop over dims cost ~20 µs each); per element the same
+        # float64 operations as one dim at a time, so the same bits
+        sym, single = self.symmetric, ~self.symmetric
+        state = torch.empty(obs.shape[0], self.num_channels, dtype=obs.dtype)
+        state[:, self._pair_columns] = bipolar(obs[:, sym], self.high[sym])  # eq. 2
+        state[:, self._single_columns] = (obs[:, single] - self.low[single]) / (self.high[single] - self.low[single])
+        return state.to(torch.get_default_dtype())
 
     def observations(self, states: torch.Tensor | np.ndarray) -> torch.Tensor:
         """The inverse of :meth:`__call__`: the ``[B, D]`` float64 observations that ``[B, num_channels]``
@@ -152,8 +157,7 @@ class BoxNormalizer:
         if coded.dim() != 2 or coded.shape[1] != self.num_channels:
             raise ValueError(f"states must be [B, {self.num_channels}] (this normalizer's channels), got {tuple(coded.shape)}")
         check_finite("states", coded)
-        # each dimension's first channel: bipolar dimensions take two
-        first = torch.cumsum(torch.cat((torch.zeros(1, dtype=torch.long), 1 + self.symmetric[:-1].long())), 0)
+        first = self._first_channel
         positive = coded[:, first]
         negative = torch.where(self.symmetric, coded[:, (first + 1).clamp(max=self.num_channels - 1)], 0.0)
         return torch.where(self.symmetric, self.high * (positive - negative), self.low + positive * (self.high - self.low))

@@ -252,6 +252,25 @@ def test_normalizer_observations_invert_the_coding_of_any_box(dims, fractions):
     torch.testing.assert_close(back, obs, rtol=0, atol=1e-6 * max(hi - lo for lo, hi in zip(low, high)))
 
 
+@settings(max_examples=60, deadline=None)
+@given(dims=st.lists(st.tuples(st.booleans(), st.floats(0.01, 100.0), st.floats(-50.0, 50.0)), min_size=1, max_size=8),
+       fractions=st.lists(st.lists(st.floats(0.0, 1.0), min_size=8, max_size=8), min_size=1, max_size=5))
+def test_normalizer_codes_each_dim_by_itself_bit_for_bit(dims, fractions):
+    """Any mix of dims, any batch: the coding is, bit for bit, each dim coded alone in order (a
+    bipolar pair by eq. 2, a one-channel dim by its span), as the batch's rows coded one by one."""
+    low = [-span if symmetric else offset for symmetric, span, offset in dims]
+    high = [span if symmetric else offset + span for symmetric, span, offset in dims]
+    norm = BoxNormalizer(low, high)
+    obs = torch.tensor([[lo + f * (hi - lo) for lo, hi, f in zip(low, high, row)] for row in fractions], dtype=F64)
+    expected = torch.cat([bipolar(obs[:, i:i + 1], torch.tensor(hi, dtype=F64)) if symmetric
+                          else (obs[:, i:i + 1] - lo) / torch.tensor(hi - lo, dtype=F64)
+                          for i, ((symmetric, _, _), lo, hi) in enumerate(zip(dims, low, high))], dim=1).float()
+    coded = norm(obs)
+    assert coded.shape == (len(fractions), norm.num_channels)
+    assert torch.equal(coded.view(torch.int32), expected.view(torch.int32))
+    assert all(torch.equal(norm(obs[k:k + 1]), coded[k:k + 1]) for k in range(len(fractions)))
+
+
 def test_normalizer_observations_refuse_states_of_another_width_or_not_finite():
     norm = BoxNormalizer([-1.0, 0.0], [1.0, 2.0])
     assert norm.observations(torch.tensor([[0.0, 0.5, 0.25]])).tolist() == [[-0.5, 0.5]]
