@@ -5,7 +5,6 @@ how their rows are printed and stored."""
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
@@ -13,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from spikerl.agents.checkpoint import atomic_write_json
 from spikerl.coding import BoxNormalizer
 
 from mav_nav.experiment.training import load_for_inference
@@ -83,7 +83,7 @@ def measure_checkpoints(checkpoints: Sequence[Path], measure: Callable[[Path], d
         rows.append(measure(checkpoint))
         print(line(rows[-1]), flush=True)
     if json_path:
-        json_path.write_text(json.dumps({**settings, "rows": rows}, indent=1))
+        atomic_write_json({**settings, "rows": rows}, json_path)
     return rows
 
 
