@@ -18,7 +18,6 @@ the share of its spikes (all layers) that equal its eager form's on the same inp
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -30,6 +29,7 @@ from benchmarks.common import interleaved_median_times, reset_peak_rss, rss_byte
 
 from spikerl import TSLIF, SpikingMLP, uniform_encode
 from spikerl.agents import AnnActor, SpikingActor
+from spikerl.agents.checkpoint import atomic_write_json
 
 SIZES = [21, 512, 512, 512, 4]
 BACKENDS = ["stbp", "bptt", "slayer"]  # the defaults: stbp and slayer fused
@@ -143,7 +143,7 @@ def main() -> None:
             f"saved {by['stbp']['saved_mib'] / by['bptt']['saved_mib']:.2f}"
         )
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+        atomic_write_json(rows, args.json)
 
 
 if __name__ == "__main__":

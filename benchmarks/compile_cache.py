@@ -19,6 +19,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from spikerl.agents.checkpoint import atomic_write_json
+
+
 CHILD = """
 import json, sys, time, torch
 from spikerl import TSLIF
@@ -67,7 +70,7 @@ def main() -> None:
         for form, r in forms.items():
             print(f"{state:>6} {form:>6} {r['first_update_s']:>15.2f} {r['first_act_s']:>12.2f} {r['step_ms']:>13.1f}")
     if args.json:
-        args.json.write_text(json.dumps({"time_steps": args.time_steps, "threads": args.threads, "rows": rows}, indent=1))
+        atomic_write_json({"time_steps": args.time_steps, "threads": args.threads, "rows": rows}, args.json)
 
 
 if __name__ == "__main__":

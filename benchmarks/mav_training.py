@@ -21,7 +21,6 @@ config's departures from the task's (TD3's update, say) on every agent. Without 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,8 @@ from typing import Any
 import numpy as np
 import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.task.pieces import check_history, make_env
 from mav_nav.experiment.results import CELL_FIELDS
@@ -171,9 +172,9 @@ def main() -> None:
         for row in table:
             print(f"{row['threads']:>7} {row['agent']:>20} " + " ".join(f"{row[f'update/{name}_ms']:>11.2f}" for name in SPLIT))
     if args.json:
-        args.json.write_text(json.dumps({"envs": args.envs, "history": list(history), "settings": settings.record(),
-                                         "config_departures": departures, "run": str(args.run) if args.run else None,
-                                         "run_steps": steps, "run_seconds": seconds, "rows": table}, indent=1))
+        atomic_write_json({"envs": args.envs, "history": list(history), "settings": settings.record(),
+                           "config_departures": departures, "run": str(args.run) if args.run else None,
+                           "run_steps": steps, "run_seconds": seconds, "rows": table}, args.json)
 
 
 if __name__ == "__main__":

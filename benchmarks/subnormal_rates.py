@@ -16,12 +16,13 @@ load hits them alike; medians after warm-up; the ratio is the number to quote.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import torch
+
+from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.task.task_settings import DEFAULT_HISTORY
 from mav_nav.experiment.spec import resolve
@@ -76,7 +77,7 @@ def main() -> None:
         print(f"{'/'.join(map(str, history)) or 'none':>10} {100 * fraction:>11.1f} {ms['before']:>18.1f} "
               f"{ms['now']:>15.1f} {row['speedup']:>7.2f}x", flush=True)
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1))
+        atomic_write_json(rows, args.json)
 
 
 if __name__ == "__main__":

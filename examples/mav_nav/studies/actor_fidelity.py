@@ -15,7 +15,6 @@ any reinforcement learning starts. One thread; every row sees the same states an
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -23,6 +22,7 @@ import numpy as np
 import torch
 
 from spikerl.agents import load_agent
+from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.experiment.spec import resolve
 from mav_nav.experiment.training import make_agent
@@ -89,8 +89,8 @@ def main() -> None:
         print(f"{label:>34} {train:>10.4f} {held_out:>13.4f} {100 * (1 - held_out / variance):>18.0f}% "
               f"{rows[-1]['seconds']:>8.0f}", flush=True)
     if args.json:
-        args.json.write_text(json.dumps({"checkpoint": str(args.checkpoint), "steps": args.steps,
-                                         "time_steps": args.time_steps, "target_variance": variance, "rows": rows}, indent=1))
+        atomic_write_json({"checkpoint": str(args.checkpoint), "steps": args.steps,
+                           "time_steps": args.time_steps, "target_variance": variance, "rows": rows}, args.json)
 
 
 if __name__ == "__main__":

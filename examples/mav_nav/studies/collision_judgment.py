@@ -15,8 +15,9 @@ keep 0.5 m.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
+
+from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.task.batched import evaluate_pairs, summarize
 from mav_nav.task.scripted import ScriptedPolicy
@@ -61,7 +62,7 @@ def main() -> None:
                 print(f"{name:>62} {world:>7} {distance:>11.2f} {100 * row['success_rate']:>9.0f} "
                       f"{100 * row['collision_rate']:>11.0f} {100 * row['out_of_bounds_rate']:>13.0f}", flush=True)
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+        atomic_write_json(rows, args.json)
 
 
 if __name__ == "__main__":

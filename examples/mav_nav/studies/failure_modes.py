@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from spikerl.agents.checkpoint import atomic_write_json
+
 from mav_nav.task.batched import evaluate_pairs
 from mav_nav.studies.failures import CATEGORIES, clearance, collision_reports, summarize_collisions
 from mav_nav.task.scripted import ScriptedPolicy
@@ -91,7 +93,7 @@ def main() -> None:
                   _number(row["median_success_clearance"], 2), _number(row["median_top_height"], 2)]
         print(f"{row['eval']:>52} {row['world']:>7} " + " ".join(f"{v:>{max(len(h), 6)}}" for v, h in zip(values, heads)))
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+        atomic_write_json(rows, args.json)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,8 @@ import json
 import statistics
 from pathlib import Path
 
+from spikerl.agents.checkpoint import atomic_write_json
+
 from mav_nav.experiment.results import stage_episodes
 from mav_nav.experiment.training import run_progress, run_spec
 
@@ -52,7 +54,7 @@ def main() -> None:
         loss, q = row["critic_loss_per_critic"], row["mean_q"]
         print(f"{row['run']:>45} {stages:>30} {'–' if loss is None else f'{loss:.1f}':>19} {'–' if q is None else f'{q:.0f}':>7}")
     if args.json:
-        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+        atomic_write_json(rows, args.json)
 
 
 if __name__ == "__main__":
