@@ -21,7 +21,6 @@ from pathlib import Path
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-
 CHILD = """
 import json, sys, time, torch
 from spikerl import TSLIF
