@@ -90,7 +90,7 @@ def table(out_dir: Path) -> None:
         print(f"{r['agent']:>6} {r['seed']:>4} {r['steps']:>6} {r['train_seconds']:>7.0f} {r['final_mean_return']:>12.1f} {best:>11.1f} {reached:>13}")
     for agent in sorted({r["agent"] for r in rows}):
         finals = [r["final_mean_return"] for r in rows if r["agent"] == agent]
-        print(f"{agent}: final return {np.mean(finals):.1f} ± {np.std(finals):.1f} over {len(finals)} seeds; "
+        print(f"{agent}: final return {np.mean(finals):.1f} ± {np.std(finals, ddof=1):.1f} (sample std) over {len(finals)} seeds; "
               f"all >= {TARGET:.0f}: {all(f >= TARGET for f in finals)}")
 
 

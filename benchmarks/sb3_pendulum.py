@@ -137,7 +137,7 @@ def table(rows: list[dict]) -> None:
     for agent in sorted({r["agent"] for r in rows}):
         mine = [r for r in rows if r["agent"] == agent]
         finals = [r["final_mean_return"] for r in mine]
-        print(f"{agent}: final return {np.mean(finals):.1f} ± {np.std(finals):.1f} over {len(finals)} seeds "
+        print(f"{agent}: final return {np.mean(finals):.1f} ± {np.std(finals, ddof=1):.1f} (sample std) over {len(finals)} seeds "
               f"(all >= {TARGET:.0f}: {all(f >= TARGET for f in finals)}), "
               f"{np.mean([r['ms_per_step'] for r in mine]):.2f} ms/step")
 
