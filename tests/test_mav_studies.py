@@ -117,6 +117,44 @@ def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_ref
                "--states-from", str(run / "checkpoint.pt")])
 
 
+
+def test_surrogate_reach_probes_a_snapshot_on_another_buffer_and_refuses_what_it_cannot_measure(tmp_path, monkeypatch):
+    import json
+
+    from mav_nav.experiment.cli import main as mav_nav
+    from mav_nav.studies import surrogate_reach
+    from mav_tiny import train_args, write_tiny_files
+
+    def study(args: list[str]) -> None:
+        monkeypatch.setattr(sys, "argv", ["surrogate_reach", *args])
+        surrogate_reach.main()
+
+    files = write_tiny_files(tmp_path)
+    ddpg, hddpg = tmp_path / "ddpg", tmp_path / "hddpg"
+    mav_nav([*train_args(files, ddpg), "--agent", "ddpg"])
+    mav_nav(train_args(files, hddpg))
+    snapshot = hddpg / "stage-1-tiny.pt"  # saved without its buffer
+    with pytest.raises(SystemExit, match="holds 0 stored transitions"):
+        study(["--checkpoints", str(snapshot), "--states", "40"])
+    out = tmp_path / "reach.json"
+    study(["--checkpoints", str(snapshot), str(hddpg / "checkpoint.pt"), "--states", "40",
+           "--states-from", str(ddpg / "checkpoint.pt"), "--json", str(out)])
+    measured = json.loads(out.read_text())
+    assert measured["states_from"] == str(ddpg / "checkpoint.pt") and measured["states"] == 40
+    for row in measured["rows"]:
+        assert len(row["outside_window"]) == 2 and all(0 <= x <= 1 for x in row["outside_window"])  # the tiny actor's layers
+        assert set(row["gradient_norm"]) == {"rectangular", "exponential"} and row["gradient_norm"]["exponential"] > 0
+    # without --states-from a checkpoint with its buffer is probed on its own states, 2 000 by default
+    monkeypatch.setattr(sys, "argv", ["surrogate_reach", "--checkpoints", str(hddpg / "checkpoint.pt")])
+    with pytest.raises(SystemExit, match="fewer than --states 2000"):
+        surrogate_reach.main()
+    with pytest.raises(SystemExit, match="holds a DDPG: this measures spiking actors only"):
+        study(["--checkpoints", str(ddpg / "checkpoint.pt"), "--states", "40"])
+    policy = tmp_path / "policy.pt"
+    mav_nav(["ship", "--run", str(hddpg), "--out", str(policy), "--command-line", "train"])
+    with pytest.raises(SystemExit, match="holds no critic"):
+        study(["--checkpoints", str(policy), "--states", "40", "--states-from", str(ddpg / "checkpoint.pt")])
+
 @settings(max_examples=50, deadline=None)
 @given(rates=st.lists(st.floats(0.25, 0.75), min_size=4, max_size=4), step=st.floats(-0.25, 0.25))
 def test_the_direction_eq7_ignores_changes_no_velocity_and_is_the_sum_of_the_v_z_pair(rates, step):

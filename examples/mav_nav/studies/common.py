@@ -88,12 +88,13 @@ def measure_checkpoints(checkpoints: Sequence[Path], measure: Callable[[Path], d
 
 
 def probe_checkpoints(description: str, measure: Callable[[Path, int, int, Optional[Observations]], dict],
-                      header: str, line: Callable[[dict], str], **settings: object) -> list[dict]:
+                      header: str, line: Callable[[dict], str], default_states: int = 3000,
+                      **settings: object) -> list[dict]:
     """The whole command line of a study that probes actors on states (:func:`probe_states`):
-    ``--checkpoints``, ``--states`` (3 000), ``--seed``, ``--json`` and ``--states-from``; one
-    thread; ``measure(checkpoint, states, seed, observations)`` gives each row, and ``settings``
-    are stored beside the rows (:func:`measure_checkpoints`)."""
-    parser = checkpoint_parser(description, 3000, "checkpoints (saved with their buffer, unless --states-from)")
+    ``--checkpoints``, ``--states`` (``default_states``), ``--seed``, ``--json`` and
+    ``--states-from``; one thread; ``measure(checkpoint, states, seed, observations)`` gives each
+    row, and ``settings`` are stored beside the rows (:func:`measure_checkpoints`)."""
+    parser = checkpoint_parser(description, default_states, "checkpoints (saved with their buffer, unless --states-from)")
     parser.add_argument("--states-from", type=Path, help="a checkpoint whose buffer gives every actor its states")
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -5,8 +5,9 @@
 The rectangular surrogate (eq. 28, m = 1) is exactly zero wherever the membrane is 0.5 or more
 away from threshold, so a neuron whose voltage stays outside that window for all T steps of a
 state passes no gradient at all for it; SLAYER's exponential density (same peak) is small there
-but never zero. For each HDDPG checkpoint saved with its replay buffer this prints, on
-``--states`` buffer states (one encoding draw):
+but never zero. For each HDDPG checkpoint this prints, on ``--states`` states of its own replay
+buffer, or of ``--states-from``'s for every checkpoint (a stage snapshot, saved without its buffer,
+needs it), with one encoding draw:
 
 - per layer, the share of (state, neuron) pairs outside the rectangular window at every step;
 - the share of (state, output neuron) pairs whose rate is pinned at 0 or 1 (fires never or always);
@@ -26,18 +27,19 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import Optional
 
 import torch
 
-from mav_nav.studies.common import checkpoint_parser, measure_checkpoints, replay_states
-
 from spikerl import backends
+from spikerl.agents.checkpoint import read_checkpoint
 from spikerl.agents.losses import actor_loss
 from spikerl.backends.common import affine_current, tslif_forward
 from spikerl.coding import rate_decode, uniform_encode
 from spikerl.neurons import ExponentialPDF, Rectangular
 
 from mav_nav.experiment.training import load_for_inference
+from mav_nav.studies.common import Observations, probe_checkpoints, probe_states
 
 SURROGATES = {"rectangular": Rectangular(), "exponential": ExponentialPDF()}
 
@@ -72,12 +74,17 @@ def longest_constant_stretch(metrics: Path, outputs: int) -> int:
     return longest
 
 
-def reach(checkpoint: Path, count: int, seed: int) -> dict:
-    """The row of one checkpoint (see the module docstring)."""
+def reach(checkpoint: Path, count: int, seed: int, observations: Optional[Observations] = None) -> dict:
+    """The row of one checkpoint (see the module docstring), on ``count`` states of its own buffer
+    or on ``observations`` coded by its own normalizer."""
+    if "critic" not in read_checkpoint(checkpoint)[0]["modules"]:
+        raise SystemExit(f"{checkpoint} holds no critic (a policy file?): the actor loss needs the run's own")
     agent = load_for_inference(checkpoint)
     if not agent.spiking:
         raise SystemExit(f"{checkpoint} holds a {type(agent).__name__}: this measures spiking actors only")
-    states, critic_inputs = replay_states(agent, count, seed, checkpoint)
+    states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations)
+    if critic_inputs is None:
+        raise SystemExit(f"{checkpoint} has an asymmetric critic, whose extra inputs --states-from's observations lack")
     encoded = uniform_encode(states, agent.actor.time_steps, torch.Generator().manual_seed(seed))
     net = agent.actor.net
     outside, spikes = [], encoded
@@ -98,9 +105,6 @@ def reach(checkpoint: Path, count: int, seed: int) -> dict:
 
 
 def main() -> None:
-    args = checkpoint_parser(__doc__, 2000, "HDDPG checkpoints saved with their buffer").parse_args()
-    torch.set_num_threads(1)
-
     def line(row: dict) -> str:
         layers = " ".join(f"{100 * x:4.0f}" for x in row["outside_window"])
         trained_with = f"{row['backend']}/{row['surrogate']}" + ("/reset detached" if row["detach_reset"] else "")
@@ -108,10 +112,10 @@ def main() -> None:
                 f"{100 * row['pinned_outputs']:>9.0f}% {row['gradient_norm']['rectangular']:>11.3g} "
                 f"{row['gradient_norm']['exponential']:>10.3g} {row['constant_action_steps'] or 0:>21}")
 
-    measure_checkpoints(args.checkpoints, lambda c: reach(c, args.states, args.seed),
-                        f"{'checkpoint':>52} {'trained with':>42} {'outside window % (layers 1..4)':>31} "
-                        f"{'pinned out':>10} {'|grad| rect':>11} {'|grad| exp':>10} {'constant-action steps':>21}",
-                        line, args.json, states=args.states, seed=args.seed)
+    probe_checkpoints(__doc__, reach,
+                      f"{'checkpoint':>52} {'trained with':>42} {'outside window % (layers 1..4)':>31} "
+                      f"{'pinned out':>10} {'|grad| rect':>11} {'|grad| exp':>10} {'constant-action steps':>21}",
+                      line, default_states=2000)
 
 
 if __name__ == "__main__":
