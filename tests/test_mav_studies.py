@@ -1,5 +1,6 @@
 """The studies' runner: every study imports in the layered package and is run by its name."""
 
+import functools
 import importlib
 import subprocess
 import sys
@@ -11,6 +12,26 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mav_nav.studies.__main__ import STUDIES, main
+
+
+def run_study(monkeypatch, module, args: list[str]) -> None:
+    """Run a study's ``main`` as ``python -m mav_nav.studies NAME args`` would."""
+    monkeypatch.setattr(sys, "argv", [module.__name__.rsplit(".", 1)[-1], *args])
+    module.main()
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    """The tiny world's files and two finished tiny runs on it, a DDPG one and an HDDPG one, each
+    with its replay buffer and its buffer-less stage snapshots; the studies only read them."""
+    from mav_nav.experiment.cli import main as mav_nav
+    from mav_tiny import train_args, write_tiny_files
+
+    files = write_tiny_files(tmp_path_factory.mktemp("tiny"))
+    ddpg, hddpg = files / "ddpg", files / "hddpg"
+    mav_nav([*train_args(files, ddpg), "--agent", "ddpg"])  # the last --agent wins
+    mav_nav(train_args(files, hddpg))
+    return files, ddpg, hddpg
 
 
 @pytest.mark.parametrize("name", STUDIES)
@@ -76,21 +97,17 @@ def test_band_exits_keeps_runs_of_different_training_code_apart(tmp_path):
         ("obstacle memory", [0, 1]), ("obstacle memory, code of 2027-01-05", [0])]
 
 
-def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_refuses_another_observation(tmp_path,
-                                                                                                         monkeypatch):
+def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_refuses_another_observation(
+        tmp_path, monkeypatch, tiny_runs):
     import json
 
     from mav_nav.experiment.cli import main as mav_nav
     from mav_nav.studies import actor_saturation
-    from mav_tiny import train_args, write_tiny_files
+    from mav_tiny import train_args
 
-    def study(args: list[str]) -> None:
-        monkeypatch.setattr(sys, "argv", ["actor_saturation", *args])
-        actor_saturation.main()
-
-    files = write_tiny_files(tmp_path)
-    run, other = tmp_path / "run", tmp_path / "memoryless"
-    mav_nav([*train_args(files, run), "--agent", "ddpg"])  # the last --agent wins: a DDPG run with a buffer
+    study = functools.partial(run_study, monkeypatch, actor_saturation)
+    files, run, hddpg = tiny_runs
+    other = tmp_path / "memoryless"
     snapshot = run / "stage-1-tiny.pt"  # saved without its buffer, as shipped policies are
     with pytest.raises(SystemExit, match="holds 0 stored transitions"):
         study(["--checkpoints", str(snapshot), "--states", "40"])
@@ -105,12 +122,12 @@ def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_ref
     # the run's own buffer under the same seed: the very states --states-from gave it
     study(["--checkpoints", str(run / "checkpoint.pt"), "--states", "40", "--json", str(out)])
     assert json.loads(out.read_text())["rows"][0] == measured["rows"][1]
-    mav_nav(train_args(files, tmp_path / "hddpg"))  # HDDPG codes the same observations by a population code
-    study(["--checkpoints", str(tmp_path / "hddpg" / "checkpoint.pt"), "--states", "40",
+    # HDDPG codes the same observations by a population code
+    study(["--checkpoints", str(hddpg / "checkpoint.pt"), "--states", "40",
            "--states-from", str(run / "checkpoint.pt"), "--json", str(out)])
     assert json.loads(out.read_text())["rows"][0]["agent"] == "HDDPG"
     with pytest.raises(SystemExit, match="coded by a PopulationNormalizer, which cannot be read back as observations"):
-        study(["--checkpoints", str(snapshot), "--states", "40", "--states-from", str(tmp_path / "hddpg" / "checkpoint.pt")])
+        study(["--checkpoints", str(snapshot), "--states", "40", "--states-from", str(hddpg / "checkpoint.pt")])
     mav_nav([*train_args(files, other, "--history"), "--agent", "ddpg"])  # the paper's 21 values, not the history's 84
     with pytest.raises(SystemExit, match=r"--states-from's observations are of Box\(.*\(84,\).*observes Box\(.*\(21,\)"):
         study(["--checkpoints", str(other / "checkpoint.pt"), "--states", "40",
@@ -118,24 +135,16 @@ def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_ref
 
 
 
-def test_surrogate_reach_probes_a_snapshot_on_another_buffer_and_refuses_what_it_cannot_measure(tmp_path, monkeypatch):
+def test_surrogate_reach_probes_a_snapshot_on_another_buffer_and_refuses_what_it_cannot_measure(
+        tmp_path, monkeypatch, tiny_runs):
     import json
 
     from mav_nav.experiment.cli import main as mav_nav
     from mav_nav.studies import surrogate_reach
-    from mav_tiny import train_args, write_tiny_files
 
-    def study(args: list[str]) -> None:
-        monkeypatch.setattr(sys, "argv", ["surrogate_reach", *args])
-        surrogate_reach.main()
-
-    files = write_tiny_files(tmp_path)
-    ddpg, hddpg = tmp_path / "ddpg", tmp_path / "hddpg"
-    mav_nav([*train_args(files, ddpg), "--agent", "ddpg"])
-    mav_nav(train_args(files, hddpg))
-    snapshot = hddpg / "stage-1-tiny.pt"  # saved without its buffer
-    with pytest.raises(SystemExit, match="holds 0 stored transitions"):
-        study(["--checkpoints", str(snapshot), "--states", "40"])
+    study = functools.partial(run_study, monkeypatch, surrogate_reach)
+    _, ddpg, hddpg = tiny_runs
+    snapshot = hddpg / "stage-1-tiny.pt"  # saved without its buffer: measurable on another's states
     out = tmp_path / "reach.json"
     study(["--checkpoints", str(snapshot), str(hddpg / "checkpoint.pt"), "--states", "40",
            "--states-from", str(ddpg / "checkpoint.pt"), "--json", str(out)])
@@ -145,9 +154,8 @@ def test_surrogate_reach_probes_a_snapshot_on_another_buffer_and_refuses_what_it
         assert len(row["outside_window"]) == 2 and all(0 <= x <= 1 for x in row["outside_window"])  # the tiny actor's layers
         assert set(row["gradient_norm"]) == {"rectangular", "exponential"} and row["gradient_norm"]["exponential"] > 0
     # without --states-from a checkpoint with its buffer is probed on its own states, 2 000 by default
-    monkeypatch.setattr(sys, "argv", ["surrogate_reach", "--checkpoints", str(hddpg / "checkpoint.pt")])
     with pytest.raises(SystemExit, match="fewer than --states 2000"):
-        surrogate_reach.main()
+        study(["--checkpoints", str(hddpg / "checkpoint.pt")])
     with pytest.raises(SystemExit, match="holds a DDPG: this measures spiking actors only"):
         study(["--checkpoints", str(ddpg / "checkpoint.pt"), "--states", "40"])
     policy = tmp_path / "policy.pt"
@@ -185,9 +193,7 @@ def test_ignored_action_measures_eq7_runs_with_or_without_their_critic_and_refus
     with pytest.raises(ValueError, match="of its 6 rates, it ignores 3"):  # a pair per velocity: each pair's sum
         map_directions(BoxActionMap([0.05, -1.8, -0.18], [0.5, 1.8, 0.18]), 6)
 
-    def study(args: list[str]) -> None:
-        monkeypatch.setattr(sys, "argv", ["ignored_action", *args])
-        ignored_action.main()
+    study = functools.partial(run_study, monkeypatch, ignored_action)
 
     files = write_tiny_files(tmp_path)
     run, box = tmp_path / "run", tmp_path / "box"
