@@ -134,7 +134,6 @@ def test_actor_saturation_probes_every_actor_on_the_states_of_one_buffer_and_ref
                "--states-from", str(run / "checkpoint.pt")])
 
 
-
 def test_surrogate_reach_probes_a_snapshot_on_another_buffer_and_refuses_what_it_cannot_measure(
         tmp_path, monkeypatch, tiny_runs):
     import json
@@ -163,6 +162,7 @@ def test_surrogate_reach_probes_a_snapshot_on_another_buffer_and_refuses_what_it
     with pytest.raises(SystemExit, match="holds no critic"):
         study(["--checkpoints", str(policy), "--states", "40", "--states-from", str(ddpg / "checkpoint.pt")])
 
+
 @settings(max_examples=50, deadline=None)
 @given(rates=st.lists(st.floats(0.25, 0.75), min_size=4, max_size=4), step=st.floats(-0.25, 0.25))
 def test_the_direction_eq7_ignores_changes_no_velocity_and_is_the_sum_of_the_v_z_pair(rates, step):
@@ -178,14 +178,14 @@ def test_the_direction_eq7_ignores_changes_no_velocity_and_is_the_sum_of_the_v_z
 
 
 def test_ignored_action_measures_eq7_runs_with_or_without_their_critic_and_refuses_a_map_that_ignores_nothing(
-        tmp_path, monkeypatch):
+        tmp_path, monkeypatch, tiny_runs):
     import json
 
     from mav_nav.experiment.cli import main as mav_nav
     from mav_nav.experiment.training import load_agent
     from mav_nav.studies import ignored_action
     from mav_nav.studies.ignored_action import map_directions
-    from mav_tiny import train_args, write_tiny_files
+    from mav_tiny import train_args
     from spikerl.coding import BoxActionMap
 
     with pytest.raises(ValueError, match="must ignore exactly one direction of its 3 rates, it ignores 0"):
@@ -195,9 +195,8 @@ def test_ignored_action_measures_eq7_runs_with_or_without_their_critic_and_refus
 
     study = functools.partial(run_study, monkeypatch, ignored_action)
 
-    files = write_tiny_files(tmp_path)
-    run, box = tmp_path / "run", tmp_path / "box"
-    mav_nav([*train_args(files, run), "--agent", "ddpg"])
+    files, run, _ = tiny_runs
+    box = tmp_path / "box"
     out = tmp_path / "ignored.json"
     study(["--checkpoints", str(run / "checkpoint.pt"), str(run / "stage-1-tiny.pt"), "--states", "40",
            "--states-from", str(run / "checkpoint.pt"), "--json", str(out)])

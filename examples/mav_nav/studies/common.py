@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from spikerl.agents.checkpoint import atomic_write_json
+from spikerl.agents.checkpoint import atomic_write_json, read_checkpoint
 from spikerl.coding import BoxNormalizer
 
 from mav_nav.experiment.training import load_for_inference
@@ -57,18 +57,26 @@ def buffer_observations(source: Path, count: int, seed: int) -> Observations:
     return np.clip(agent.normalizer.observations(states).numpy(), space.low, space.high), space
 
 
-def probe_states(agent, checkpoint: Path, count: int, seed: int,
-                 observations: Optional[Observations] = None) -> tuple[torch.Tensor, Optional[torch.Tensor]]:
+def holds_critic(checkpoint: Path) -> bool:
+    """Whether ``checkpoint`` keeps its run's critic (a policy file does not, and loads with an
+    untrained one)."""
+    return "critic" in read_checkpoint(checkpoint)[0]["modules"]
+
+
+def probe_states(agent, checkpoint: Path, count: int, seed: int, observations: Optional[Observations] = None,
+                 needs_critic: bool = False) -> tuple[torch.Tensor, Optional[torch.Tensor]]:
     """The (actor states, critic inputs) ``agent``, loaded from ``checkpoint``, is probed on:
     ``count`` of its own buffer (:func:`replay_states`), or ``observations`` (from
     :func:`buffer_observations`) coded by its own normalizer. An actor of another observation
     space is refused. Read-back observations lack what only an asymmetric critic sees, so its
-    critic inputs are None there."""
+    critic inputs are None there, and refused when ``needs_critic``."""
     if observations is None:
         return replay_states(agent, count, seed, checkpoint)
     values, space = observations
     if agent.observation_space != space:
         raise SystemExit(f"--states-from's observations are of {space}; {checkpoint} observes {agent.observation_space}")
+    if needs_critic and agent.critic_normalizer is not None:
+        raise SystemExit(f"{checkpoint} has an asymmetric critic, whose extra inputs --states-from's observations lack")
     states = agent.normalizer(values).to(torch.float32)
     return states, None if agent.critic_normalizer is not None else states
 

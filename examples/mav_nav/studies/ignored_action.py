@@ -37,11 +37,9 @@ from typing import Optional
 import numpy as np
 import torch
 
-from spikerl.agents.checkpoint import read_checkpoint
-
 from mav_nav.experiment.training import load_for_inference
 from mav_nav.studies.actor_saturation import PINNED
-from mav_nav.studies.common import Observations, probe_checkpoints, probe_states
+from mav_nav.studies.common import Observations, holds_critic, probe_checkpoints, probe_states
 
 
 def map_directions(action_map, channels: int) -> tuple[np.ndarray, np.ndarray]:
@@ -63,15 +61,13 @@ def map_directions(action_map, channels: int) -> tuple[np.ndarray, np.ndarray]:
 def ignored_action(checkpoint: Path, count: int, seed: int,
                    observations: Optional[Observations] = None) -> dict:
     """The row of one checkpoint (the module docstring names its columns)."""
-    has_critic = "critic" in read_checkpoint(checkpoint)[0]["modules"]  # a policy file loads with an untrained one
+    has_critic = holds_critic(checkpoint)
     agent = load_for_inference(checkpoint)
     try:
         ignored, v_z = map_directions(agent.action_map, agent.action_map.channels)
     except ValueError as error:
         raise SystemExit(f"{checkpoint}: {error}") from None
-    states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations)
-    if has_critic and critic_inputs is None:
-        raise SystemExit(f"{checkpoint} has an asymmetric critic, whose extra inputs --states-from's observations lack")
+    states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations, needs_critic=has_critic)
     with torch.no_grad():
         rates = agent.actor(states, torch.Generator().manual_seed(seed)) if agent.spiking else agent.actor(states)
     slopes = {"slope_ratio_median": None, "slope_ratio_p90": None}

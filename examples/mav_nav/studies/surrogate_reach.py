@@ -32,14 +32,13 @@ from typing import Optional
 import torch
 
 from spikerl import backends
-from spikerl.agents.checkpoint import read_checkpoint
 from spikerl.agents.losses import actor_loss
 from spikerl.backends.common import affine_current, tslif_forward
 from spikerl.coding import rate_decode, uniform_encode
 from spikerl.neurons import ExponentialPDF, Rectangular
 
 from mav_nav.experiment.training import load_for_inference
-from mav_nav.studies.common import Observations, probe_checkpoints, probe_states
+from mav_nav.studies.common import Observations, holds_critic, probe_checkpoints, probe_states
 
 SURROGATES = {"rectangular": Rectangular(), "exponential": ExponentialPDF()}
 
@@ -77,14 +76,12 @@ def longest_constant_stretch(metrics: Path, outputs: int) -> int:
 def reach(checkpoint: Path, count: int, seed: int, observations: Optional[Observations] = None) -> dict:
     """The row of one checkpoint (see the module docstring), on ``count`` states of its own buffer
     or on ``observations`` coded by its own normalizer."""
-    if "critic" not in read_checkpoint(checkpoint)[0]["modules"]:
+    if not holds_critic(checkpoint):
         raise SystemExit(f"{checkpoint} holds no critic (a policy file?): the actor loss needs the run's own")
     agent = load_for_inference(checkpoint)
     if not agent.spiking:
         raise SystemExit(f"{checkpoint} holds a {type(agent).__name__}: this measures spiking actors only")
-    states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations)
-    if critic_inputs is None:
-        raise SystemExit(f"{checkpoint} has an asymmetric critic, whose extra inputs --states-from's observations lack")
+    states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations, needs_critic=True)
     encoded = uniform_encode(states, agent.actor.time_steps, torch.Generator().manual_seed(seed))
     net = agent.actor.net
     outside, spikes = [], encoded
