@@ -475,13 +475,16 @@ def test_the_paper_preset_is_the_paper_as_printed():
 @pytest.mark.parametrize("pairs", [1, pytest.param(4, marks=pytest.mark.slow)])
 def test_the_shipped_policies_fly_as_they_did_before_their_files_embedded_a_spec(tmp_path, pairs):
     """The demo's numbers, on the first stored pairs: the code before run specs recorded each
-    episode of both shipped policies (tests/data/shipped-policies-first-pairs.json); flown again
-    from their converted files, every episode ends the same way after as many steps, as far."""
+    episode of both shipped policies flown as one batch of four
+    (tests/data/shipped-policies-first-pairs.json); flown again from their converted files, in a
+    batch of ``pairs``, every episode ends the same way after as many steps, as far (an episode's
+    actions do not depend on the other rows of its batch)."""
     from mav_nav.experiment.training import evaluate
 
     recorded = json.loads((Path(__file__).parent / "data" / "shipped-policies-first-pairs.json").read_text())
-    for key, before in recorded["episodes"][str(pairs)].items():  # flown as one batch of ``pairs`` episodes
+    for key, before in recorded["episodes"]["4"].items():
         name, world = key.split()
-        evaluate(POLICY_DIR / name, world, tmp_path / name, pairs=len(before))
+        before = before[:pairs]
+        evaluate(POLICY_DIR / name, world, tmp_path / name, pairs=pairs)
         after = [json.loads(line) for line in open(tmp_path / name / f"episodes-{world}.jsonl")]
         assert [{k: e[k] for k in before[0]} for e in after] == before, key

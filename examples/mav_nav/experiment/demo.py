@@ -37,9 +37,9 @@ WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
 # Worker processes: the machine's two cores. Simulators per worker: a pybullet client holds about
 # 28 MB and a worker about 350 MB besides (torch, the agent); 12 clients a worker keep the two
 # workers and this process at a peak of 1.5 GB (1.49 GB proportional set size, 1.77 GB summed
-# resident). The price is policy calls, each with a row per pair in flight or not: a batch on 12
-# clients takes about (the sum of its episodes' steps) / 12 calls rather than as many as its longest
-# episode has steps (the full demo: 486 s of CPU against 320 s with a client per pair and 4.2 GB).
+# resident). A batch on 12 clients takes about (the sum of its episodes' steps) / 12 policy calls
+# rather than as many as its longest episode has steps, each computing only the rows in flight
+# (:class:`~mav_nav.experiment.training.EvaluationPolicy`).
 WORKERS = min(2, os.cpu_count() or 1)
 SIMULATORS = 12
 

@@ -369,14 +369,21 @@ def load_for_inference(checkpoint: str | Path) -> Learner:
     return agent
 
 
+POLICY_ROW_MULTIPLE = 4
+"""An :class:`EvaluationPolicy` call computes a multiple of this many rows. Measured on this CPU's
+torch: the BLAS multiplies a matrix of 1 to 3 rows by another kernel than a taller one, and the
+vectorized sigmoid rounds the tail of a buffer that is not a whole number of vectors otherwise
+than the rest; the MAV actors' layers are 512 and 4 wide, so with rows in fours neither happens,
+and each row's actions are the same bits whichever rows share its call."""
+
+
 class EvaluationPolicy:
     """A batched deterministic policy ``obs [B, 21] -> actions [B, 3]`` for :func:`evaluate_pairs`.
 
     Every episode gets its own encoder generator, seeded from ``seed`` and the episode's index
-    in the order :func:`evaluate_pairs` runs the pairs, and it draws only while its episode is in
-    flight (:meth:`in_flight`; the other rows draw from a spare one), so a pair's outcome does
-    not depend on the batch size, on which other pairs share its batch, or on how many
-    simulators fly them.
+    in the order :func:`evaluate_pairs` runs the pairs, and only rows in flight (:meth:`in_flight`)
+    are computed, so a pair's outcome does not depend on the batch size, on which other pairs
+    share its batch, or on how many simulators fly them.
     """
 
     def __init__(self, agent: Learner, seed: int = 0):
@@ -398,15 +405,27 @@ class EvaluationPolicy:
         self._rows = rows
 
     def __call__(self, observations: np.ndarray) -> np.ndarray:
-        """One batched actor call for all rows of the current batch."""
+        """The actions of the rows in flight (all rows until :meth:`in_flight` says otherwise);
+        the other rows' actions are zeros, which :func:`evaluate_pairs` ignores.
+
+        Only the rows in flight are computed, padded to a multiple of :data:`POLICY_ROW_MULTIPLE`
+        (spare rows repeat one in flight and draw from the spare generator): each row's actions
+        are then independent of the other rows, so an outcome does not depend on the batch or on
+        how many simulators fly it, and a demo flying 100 pairs on 12 simulators computes the 12
+        or fewer rows that count rather than 100 a call.
+        """
         if len(self.generators) != len(observations):
             raise RuntimeError(f"reset({len(observations)}) must be called before a batch of {len(observations)} episodes")
-        generators = self.generators
-        if self._rows is not None:
-            generators = [self._spare] * len(generators)
-            for row in self._rows:
-                generators[row] = self.generators[row]
-        return self.agent.predict(observations, deterministic=True, generator=generators)[0]
+        rows = list(range(len(observations)) if self._rows is None else self._rows)
+        space = self.agent.action_space
+        actions = np.zeros((len(observations), *space.shape), dtype=space.dtype)
+        if not rows:
+            return actions
+        spares = -len(rows) % POLICY_ROW_MULTIPLE
+        generators = [self.generators[row] for row in rows] + [self._spare] * spares
+        computed = self.agent.predict(observations[rows + rows[:1] * spares], deterministic=True, generator=generators)[0]
+        actions[rows] = computed[:len(rows)]
+        return actions
 
 
 def outcome_record(outcome: EpisodeOutcome) -> dict:
