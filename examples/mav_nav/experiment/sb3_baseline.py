@@ -121,6 +121,11 @@ class SB3TD3:
         return cls(checkpoint.load_model(path, device=str(resolve_device(device)), restore_rng=resume), config)
 
     @property
+    def action_space(self) -> gym.spaces.Box:
+        """The env's action space, as the agents have it."""
+        return self.model.action_space
+
+    @property
     def num_timesteps(self) -> int:
         """Environment transitions trained on."""
         return int(self.model.num_timesteps)
