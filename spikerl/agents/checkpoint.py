@@ -131,10 +131,10 @@ def read_checkpoint(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
     return record, tensors
 
 
-def checkpoint_metadata(path: str | Path) -> dict:
-    """The ``metadata`` an agent checkpoint was saved with (``{}`` where none was), read from its
-    header alone: the tensors are neither read nor checked, so this is cheap on a large file.
-    Loading the agent checks the whole file."""
+def checkpoint_record(path: str | Path) -> dict:
+    """The JSON record an agent checkpoint was saved with (its description, codings, counters,
+    module names and metadata), read from its header alone: the tensors are neither read nor
+    checked, so this is cheap on a large file. Loading the agent checks the whole file."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
@@ -149,7 +149,15 @@ def checkpoint_metadata(path: str | Path) -> dict:
         record = json.loads(_header_metadata(data)[0])
     except (ValueError, UnicodeDecodeError, RecursionError) as error:
         raise CheckpointError(f"{path} is not a spikerl checkpoint: {error}") from None
-    metadata = record.get("metadata", {}) if isinstance(record, dict) else None
+    if not isinstance(record, dict):
+        raise CheckpointError(f"{path} has a record that is not a JSON object")
+    return record
+
+
+def checkpoint_metadata(path: str | Path) -> dict:
+    """The ``metadata`` an agent checkpoint was saved with (``{}`` where none was), read from its
+    header alone (:func:`checkpoint_record`)."""
+    metadata = checkpoint_record(path).get("metadata", {})
     if not isinstance(metadata, dict):
         raise CheckpointError(f"{path} has a metadata record that is not a JSON object")
     return metadata

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from spikerl.agents.checkpoint import atomic_write_json, read_checkpoint
+from spikerl.agents.checkpoint import atomic_write_json, checkpoint_record
 from spikerl.coding import BoxNormalizer
 
 from mav_nav.experiment.training import load_for_inference
@@ -59,8 +59,8 @@ def buffer_observations(source: Path, count: int, seed: int) -> Observations:
 
 def holds_critic(checkpoint: Path) -> bool:
     """Whether ``checkpoint`` keeps its run's critic (a policy file does not, and loads with an
-    untrained one)."""
-    return "critic" in read_checkpoint(checkpoint)[0]["modules"]
+    untrained one), from its header alone."""
+    return "critic" in checkpoint_record(checkpoint)["modules"]
 
 
 def probe_states(agent, checkpoint: Path, count: int, seed: int, observations: Optional[Observations] = None,
