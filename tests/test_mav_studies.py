@@ -249,3 +249,52 @@ def test_band_exit_anatomy_tells_top_bottom_and_side_exits_and_how_they_were_flo
     with pytest.raises(SystemExit):
         study(["--eval", str(folder), "--window", "0"])
     assert "--window: must be > 0 seconds, got 0.0" in capsys.readouterr().err
+
+
+@settings(max_examples=100, deadline=None)
+@given(rewards=st.lists(st.floats(-100, 100), min_size=1, max_size=40), gamma=st.floats(0.0, 1.0))
+def test_a_discounted_return_is_its_reward_plus_the_discounted_return_after_it(rewards, gamma):
+    from mav_nav.studies.value_bias import discounted_returns
+
+    returns = discounted_returns(np.array(rewards), gamma)
+    assert returns[-1] == rewards[-1]  # nothing follows a termination
+    assert returns[:-1] == pytest.approx(np.array(rewards[:-1]) + gamma * returns[1:], rel=1e-12, abs=1e-9)
+    if gamma < 1:  # a constant reward's geometric sum
+        assert discounted_returns(np.full(len(rewards), 2.0), gamma)[0] == pytest.approx(2 * (1 - gamma ** len(rewards)) / (1 - gamma))
+
+
+def test_value_bias_sets_each_critic_against_the_return_its_actor_earns_and_refuses_a_policy_file(
+        tmp_path, monkeypatch, tiny_runs):
+    import json
+
+    from mav_nav.experiment.cli import main as mav_nav
+    from mav_nav.studies import value_bias
+    from mav_tiny import train_args
+
+    study = functools.partial(run_study, monkeypatch, value_bias)
+    files, ddpg, hddpg = tiny_runs
+    twin = tmp_path / "twin"
+    mav_nav([*train_args(files, twin, "--set", "config.twin_critics=true"), "--agent", "ddpg"])
+    out = tmp_path / "bias.json"
+    study(["--checkpoints", str(ddpg / "checkpoint.pt"), str(hddpg / "stage-1-tiny.pt"), str(twin / "checkpoint.pt"),
+           "--episodes", "6", "--no-progress", "--json", str(out)])
+    measured = json.loads(out.read_text())
+    rows = measured["rows"]
+    assert [row["agent"] for row in rows] == ["DDPG", "HDDPG", "DDPG"] and measured["episodes"] == 6
+    assert [row["twin_critics"] for row in rows] == [False, False, True]
+    for row in rows:
+        assert row["episodes_measured"] + row["episodes_cut"] == 6 and row["world"].endswith("tiny.json")
+        if row["episodes_measured"]:  # the bias is the mean estimate less the mean return, step by step
+            assert row["steps"] > 0 and row["bias"] == pytest.approx(row["mean_q"] - row["mean_return"], abs=1e-9)
+            assert (row["bias_of_min"] is not None) == row["twin_critics"]
+        else:  # every episode cut by the step limit: nothing to set against
+            assert row["steps"] == 0 and row["bias"] is None
+    assert rows[0]["episodes_measured"] > 0 and rows[2]["episodes_measured"] > 0  # the tiny pillar ends some episodes
+    assert rows[2]["bias_of_min"] <= rows[2]["bias"]  # the smaller of two estimates
+    # the same seed flies the same episodes
+    study(["--checkpoints", str(ddpg / "checkpoint.pt"), "--episodes", "6", "--no-progress", "--json", str(out)])
+    assert json.loads(out.read_text())["rows"][0] == rows[0]
+    policy = tmp_path / "policy.pt"
+    mav_nav(["ship", "--run", str(ddpg), "--out", str(policy), "--command-line", "train"])
+    with pytest.raises(SystemExit, match="holds no critic"):
+        study(["--checkpoints", str(policy), "--episodes", "2"])
