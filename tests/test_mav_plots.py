@@ -157,6 +157,7 @@ def test_a_departure_every_run_shares_is_named_once_in_the_legend_title():
     assert OLD in legend.get_title().get_text()
     assert not any(OLD in label for label in labels)
     assert "DDPG (2 seeds)" in labels and "HDDPG-STBP (the paper's memoryless state) (seeds: 1)" in labels
+    assert plots.seed_count(1) == "1 seed" and plots.seed_count(3) == "3 seeds"  # a single run is not "1 seeds"
     assert plots.shared_departure([OLD, f"noise_std=0.2, {OLD}"]) == OLD
     assert plots.shared_departure([OLD, ""]) == ""  # a run of the task's own setup: nothing in common
 

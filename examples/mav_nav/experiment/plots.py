@@ -119,6 +119,11 @@ def _t_axis(ax: "matplotlib.axes.Axes") -> None:
     ax.set_xlabel("T (network time steps per action)", fontsize=8)
 
 
+def seed_count(n: int) -> str:
+    """"1 seed", "3 seeds": a legend's count of the runs behind a curve."""
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def _label(method: str, t: int | None) -> str:
     return method if t is None else f"{method} T={t}"
 
@@ -167,7 +172,7 @@ def reward_curves_figure(result: dict) -> "matplotlib.figure.Figure":
                 mean = np.mean([c[:length] for c in runs], axis=0)
                 episodes = np.arange(1, length + 1) * REWARD_WINDOW
                 ax.plot(episodes, mean, ls=styles[(method, t)], color=COLORS.get(method.split(" ")[0]),
-                        label=f"{_label(short[method], t)} ({len(runs)} seeds)", lw=1)
+                        label=f"{_label(short[method], t)} ({seed_count(len(runs))})", lw=1)
             ax.set_title(f"stage {panel[0] + 1}: {panel[1]}", fontsize=9)
             ax.set_xlabel("training episodes into the stage", fontsize=8)
             ax.xaxis.set_major_locator(MaxNLocator(nbins=6, integer=True, steps=[1, 2, 5, 10]))
@@ -230,7 +235,7 @@ def _draw_series(ax: "matplotlib.axes.Axes", key: tuple[str, str], points: list,
     color = COLORS.get(method)
     if points[0][0] is None:  # an ANN baseline (DDPG, SB3's TD3) has no T: a line across the T axis
         mean, std, n = points[0][1]
-        ax.axhline(scale * mean, color=color, ls=dashes, lw=1, label=f"{name} ({n} seeds)")
+        ax.axhline(scale * mean, color=color, ls=dashes, lw=1, label=f"{name} ({seed_count(n)})")
         if n > 1:
             ax.axhspan(scale * (mean - std), scale * (mean + std), color=color, alpha=0.08)
         return
