@@ -95,6 +95,10 @@ def test_trajectory_legend_names_start_goal_and_each_failure_kind_drawn(trajecto
     assert len(fig.axes) == 4 * 2
     assert any(t.endswith("2 failures shown: collision 1, timeout 1") for t in titles)
     assert any(t.endswith("2 failures shown: collision 1, out of bounds 1") for t in titles)
+    # each row names the recipe its run flew: a digest may hold a method's runs of several
+    assert sum(f"\n{OLD}\n" in t for t in titles) == 4  # both rows' success and failure panels
+    recipes = {"runs": [_run("DDPG", None, 0, variant="the paper's memoryless state")], "paper_success": PAPER_SUCCESS}
+    assert "\nthe paper's memoryless state\n" in plots.trajectories_figure(recipes, "eval-1").axes[0].get_title()
 
 
 def test_trajectory_colours_tell_failure_kinds_apart_and_keep_the_coordinates(trajectory_figure):

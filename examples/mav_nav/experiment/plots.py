@@ -7,6 +7,7 @@ without run directories. Methods are coloured consistently across figures. Each 
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterable, Sequence
 
@@ -32,6 +33,7 @@ OUTCOMES = {"success": ("success", "tab:blue"), "collision": ("collision", "tab:
 START = {"marker": "o", "color": "k", "ms": 2, "ls": "none"}
 GOAL = {"marker": "*", "color": "gold", "ms": 5, "mec": "k", "mew": 0.3, "ls": "none"}
 LEGEND_FONT = 6
+SETUP_WIDTH = 64  # characters per line of a trajectory row's recipe, which a 3D panel's width holds at 7 pt
 SPREAD = "mean ± std over seeds (error bars; an ANN baseline's as a shaded band)"  # Figs. 9-11's legend title
 
 
@@ -339,7 +341,8 @@ def _failure_counts(episodes: Sequence[dict]) -> str:
 def trajectories_figure(result: dict, world: str, runs: Sequence[str] | None = None) -> "matplotlib.figure.Figure":
     """Figs. 12–13: success and failure trajectories of each method in ``world``, 3D and top view.
 
-    One row per method (the first run of it in the digest, or the named ``runs``); columns:
+    One row per method (the first run of it in the digest, or the named ``runs``), its title naming
+    the run's recipe (:func:`~mav_nav.experiment.results.run_setup`); columns:
     successes in 3D, successes from above, failures in 3D, failures from above. A trajectory's
     colour is its outcome (success, collision, out of bounds, timeout); a failure's last sample
     is marked with an x; the figure's legend names the outcomes drawn, start and goal.
@@ -358,6 +361,8 @@ def trajectories_figure(result: dict, world: str, runs: Sequence[str] | None = N
     fig = plt.figure(figsize=(14, 3.4 * len(chosen)))
     drawn: list[str] = []  # the outcomes drawn, in the order of OUTCOMES
     for row, run in enumerate(chosen):
+        # a digest may hold a method's runs of several recipes: say which one this row flies
+        setup = textwrap.fill(run_setup(run) or "the task config", SETUP_WIDTH)
         for kind_index, kind in enumerate(("success", "failure")):
             episodes = run["trajectories"][world][kind]
             ax3d = fig.add_subplot(len(chosen), 4, 4 * row + 2 * kind_index + 1, projection="3d")
@@ -384,7 +389,7 @@ def trajectories_figure(result: dict, world: str, runs: Sequence[str] | None = N
             rate = f"; success {100 * evaluation['success_rate']:.0f} %" if evaluation else ""
             shown = (f"{len(episodes)} successes shown" if kind == "success"
                      else f"{len(episodes)} failures shown" + (f": {_failure_counts(episodes)}" if episodes else ""))
-            ax3d.set_title(f"{_label(run['method'], run['time_steps'])} s{run['seed']}{rate}\n{shown}", fontsize=7)
+            ax3d.set_title(f"{_label(run['method'], run['time_steps'])} s{run['seed']}{rate}\n{setup}\n{shown}", fontsize=7)
             ax2d.set_title("top view", fontsize=7)
     fig.tight_layout()
     known = [o for o in OUTCOMES if o in drawn] + sorted({o for o in drawn if o not in OUTCOMES})
