@@ -298,3 +298,7 @@ def test_value_bias_sets_each_critic_against_the_return_its_actor_earns_and_refu
     mav_nav(["ship", "--run", str(ddpg), "--out", str(policy), "--command-line", "train"])
     with pytest.raises(SystemExit, match="holds no critic"):
         study(["--checkpoints", str(policy), "--episodes", "2"])
+    privileged = tmp_path / "privileged"
+    mav_nav([*train_args(files, privileged, "--privileged-critic"), "--agent", "ddpg"])
+    with pytest.raises(SystemExit, match="has an asymmetric critic"):
+        study(["--checkpoints", str(privileged / "checkpoint.pt"), "--episodes", "2"])
