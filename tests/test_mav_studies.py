@@ -287,8 +287,10 @@ def test_value_bias_sets_each_critic_against_the_return_its_actor_earns_and_refu
         if row["episodes_measured"]:  # the bias is the mean estimate less the mean return, step by step
             assert row["steps"] > 0 and row["bias"] == pytest.approx(row["mean_q"] - row["mean_return"], abs=1e-9)
             assert (row["bias_of_min"] is not None) == row["twin_critics"]
+            assert (row["bias_episode_se"] is None) == (row["episodes_measured"] < 2)
+            assert row["bias_episode_se"] is None or row["bias_episode_se"] >= 0
         else:  # every episode cut by the step limit: nothing to set against
-            assert row["steps"] == 0 and row["bias"] is None
+            assert row["steps"] == 0 and row["bias"] is None and row["bias_episode_se"] is None
     assert rows[0]["episodes_measured"] > 0 and rows[2]["episodes_measured"] > 0  # the tiny pillar ends some episodes
     assert rows[2]["bias_of_min"] <= rows[2]["bias"]  # the smaller of two estimates
     # the same seed flies the same episodes

@@ -18,7 +18,9 @@ Q(s_t, a_t) estimates for this actor. An episode cut by the step limit has its r
 it is left out and counted.
 
 Columns: ``mean_q`` and ``mean_return`` over the measured steps, ``bias`` = mean(Q − G) over them
-(> 0: the critic overestimates), ``bias_at_start`` the same at each episode's first step, and for
+(> 0: the critic overestimates), ``bias_episode_se`` the standard error of the episodes' own
+mean biases (how far episode-to-episode spread leaves ``bias`` uncertain; None below two
+episodes), ``bias_at_start`` the same at each episode's first step, and for
 twin critics (TD3's update) ``bias_of_min``, the bias of the smaller of the two, which its target
 takes. One thread; a checkpoint without its critic, or with an asymmetric one (whose extra
 inputs this does not make), is refused by name.
@@ -101,11 +103,14 @@ def value_bias(checkpoint: Path, world: Optional[str], episodes: int, seed: int,
     row = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": world, "gamma": gamma,
            "twin_critics": len(critics) == 2, "episodes_measured": len(returns), "episodes_cut": cut}
     if not returns:
-        return {**row, "steps": 0, "mean_q": None, "mean_return": None, "bias": None, "bias_at_start": None, "bias_of_min": None}
+        return {**row, "steps": 0, "mean_q": None, "mean_return": None, "bias": None, "bias_episode_se": None,
+                "bias_at_start": None, "bias_of_min": None}
     q, g = np.concatenate(q_rows), np.concatenate(returns)
     error = q[:, 0] - g
+    per_episode = np.array([part.mean() for part in np.split(error, starts[1:])])
+    se = float(per_episode.std(ddof=1) / np.sqrt(len(per_episode))) if len(per_episode) > 1 else None
     return {**row, "steps": len(g), "mean_q": float(q[:, 0].mean()), "mean_return": float(g.mean()),
-            "bias": float(error.mean()), "bias_at_start": float(error[starts].mean()),
+            "bias": float(error.mean()), "bias_episode_se": se, "bias_at_start": float(error[starts].mean()),
             "bias_of_min": float((q.min(1) - g).mean()) if len(critics) == 2 else None}
 
 
@@ -128,10 +133,11 @@ def main() -> None:
     def line(row: dict) -> str:
         return (f"{row['checkpoint']:>52} {row['agent']:>6} {row['episodes_measured']:>4}/{row['episodes_cut']:<3}"
                 f" {number(row['mean_q'], 7)} {number(row['mean_return'], 7)} {number(row['bias'], 7)}"
+                f" {number(row['bias_episode_se'], 5)}"
                 f" {number(row['bias_at_start'], 8)} {number(row['bias_of_min'], 8)}")
 
     measure_checkpoints(args.checkpoints, lambda c: value_bias(c, args.world, args.episodes, args.seed, not args.no_progress),
-                        f"{'checkpoint':>52} {'agent':>6} {'kept/cut':>8} {'mean Q':>7} {'mean G':>7} {'bias':>7}"
+                        f"{'checkpoint':>52} {'agent':>6} {'kept/cut':>8} {'mean Q':>7} {'mean G':>7} {'bias':>7} {'± se':>5}"
                         f" {'at start':>8} {'min bias':>8}", line, args.json,
                         world=args.world, episodes=args.episodes, seed=args.seed)
 
