@@ -85,7 +85,7 @@ def value_bias(checkpoint: Path, world: Optional[str], episodes: int, seed: int,
     env = make_env(world, max_steps=spec.max_steps, **spec.task.env_kwargs())
     gamma = agent.config.gamma
     critics = [agent.critic] + ([agent.twin_critic] if agent.twin_critic is not None else [])
-    q_rows, returns, starts, measured, cut = [], [], [], 0, 0
+    q_rows, returns, cut = [], [], 0
     try:
         for episode in tqdm(range(episodes), desc=f"flying {checkpoint.parent.name}", unit="episode", disable=not progress):
             generator = torch.Generator().manual_seed(seed * 1_000_003 + episode)
@@ -96,8 +96,6 @@ def value_bias(checkpoint: Path, world: Optional[str], episodes: int, seed: int,
             with torch.no_grad():
                 q_rows.append(torch.stack([critic(states, rates) for critic in critics], dim=1).double().numpy())
             returns.append(discounted_returns(rewards, gamma))
-            starts.append(measured)
-            measured += len(rewards)
     finally:
         env.close()
     row = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": world, "gamma": gamma,
@@ -105,12 +103,13 @@ def value_bias(checkpoint: Path, world: Optional[str], episodes: int, seed: int,
     if not returns:
         return {**row, "steps": 0, "mean_q": None, "mean_return": None, "bias": None, "bias_episode_se": None,
                 "bias_at_start": None, "bias_of_min": None}
-    q, g = np.concatenate(q_rows), np.concatenate(returns)
-    error = q[:, 0] - g
-    per_episode = np.array([part.mean() for part in np.split(error, starts[1:])])
+    errors = [episode_q[:, 0] - episode_g for episode_q, episode_g in zip(q_rows, returns)]
+    q, g, error = np.concatenate(q_rows), np.concatenate(returns), np.concatenate(errors)
+    per_episode = np.array([e.mean() for e in errors])
     se = float(per_episode.std(ddof=1) / np.sqrt(len(per_episode))) if len(per_episode) > 1 else None
     return {**row, "steps": len(g), "mean_q": float(q[:, 0].mean()), "mean_return": float(g.mean()),
-            "bias": float(error.mean()), "bias_episode_se": se, "bias_at_start": float(error[starts].mean()),
+            "bias": float(error.mean()), "bias_episode_se": se,
+            "bias_at_start": float(np.array([e[0] for e in errors]).mean()),
             "bias_of_min": float((q.min(1) - g).mean()) if len(critics) == 2 else None}
 
 
