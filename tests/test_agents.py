@@ -266,11 +266,12 @@ def test_vector_env_never_stores_across_a_reset(terminate, mode):
     agent.learn(envs, 40, progress_bar=False)
     n = len(agent.replay)
     assert n == 40
-    steps = agent.replay.next_states[:n, 0] - agent.replay.states[:n, 0]
+    stored = agent.replay.state_dict()
+    steps = stored["next_states"][:, 0] - stored["states"][:, 0]
     np.testing.assert_allclose(steps, 0.2, atol=1e-6)  # a transition across a reset would go back to 0
-    ends = agent.replay.next_states[:n, 0] > 0.99
+    ends = stored["next_states"][:, 0] > 0.99
     assert ends.sum() == 8
-    np.testing.assert_array_equal(agent.replay.terminated[:n], ends.astype(np.float32) * terminate)
+    np.testing.assert_array_equal(stored["terminated"], ends.astype(np.float32) * terminate)
 
 
 def test_gradient_steps_per_env_step():
@@ -556,14 +557,14 @@ def test_critic_observations_are_stored_with_the_transition_they_belong_to(mode)
     envs = SyncVectorEnv([lambda: HiddenSignEnv(length=3) for _ in range(2)], autoreset_mode=mode)
     agent = asymmetric(learning_starts=10_000)
     agent.learn(envs, 30, progress_bar=False)
-    n = len(agent.replay)
-    steps_before = agent.replay.critic_extras[:n, 2] * 10  # the step-count channel, un-normalized
-    steps_after = agent.replay.next_critic_extras[:n, 2] * 10
+    stored = agent.replay.state_dict()
+    steps_before = stored["critic_extras"][:, 2] * 10  # the step-count channel, un-normalized
+    steps_after = stored["next_critic_extras"][:, 2] * 10
     np.testing.assert_allclose(steps_after - steps_before, 1.0, atol=1e-5)  # never across a reset
     assert sorted(set(np.round(steps_before).astype(int))) == [0, 1, 2]
     # the sign channels hold one episode's sign on both sides of every transition
-    np.testing.assert_array_equal(agent.replay.critic_extras[:n, :2], agent.replay.next_critic_extras[:n, :2])
-    np.testing.assert_array_equal(agent.replay.rewards[:n] != 0, np.round(steps_after) == 3)
+    np.testing.assert_array_equal(stored["critic_extras"][:, :2], stored["next_critic_extras"][:, :2])
+    np.testing.assert_array_equal(stored["rewards"] != 0, np.round(steps_after) == 3)
 
 
 def test_an_env_without_the_critic_observation_is_refused_by_key_and_shape():

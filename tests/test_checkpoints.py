@@ -48,7 +48,7 @@ def snapshot(agent) -> dict:
     return {"modules": {n: {k: v.clone() for k, v in m.state_dict().items()} for n, m in agent._modules().items()},
             "counters": (agent.num_timesteps, agent.num_updates, agent.num_episodes, agent.exploration_start),
             "generator": agent.generator.get_state().clone(), "rng": agent.rng.bit_generator.state,
-            "replay": agent.replay.states[:len(agent.replay)].copy(), "size": len(agent.replay),
+            "replay": agent.replay.states[:len(agent.replay)].clone(), "size": len(agent.replay),
             "optimizer": {k: v.clone() for s in agent.actor_optimizer.state_dict()["state"].values() for k, v in s.items()}}
 
 
@@ -56,7 +56,7 @@ def assert_unchanged(before: dict, agent) -> None:
     after = snapshot(agent)
     assert after["counters"] == before["counters"] and after["rng"] == before["rng"] and after["size"] == before["size"]
     assert torch.equal(after["generator"], before["generator"])
-    np.testing.assert_array_equal(after["replay"], before["replay"])
+    assert torch.equal(after["replay"], before["replay"])
     for name, state in before["modules"].items():
         for key, value in state.items():
             assert torch.equal(after["modules"][name][key], value), f"{name}.{key} changed"

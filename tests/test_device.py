@@ -1,4 +1,4 @@
-"""The device option: the networks and updates on a CUDA device, the simulators and the buffer on the host.
+"""The device option: the networks, the replay buffer and the updates on a CUDA device, the simulators on the host.
 
 The CUDA tests run where a CUDA device is present and are skipped cleanly elsewhere.
 """
@@ -83,7 +83,7 @@ def test_an_agent_trains_on_cuda_and_its_checkpoint_loads_on_the_cpu(agent_class
     agent = agent_class(env.observation_space, env.action_space, AgentConfig(device="cuda", **TINY))
     assert next(agent.actor.parameters()).is_cuda and agent.generator.device.type == "cuda"
     agent.learn(env, 120, progress_bar=False)
-    assert agent.num_updates > 0 and agent.replay.states.dtype == np.float32  # the buffer stays in host memory
+    assert agent.num_updates > 0 and agent.replay.states.is_cuda and agent.replay.sample(4, np.random.default_rng(0)).states.is_cuda
     agent.save(tmp_path / "a.pt")
     on_cpu = load_agent(tmp_path / "a.pt", device="cpu")
     assert not next(on_cpu.actor.parameters()).is_cuda

@@ -127,7 +127,7 @@ class ActorCriticAgent:
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=fused)
         self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr,
                                                  fused=fused)
-        self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim, extra_dim)
+        self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim, extra_dim, self.device)
         # on the device, so that its draws never cross it
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)  # encoding, noise, exploration
         self.predict_generator = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)  # predict() only
@@ -162,7 +162,7 @@ class ActorCriticAgent:
 
     # ----------------------------------------------------------------- acting
     def _states(self, observations: np.ndarray) -> torch.Tensor:
-        """Normalized states in host memory (the replay buffer keeps them there)."""
+        """Normalized states in host memory, where the envs' observations are."""
         return self.normalizer(observations).to(torch.float32)
 
     @property
@@ -248,7 +248,7 @@ class ActorCriticAgent:
         cfg = self.config
         update = self.num_updates + 1
         with record_function("update/sample"):
-            batch = self.replay.sample(cfg.batch_size, self.rng, self.device)
+            batch = self.replay.sample(cfg.batch_size, self.rng)
             critic_states = torch.cat((batch.states, batch.critic_extras), dim=1)
         with torch.no_grad(), record_function("update/target"):
             # eq. 10: the target spiking actor sees its own encoding of s′

@@ -68,9 +68,9 @@ class AgentConfig:
     critic's gradient on each actor rate by the room left towards the bound it pushes to
     (:func:`~spikerl.agents.inverted_gradients`), so the actor is not driven into saturation.
 
-    ``device`` is where the networks, their optimizers and every update run; the replay buffer
-    keeps its transitions in host memory and hands each update its minibatch on the device, and
-    acting moves the vector env's observations there and the rates back once per step.
+    ``device`` is where the networks, their optimizers, the replay buffer and every update run;
+    the envs step on the CPU, and each vector step moves their observations and transitions there
+    and the rates back once.
     """
 
     actor_hidden: tuple[int, ...] = (512, 512, 512)

@@ -30,20 +30,24 @@ class ReplayBuffer:
     """Stores (s, a, r, s′, terminated) with s already normalized and a as action rates, and the
     ``critic_extra_dim`` normalized channels of s and s′ that only an asymmetric critic reads.
 
+    The transitions live on ``device``, where the updates run: each vector step's transitions
+    move there once, and a minibatch is gathered there. The indices are drawn on the host by
+    the caller's numpy generator, so a run samples the same transitions on every device.
+
     Only *termination* is stored: a truncated episode's last transition bootstraps from s′ like
     any other (eq. 10's ε is 1 only when the environment says the episode truly ended).
     """
 
-    def __init__(self, capacity: int, state_dim: int, rate_dim: int, critic_extra_dim: int = 0):
+    def __init__(self, capacity: int, state_dim: int, rate_dim: int, critic_extra_dim: int = 0,
+                 device: torch.device | str = "cpu"):
         self.capacity = check_int("capacity", capacity)
-        self.states = np.zeros((capacity, state_dim), dtype=np.float32)
-        self.rates = np.zeros((capacity, rate_dim), dtype=np.float32)
-        self.rewards = np.zeros(capacity, dtype=np.float32)
-        self.next_states = np.zeros((capacity, state_dim), dtype=np.float32)
-        self.terminated = np.zeros(capacity, dtype=np.float32)
         critic_extra_dim = check_int("critic_extra_dim", critic_extra_dim, minimum=0)
-        self.critic_extras = np.zeros((capacity, critic_extra_dim), dtype=np.float32)
-        self.next_critic_extras = np.zeros((capacity, critic_extra_dim), dtype=np.float32)
+        self.device = torch.device(device)
+        widths = {"states": state_dim, "rates": rate_dim, "rewards": None, "next_states": state_dim,
+                  "terminated": None, "critic_extras": critic_extra_dim, "next_critic_extras": critic_extra_dim}
+        for name, width in widths.items():
+            shape = (capacity,) if width is None else (capacity, width)
+            setattr(self, name, torch.zeros(shape, dtype=torch.float32, device=self.device))
         self.position = 0
         self.size = 0
 
@@ -51,38 +55,38 @@ class ReplayBuffer:
         return self.size
 
     def add(self, states, rates, rewards, next_states, terminated, critic_extras=None, next_critic_extras=None) -> None:
-        """Append a batch of transitions (arrays with a leading batch dim); the critic's extras
-        are required exactly when the buffer was made with ``critic_extra_dim`` > 0."""
+        """Append a batch of transitions (arrays or tensors with a leading batch dim); the critic's
+        extras are required exactly when the buffer was made with ``critic_extra_dim`` > 0."""
         n = len(rewards)
         extras = {"critic_extras": critic_extras, "next_critic_extras": next_critic_extras}
         for name, value in extras.items():
             if (value is None) != (self.critic_extras.shape[1] == 0):
                 raise ValueError(f"{name} must be given exactly when the buffer holds critic extras "
                                  f"(critic_extra_dim={self.critic_extras.shape[1]}), got {'None' if value is None else 'an array'}")
-        index = (self.position + np.arange(n)) % self.capacity
+        index = torch.from_numpy((self.position + np.arange(n)) % self.capacity).to(self.device)
         given = {"states": states, "rates": rates, "rewards": rewards, "next_states": next_states, "terminated": terminated,
                  **{k: v for k, v in extras.items() if v is not None}}
         for name, value in given.items():
-            getattr(self, name)[index] = value
+            getattr(self, name)[index] = torch.as_tensor(value).to(self.device, torch.float32)
         self.position = int((self.position + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
-    def sample(self, batch_size: int, rng: np.random.Generator, device: torch.device | str = "cpu") -> Batch:
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         """``batch_size`` transitions drawn uniformly with replacement using ``rng``, as tensors on
-        ``device`` (the buffer itself stays in host memory; each field moves once)."""
+        the buffer's device."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        index = rng.integers(0, self.size, size=batch_size)
-        return Batch(*(torch.from_numpy(getattr(self, name)[index]).to(device) for name in FIELDS))
+        index = torch.from_numpy(rng.integers(0, self.size, size=batch_size)).to(self.device)
+        return Batch(*(getattr(self, name).index_select(0, index) for name in FIELDS))
 
     def state_dict(self) -> dict:
-        """The filled part of the buffer and its cursor, for a checkpoint."""
+        """The filled part of the buffer (numpy arrays in host memory) and its cursor, for a checkpoint."""
         filled = slice(0, self.size)
         return {
             "capacity": self.capacity,
             "position": self.position,
             "size": self.size,
-            **{k: getattr(self, k)[filled].copy() for k in FIELDS},
+            **{k: getattr(self, k)[filled].cpu().numpy().copy() for k in FIELDS},
         }
 
     def state_problems(self, data: dict) -> list[str]:
@@ -100,8 +104,8 @@ class ReplayBuffer:
         for name in FIELDS:
             value, own = data.get(name), getattr(self, name)
             expected = (size, *own.shape[1:])
-            if not isinstance(value, np.ndarray) or value.shape != expected or value.dtype != own.dtype:
-                problems.append(f"replay {name} must be a {own.dtype} array of shape {list(expected)}, got "
+            if not isinstance(value, np.ndarray) or value.shape != expected or value.dtype != np.float32:
+                problems.append(f"replay {name} must be a float32 array of shape {list(expected)}, got "
                                 f"{(value.dtype, list(value.shape)) if isinstance(value, np.ndarray) else type(value).__name__}")
             elif not np.isfinite(value).all():
                 problems.append(f"replay {name} is not finite")
@@ -115,5 +119,5 @@ class ReplayBuffer:
             raise ValueError("; ".join(problems))
         n = data["size"]
         for k in FIELDS:
-            getattr(self, k)[:n] = data[k]
+            getattr(self, k)[:n] = torch.from_numpy(data[k]).to(self.device)
         self.position, self.size = data["position"], n

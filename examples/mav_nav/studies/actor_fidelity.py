@@ -70,7 +70,7 @@ def main() -> None:
         raise SystemExit(f"{args.checkpoint} must be a DDPG checkpoint with >= 6000 stored transitions")
     index = np.random.default_rng(args.seed).choice(len(teacher.replay), 6000, replace=False)
     # the MAV observation Box is already eq. 2's [0, 1] channels, so stored states are observations
-    observations = teacher.replay.states[index]
+    observations = teacher.replay.states[index].cpu().numpy()
     with torch.no_grad():
         targets = teacher.actor(torch.as_tensor(observations))
     variance = targets[5000:].var(0).mean().item()
