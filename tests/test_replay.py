@@ -1,6 +1,10 @@
 """The replay buffer: a ring of the last ``capacity`` transitions, sampled by the caller's numpy
 generator, on the agent's device, and saved as plain arrays."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -69,3 +73,14 @@ def test_a_buffer_refuses_an_empty_sample_and_extras_it_does_not_hold():
         ReplayBuffer(4, 3, 1).add(**transitions(2, 0, 2))
     with pytest.raises(ValueError, match=r"critic_extras must be given exactly when .*critic_extra_dim=2"):
         ReplayBuffer(4, 3, 1, 2).add(**transitions(2, 0, 0))
+
+
+@pytest.mark.skipif(not Path("/proc/self/statm").exists(), reason="reads the resident set from /proc")
+def test_an_unfilled_buffer_takes_no_resident_memory():
+    # An agent loaded only to fly (evaluate, the demo) still builds its buffer: for the shipped
+    # spiking policy's 920 channels that is 736 MB, which must stay untouched address space.
+    code = ("import os, torch; from spikerl.agents import ReplayBuffer\n"
+            "rss = lambda: int(open('/proc/self/statm').read().split()[1]) * os.sysconf('SC_PAGE_SIZE')\n"
+            "before = rss(); buffer = ReplayBuffer(100_000, 920, 4, 8); print(rss() - before)")
+    grown = int(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout)
+    assert grown < 0.05 * 100_000 * (2 * 920 + 4 + 2 + 2 * 8) * 4

@@ -47,7 +47,9 @@ class ReplayBuffer:
                   "terminated": None, "critic_extras": critic_extra_dim, "next_critic_extras": critic_extra_dim}
         for name, width in widths.items():
             shape = (capacity,) if width is None else (capacity, width)
-            setattr(self, name, torch.zeros(shape, dtype=torch.float32, device=self.device))
+            # empty, not zeros: only the filled rows are ever read, and on the CPU the pages of an
+            # empty tensor are not touched, so an agent loaded only to fly holds no buffer in memory
+            setattr(self, name, torch.empty(shape, dtype=torch.float32, device=self.device))
         self.position = 0
         self.size = 0
 
