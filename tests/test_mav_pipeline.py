@@ -426,8 +426,8 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
     agent = load_for_inference(POLICY_DIR / name)  # the eager twin of a compiled backend: no compile in the test
     assert agent.spiking == (spec.agent == "hddpg")
     assert agent.num_episodes == checkpoint_metadata(POLICY_DIR / name)[SHIPPED_KEY]["episodes"]
-    # the shipped preset is their recipe, field by field (the cell's backend aside)
-    assert spec == resolve("shipped", {"agent": spec.agent, "config.backend": spec.config.backend,
+    # the shipped-kinect preset is their recipe, field by field (the cell's backend aside)
+    assert spec == resolve("shipped-kinect", {"agent": spec.agent, "config.backend": spec.config.backend,
                                        "config.compile": spec.config.compile})
     if agent.spiking:
         assert agent.config.time_steps == 5
@@ -473,9 +473,9 @@ def test_the_paper_preset_is_the_paper_as_printed():
 
 
 @pytest.mark.parametrize("pairs", [1, pytest.param(4, marks=pytest.mark.slow)])
-def test_the_shipped_policies_fly_as_they_did_before_their_files_embedded_a_spec(tmp_path, pairs):
-    """The demo's numbers, on the first stored pairs: the code before run specs recorded each
-    episode of both shipped policies flown as one batch of four
+def test_the_old_sensors_shipped_policies_fly_as_they_did_before_their_files_embedded_a_spec(tmp_path, pairs):
+    """The policies shipped before the Kinect sensor (``policies/old-sensor/``), on the first
+    stored pairs: the code before run specs recorded each episode of both flown as one batch of four
     (tests/data/shipped-policies-first-pairs.json); flown again from their converted files, in a
     batch of ``pairs``, every episode ends the same way after as many steps, as far (an episode's
     actions do not depend on the other rows of its batch)."""
@@ -485,6 +485,6 @@ def test_the_shipped_policies_fly_as_they_did_before_their_files_embedded_a_spec
     for key, before in recorded["episodes"]["4"].items():
         name, world = key.split()
         before = before[:pairs]
-        evaluate(POLICY_DIR / name, world, tmp_path / name, pairs=pairs)
+        evaluate(POLICY_DIR / "old-sensor" / name, world, tmp_path / name, pairs=pairs)
         after = [json.loads(line) for line in open(tmp_path / name / f"episodes-{world}.jsonl")]
         assert [{k: e[k] for k in before[0]} for e in after] == before, key

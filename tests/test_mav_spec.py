@@ -139,5 +139,5 @@ def test_a_shipped_policy_evaluates_from_its_file_alone(tmp_path):
     shutil.copy(POLICY_DIR / "ddpg.pt", alone / "ddpg.pt")  # no policies.json, no progress.json beside it
     summary = evaluate(alone / "ddpg.pt", "eval-1", tmp_path / "eval", pairs=1)
     spec = checkpoint_spec(alone / "ddpg.pt")
-    assert summary["episodes"] == 1 and summary["sensor"] == spec.task.sensor == "all-pixels"
+    assert summary["episodes"] == 1 and summary["sensor"] == spec.task.sensor == "kinect"
     assert summary["history"] == [10, 20, 40] and summary["obstacle_memory"] is True
