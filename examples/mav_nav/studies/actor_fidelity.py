@@ -56,6 +56,7 @@ def fit(agent, observations: np.ndarray, targets: torch.Tensor, steps: int, seed
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies actor_fidelity --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", type=Path, required=True, help="a trained DDPG checkpoint saved with its buffer")
     parser.add_argument("--steps", type=int, default=400)

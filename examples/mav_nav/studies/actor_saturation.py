@@ -56,6 +56,7 @@ def saturation(checkpoint: Path, count: int, seed: int,
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies actor_saturation --help`` lists its arguments."""
     def line(row: dict) -> str:
         high, low = (" ".join(f"{x:.2f}" for x in row[k]) for k in ("pinned_high", "pinned_low"))
         return (f"{row['checkpoint']:>48} {row['agent']:>6} {high:>22} {low:>22} {100 * row['pinned']:>6.0f}% "

@@ -71,6 +71,7 @@ def _median(values: Sequence[float]) -> float | None:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    """The study's command line: ``python -m mav_nav.studies band_exit_anatomy --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--eval", type=Path, nargs="+", required=True, help="evaluate's output folders")
     parser.add_argument("--window", type=float, default=3.0, help="seconds before the exit the speed is taken over")

@@ -103,6 +103,7 @@ def table(entries: Sequence[dict]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
+    """The study's command line: ``python -m mav_nav.studies band_exits --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--digest", type=Path, help="a results.json digest")
     parser.add_argument("--runs", type=Path, nargs="*", default=[], help="run directories (or committed result folders)")

@@ -34,6 +34,7 @@ def judged_at(policy_name: str, make_policy, observation: dict, world: str, dist
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies collision_judgment --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--checkpoints", type=Path, nargs="*", default=[], help="checkpoints in run directories")
     parser.add_argument("--scripted", action="store_true", help="also fly the scripted baseline")

@@ -68,6 +68,7 @@ def _number(value: float | None, digits: int) -> str:
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies failure_modes --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--eval", type=Path, nargs="*", default=[],
                         help="evaluation folders (evaluate --out) inside run directories")

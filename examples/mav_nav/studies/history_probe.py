@@ -91,6 +91,7 @@ def probe_histories(checkpoint: Path, world: str, episodes: int, seed: int) -> d
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies history_probe --help`` lists its arguments."""
     parser = probe_parser(__doc__, "the pairs, the encoder and the probes")
     parser.add_argument("--checkpoint", type=Path, required=True, help="a trained policy (its run's history is used)")
     parser.add_argument("--world", default="train-4")

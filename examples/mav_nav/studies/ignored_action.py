@@ -89,6 +89,7 @@ def ignored_action(checkpoint: Path, count: int, seed: int,
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies ignored_action --help`` lists its arguments."""
     def line(row: dict) -> str:
         slopes = " ".join("–".rjust(8) if row[k] is None else f"{row[k]:>8.2f}" for k in ("slope_ratio_median", "slope_ratio_p90"))
         return (f"{row['checkpoint']:>48} {row['agent']:>6} {row['pair_level_mean']:>6.2f} ± {row['pair_level_std']:<5.2f}"

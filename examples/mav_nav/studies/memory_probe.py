@@ -106,6 +106,7 @@ def probe_checkpoint(checkpoint: Path, seed: int) -> dict:
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies memory_probe --help`` lists its arguments."""
     parser = probe_parser(__doc__, "the probes' initialisation and minibatches")
     parser.add_argument("--checkpoints", type=Path, nargs="+", required=True,
                         help="checkpoints of --privileged-critic runs, saved with their buffer")

@@ -48,6 +48,7 @@ def cameras(with_fov: bool) -> dict:
 
 
 def row_key(row: dict) -> tuple:
+    """What identifies a row of the table: policy, sensor, world and the judged collision distance."""
     return row["policy"], row["sensor"], row["world"], row["collision_distance"]
 
 
@@ -68,6 +69,7 @@ def markdown_table(rows: list[dict]) -> str:
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies sensor_sensitivity --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--worlds", nargs="+", default=["eval-1", "eval-2"])
     parser.add_argument("--distances", type=float, nargs="+", default=[0.5, 0.35, 0.25], help="collision distances, m")

@@ -102,6 +102,7 @@ def reach(checkpoint: Path, count: int, seed: int, observations: Optional[Observ
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies surrogate_reach --help`` lists its arguments."""
     def line(row: dict) -> str:
         layers = " ".join(f"{100 * x:4.0f}" for x in row["outside_window"])
         trained_with = f"{row['backend']}/{row['surrogate']}" + ("/reset detached" if row["detach_reset"] else "")

@@ -40,6 +40,7 @@ def health(run_dir: Path, window: int) -> dict:
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies training_health --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=Path, nargs="+", required=True, help="training run directories")
     parser.add_argument("--window", type=int, default=10_000, help="environment steps at the end to average over")

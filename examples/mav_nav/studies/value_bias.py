@@ -114,6 +114,7 @@ def value_bias(checkpoint: Path, world: Optional[str], episodes: int, seed: int,
 
 
 def main() -> None:
+    """The study's command line: ``python -m mav_nav.studies value_bias --help`` lists its arguments."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoints", type=Path, nargs="+", required=True, help="checkpoints that keep their critic")
     parser.add_argument("--world", help="where to fly (default: each run's last curriculum stage)")
