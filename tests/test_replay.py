@@ -84,3 +84,18 @@ def test_an_unfilled_buffer_takes_no_resident_memory():
             "before = rss(); buffer = ReplayBuffer(100_000, 920, 4, 8); print(rss() - before)")
     grown = int(subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout)
     assert grown < 0.05 * 100_000 * (2 * 920 + 4 + 2 + 2 * 8) * 4
+
+
+def test_a_transition_field_of_the_wrong_shape_is_refused_by_name_and_nothing_is_written():
+    buffer = ReplayBuffer(4, 3, 1)
+    buffer.add(**transitions(2, 0, 0))
+    bad = transitions(2, 2, 0)
+    bad["next_states"] = bad["next_states"][:, :2]
+    with pytest.raises(ValueError, match=r"next_states must have shape \[2, 3\] .*got \[2, 2\]"):
+        buffer.add(**bad)
+    short = transitions(2, 2, 0)
+    short["terminated"] = short["terminated"][:1]
+    with pytest.raises(ValueError, match=r"terminated must have shape \[2\] .*got \[1\]"):
+        buffer.add(**short)
+    assert len(buffer) == 2 and buffer.position == 2
+    np.testing.assert_array_equal(buffer.state_dict()["states"], transitions(2, 0, 0)["states"])

@@ -58,18 +58,27 @@ class ReplayBuffer:
 
     def add(self, states, rates, rewards, next_states, terminated, critic_extras=None, next_critic_extras=None) -> None:
         """Append a batch of transitions (arrays or tensors with a leading batch dim); the critic's
-        extras are required exactly when the buffer was made with ``critic_extra_dim`` > 0."""
-        n = len(rewards)
+        extras are required exactly when the buffer was made with ``critic_extra_dim`` > 0. A
+        field of the wrong shape is refused, naming it, before anything is written."""
         extras = {"critic_extras": critic_extras, "next_critic_extras": next_critic_extras}
         for name, value in extras.items():
             if (value is None) != (self.critic_extras.shape[1] == 0):
                 raise ValueError(f"{name} must be given exactly when the buffer holds critic extras "
                                  f"(critic_extra_dim={self.critic_extras.shape[1]}), got {'None' if value is None else 'an array'}")
-        index = torch.from_numpy((self.position + np.arange(n)) % self.capacity).to(self.device)
         given = {"states": states, "rates": rates, "rewards": rewards, "next_states": next_states, "terminated": terminated,
                  **{k: v for k, v in extras.items() if v is not None}}
-        for name, value in given.items():
-            getattr(self, name)[index] = torch.as_tensor(value).to(self.device, torch.float32)
+        values = {name: torch.as_tensor(value).to(self.device, torch.float32) for name, value in given.items()}
+        n = len(values["rewards"])
+        for name, value in values.items():
+            expected = (n, *getattr(self, name).shape[1:])
+            if value.shape != expected:
+                raise ValueError(f"{name} must have shape {list(expected)} (a row per transition, as rewards has), "
+                                 f"got {list(value.shape)}")
+        # a batch longer than the buffer leaves only its last `capacity` transitions, each in its slot
+        kept = min(n, self.capacity)
+        index = torch.from_numpy((self.position + np.arange(n - kept, n)) % self.capacity).to(self.device)
+        for name, value in values.items():
+            getattr(self, name)[index] = value[n - kept:]
         self.position = int((self.position + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
