@@ -359,10 +359,8 @@ class ActorCriticAgent:
                 next_states = self._states(next_observations)
                 next_critic_extras = self._critic_extras(infos, n)
                 extras = () if self.critic_normalizer is None else (critic_extras[stored], next_critic_extras[stored])
-                self.replay.add(
-                    states[stored].numpy(), rates[stored].numpy(), rewards[stored],
-                    next_states[stored].numpy(), terminated[stored].astype(np.float32), *extras,
-                )
+                self.replay.add(states[stored], rates[stored], rewards[stored], next_states[stored], terminated[stored],
+                                *extras)
                 done = (terminated | truncated) & stored
                 episode_return[stored] += rewards[stored]
                 episode_length[stored] += 1
