@@ -117,6 +117,10 @@ def test_presets_resolve_per_agent_and_extend_each_other():
     assert task_h.config.observation_population == 10 and task_d.config.observation_population == 0  # config_by_agent
     shipped, kinect = resolve("shipped"), resolve("shipped-kinect")
     assert shipped.differences(kinect) == ['task.sensor: "all-pixels" → "kinect"']
+    # the exponential surrogate is the one named departure, and only the spiking actor has a surrogate to change
+    for agent, change in (("hddpg", ['config.surrogate: "rectangular" → "exponential"']), ("ddpg", [])):
+        assert resolve("shipped-kinect", {"agent": agent}).differences(
+            resolve("shipped-kinect-exponential", {"agent": agent})) == change
     assert shipped.config.twin_critics and shipped.task.obstacle_memory
     with pytest.raises(ValueError, match="spec must be a preset name .* or a JSON path, got 'nope'"):
         resolve("nope")
