@@ -426,8 +426,8 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
     agent = load_for_inference(POLICY_DIR / name)  # the eager twin of a compiled backend: no compile in the test
     assert agent.spiking == (spec.agent == "hddpg")
     assert agent.num_episodes == checkpoint_metadata(POLICY_DIR / name)[SHIPPED_KEY]["episodes"]
-    # the shipped-kinect preset is their recipe, field by field (the cell's backend aside)
-    assert spec == resolve("shipped-kinect", {"agent": spec.agent, "config.backend": spec.config.backend,
+    # the shipped-kinect-exponential preset is their recipe, field by field (the cell's backend aside)
+    assert spec == resolve("shipped-kinect-exponential", {"agent": spec.agent, "config.backend": spec.config.backend,
                                        "config.compile": spec.config.compile})
     if agent.spiking:
         assert agent.config.time_steps == 5
