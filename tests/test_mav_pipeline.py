@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from mav_nav.experiment.provenance import TRAINING_CODE
 from mav_nav.experiment.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
                              method_label, method_rows, select_variants, spec_variant, variant)
 from mav_nav.experiment.plots import variant_dashes
-from mav_nav.experiment.sweep import cell_finished, check_cell_dirs, grid, run_sweep
+from mav_nav.experiment.sweep import cell_finished, cell_status, check_cell_dirs, grid, run_sweep
 from mav_tiny import tiny_overrides, write_tiny_files
 
 CONFIGS = Path(__file__).resolve().parents[1] / "examples" / "mav_nav" / "configs"
@@ -96,6 +97,58 @@ def test_a_sweep_refuses_cell_directories_of_other_specs_and_skips_finished_cell
                          ({"scheduler": "hyperband"}, "scheduler must be one of")):
         with pytest.raises(ValueError, match=message):
             run_sweep([cell], tmp_path, **bad)
+
+
+def _trained(run_dir, spec: RunSpec, successes: list[list[int]], running: list[int] = ()):
+    """A run directory as training leaves it: ``successes`` per completed stage, then the episodes
+    of the stage in progress (``running``), one metrics row each."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    spec.write(run_dir / "spec.json")
+    completed, episode = [], 0
+    rows = []
+    for stage in successes:
+        completed.append({"first_episode": episode + 1, "last_episode": episode + len(stage)})
+        rows += [{"kind": "episode", "episode": episode + i + 1, "success": bool(s)} for i, s in enumerate(stage)]
+        episode += len(stage)
+    rows += [{"kind": "episode", "episode": episode + i + 1, "success": bool(s)} for i, s in enumerate(running)]
+    (run_dir / "progress.json").write_text(json.dumps({"completed": completed, "stage_start_episode": episode,
+                                                       "stage_seconds": 0.0}))
+    (run_dir / "metrics.jsonl").write_text("".join(json.dumps(row) + "\n" for row in rows))
+
+
+def test_sweep_status_tells_each_cell_state_from_its_directory_alone(tmp_path, monkeypatch, capsys):
+    two = [{"world": "train-1", "episodes": 4}, {"world": "train-2", "episodes": 4}]
+    cells = grid(["ddpg"], [], [], [0, 1, 2, 3], overrides={"curriculum": two})
+    fresh, stopped, trained, foreign = cells
+    _trained(tmp_path / stopped.name, stopped.spec, [[1, 0, 0, 1]], running=[1, 1])
+    _trained(tmp_path / trained.name, trained.spec, [[0, 0, 0, 1], [1, 1, 1, 0]])
+    (tmp_path / trained.name / "eval").mkdir()
+    (tmp_path / trained.name / "eval" / "summary-eval-1.json").write_text('{"episodes": 100, "success_rate": 0.3}')
+    _trained(tmp_path / foreign.name, foreign.spec.override({"task.history": []}), [[1, 1, 1, 1]])
+    worlds = ["eval-1", "eval-2"]
+    status = {cell.name: cell_status(cell, tmp_path, worlds) for cell in cells}
+    assert status[fresh.name]["state"] == "not started" and status[fresh.name]["episodes"] == 8
+    assert not (tmp_path / fresh.name).exists()  # reading a cell makes nothing
+    assert {k: status[stopped.name][k] for k in ("state", "stages_done", "stages", "episodes_done", "stage_success")} \
+        == {"state": "training", "stages_done": 1, "stages": 2, "episodes_done": 6, "stage_success": [0.5]}
+    assert 0.0 <= status[stopped.name]["idle_seconds"] < 60
+    assert status[trained.name]["state"] == "evaluating" and status[trained.name]["success"] == {"eval-1": 0.3}
+    assert status[trained.name]["stage_success"] == [0.25, 0.75]
+    assert cell_status(trained, tmp_path, ["eval-1"])["state"] == "done"
+    assert status[foreign.name]["state"] == "another spec"
+    assert status[foreign.name]["problems"] == ["task.history: [] → [10, 20, 40]"]
+    # a cell that appends a stage to a finished run's curriculum is not finished: the sweep trains it on
+    three = grid(["ddpg"], [], [], [2], overrides={"curriculum": [*two, {"world": "train-3", "episodes": 4}]})[0]
+    assert cell_finished(trained, tmp_path, [], None) and not cell_finished(three, tmp_path, [], None)
+    assert cell_status(three, tmp_path, ["eval-1"])["state"] == "training"
+    # the command line prints the same, without Ray
+    monkeypatch.setitem(sys.modules, "ray", None)
+    main(["sweep", "--agents", "ddpg", "--seeds", "0", "1", "2", "3", "--curriculum", "train-1:4", "train-2:4",
+          "--worlds", *worlds, "--root", str(tmp_path), "--status"])
+    out = capsys.readouterr().out
+    assert "ddpg-s1  training     1 of 2      6 of 8     50 " in out
+    assert "25 / 75" in out and "30%" in out and "holds another spec: task.history: [] → [10, 20, 40]" in out
+    assert out.strip().endswith("4 cells under " + str(tmp_path) + ": 1 evaluating, 1 training, 1 not started, 1 another spec")
 
 
 @pytest.fixture(scope="module")

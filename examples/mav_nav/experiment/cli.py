@@ -21,7 +21,7 @@ import math
 import sys
 import traceback
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 import torch
@@ -30,6 +30,9 @@ from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.experiment.demo import SIMULATORS, WORKERS
 from mav_nav.experiment.spec import AGENTS, DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
+
+if TYPE_CHECKING:
+    from mav_nav.experiment.sweep import Cell
 
 
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -177,6 +180,9 @@ def _sweep(args: argparse.Namespace) -> None:
 
     cells = grid(args.agents, args.backends, args.time_steps, args.seeds, args.spec or DEFAULT_PRESET,
                  _spec_overrides(args, skip=tuple(GRID_AXES)))
+    if args.status:
+        _print_grid_status(cells, args)
+        return
     status = run_sweep(cells, args.root, workers=args.workers, worlds=args.worlds, threads=args.threads, pairs=args.pairs,
                        address=args.address, scheduler=args.scheduler, gpus=args.gpus)
     failed = sorted(name for name, state in status.items() if state.startswith("failed"))
@@ -185,6 +191,33 @@ def _sweep(args: argparse.Namespace) -> None:
           + (f"; stopped by the scheduler: {stopped}" if stopped else "") + (f"; failed: {failed}" if failed else ""))
     if failed:
         raise SystemExit(1)
+
+
+def _print_grid_status(cells: Sequence[Cell], args: argparse.Namespace) -> None:
+    """``sweep --status``: one line per cell of where its run stands, then the count of each state."""
+    from collections import Counter
+
+    from mav_nav.experiment.sweep import cell_status
+    from mav_nav.sim.worlds import load_world
+
+    rows = [cell_status(cell, args.root, args.worlds, args.pairs) for cell in cells]
+    worlds = [load_world(world).name for world in args.worlds]
+    width = max(len(row["cell"]) for row in rows)
+    print(f"{'cell':<{width}}  {'state':<12} {'stages':<8} {'episodes':<12}  {'training success per stage %':<28}"
+          + "".join(f" {world:>7}" for world in worlds) + "  last written")
+    for row in rows:
+        stages = " / ".join(f"{100 * rate:.0f}" for rate in row["stage_success"]) or "–"
+        idle = row["idle_seconds"]
+        written = "–" if idle is None else f"{idle / 60:.0f} min ago" if idle < 7200 else f"{idle / 3600:.0f} h ago"
+        print(f"{row['cell']:<{width}}  {row['state']:<12} {row['stages_done']} of {row['stages']:<3}"
+              f" {row['episodes_done']:>4} of {row['episodes']:<4}  {stages:<28}"
+              + "".join(f" {100 * row['success'][w]:>6.0f}%" if w in row["success"] else f" {'–':>7}" for w in worlds)
+              + f"  {written}")
+        if row["problems"]:
+            print(f"{'':<{width}}  holds another spec: {'; '.join(row['problems'])}")
+    counts = Counter(row["state"] for row in rows)
+    print(f"[sweep] {len(rows)} cells under {args.root}: " + ", ".join(f"{counts[s]} {s}" for s in
+          ("done", "evaluating", "training", "not started", "another spec") if counts[s]))
 
 
 def _plot(args: argparse.Namespace) -> None:
@@ -343,6 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--worlds", nargs="*", default=["eval-1", "eval-2", "eval-3"], help="evaluate finished cells here (none: skip)")
     run.add_argument("--pairs", type=_positive_int, default=None, help="evaluate on the first N stored pairs (default: all 100)")
     run.add_argument("--root", type=Path, default=Path("runs"), help="directory of the cells' run directories")
+    run.add_argument("--status", action="store_true",
+                     help="print where each cell's run stands (stages, episodes, training and evaluation success) and "
+                          "exit: nothing is trained, Ray is not needed")
     p.set_defaults(run=_sweep)
 
     p = sub.add_parser("plot", help="Figs. 8-13 and the results table from run directories or a results digest",

@@ -20,7 +20,7 @@ from spikerl import backends
 from mav_nav.experiment.provenance import training_code
 from mav_nav.experiment.sb3_baseline import SB3_AGENT
 from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
-from mav_nav.experiment.training import CODE_KEY, curriculum_finished, episode_rows, run_progress, run_spec
+from mav_nav.experiment.training import CODE_KEY, curriculum_finished, run_progress, run_spec, stage_episodes
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR
 from mav_nav.sim.worlds import COLLISION_DISTANCE
 from mav_nav.task.task_settings import DEFAULT_HISTORY, VZ_MAX, TaskSettings
@@ -154,14 +154,6 @@ def digest_evaluation(eval_dir: str | Path) -> tuple[dict, dict]:
         episodes = _read_jsonl(eval_dir / f"episodes-{world}.jsonl")
         trajectories[world] = {"success": _kept_trajectories(episodes, True), "failure": _kept_trajectories(episodes, False)}
     return evaluation, trajectories
-
-
-def stage_episodes(run_dir: str | Path, progress: dict) -> list[list[dict]]:
-    """The episode rows of ``metrics.jsonl`` in each of ``progress``'s completed stages. An episode
-    logged twice (a run resumed from a checkpoint taken before it) counts once: its later row."""
-    episodes = {row["episode"]: row for row in episode_rows(run_dir)}
-    return [[episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
-            for stage in progress["completed"]]
 
 
 def digest_run(run_dir: str | Path) -> dict:

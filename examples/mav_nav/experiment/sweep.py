@@ -22,6 +22,7 @@ import hashlib
 import json
 import os
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
@@ -29,8 +30,8 @@ from typing import Any, Mapping, Optional, Sequence
 from spikerl import backends
 
 from mav_nav.experiment.spec import DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
-from mav_nav.experiment.training import (curriculum_finished, evaluate, progress_report, resume_problems, run_progress,
-                                        run_spec, train)
+from mav_nav.experiment.training import (curriculum_finished, episode_rows, evaluate, progress_report, resume_problems,
+                                        run_progress, run_spec, stage_episodes, success_rate, train)
 from mav_nav.sim.worlds import load_pairs, load_world
 
 EVALUATION_WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
@@ -75,16 +76,20 @@ def grid(agents: Sequence[str], backends: Sequence[str], time_steps: Sequence[in
     return list({cell.name: cell for cell in cells}.values())  # a value given twice must not start two runs in one directory
 
 
+def evaluation_summary(run_dir: Path, world: str, pairs: Optional[int] = None) -> Optional[dict]:
+    """``run_dir/eval``'s summary of ``world`` if it covers as many pairs as asked for (the first
+    ``pairs`` stored ones, or all), else ``None``: an evaluation on fewer is not finished."""
+    path = run_dir / "eval" / f"summary-{load_world(world).name}.json"
+    if not path.is_file():
+        return None
+    stored = len(load_pairs(world))
+    summary = json.loads(path.read_text())
+    return summary if summary["episodes"] >= (stored if pairs is None else min(pairs, stored)) else None
+
+
 def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS, pairs: Optional[int] = None) -> bool:
-    """Whether ``run_dir/eval`` holds a summary for every world in ``worlds`` over as many pairs as
-    asked for (the first ``pairs`` stored ones, or all): an evaluation on fewer is not finished."""
-    for world in worlds:
-        path = run_dir / "eval" / f"summary-{load_world(world).name}.json"
-        stored = len(load_pairs(world))
-        wanted = stored if pairs is None else min(pairs, stored)
-        if not path.is_file() or json.loads(path.read_text())["episodes"] < wanted:
-            return False
-    return True
+    """Whether ``run_dir/eval`` holds a finished summary (:func:`evaluation_summary`) for every world in ``worlds``."""
+    return all(evaluation_summary(run_dir, world, pairs) is not None for world in worlds)
 
 
 SCHEDULERS = ("none", "asha", "median")
@@ -113,9 +118,52 @@ def check_cell_dirs(cells: Sequence[Cell], root: Path) -> None:
 
 
 def cell_finished(cell: Cell, root: Path, worlds: Sequence[str], pairs: Optional[int]) -> bool:
-    """Whether ``cell``'s curriculum and the evaluations asked for are complete."""
+    """Whether ``cell``'s curriculum (the cell's, which may append stages to its run's) and the
+    evaluations asked for are complete."""
     run_dir = root / cell.name
-    return curriculum_finished(run_dir) and (not worlds or evaluation_finished(run_dir, worlds, pairs))
+    return curriculum_finished(run_dir, cell.spec) and (not worlds or evaluation_finished(run_dir, worlds, pairs))
+
+
+def cell_status(cell: Cell, root: str | Path, worlds: Sequence[str] = EVALUATION_WORLDS,
+                pairs: Optional[int] = None) -> dict[str, Any]:
+    """Where ``cell``'s run under ``root`` stands, read from its directory alone: nothing is trained,
+    locked or started, and Ray is not needed.
+
+    ``state`` is ``"not started"``; ``"another spec"`` (the directory holds a run the sweep would
+    refuse, ``problems`` naming the fields); ``"training"`` (stages of the cell's curriculum left,
+    whether a process is training it now or it stopped and waits to be resumed: ``idle_seconds``,
+    the time since its metrics were last written, tells which); ``"evaluating"`` (trained, some of
+    ``worlds`` not yet flown over the pairs asked for); or ``"done"``. With it: ``stages_done`` and
+    ``stages``, ``episodes_done`` and ``episodes`` of the cell's curriculum, ``stage_success`` (the
+    training success of each completed stage) and ``success`` (each evaluated world's rate, by
+    world name).
+    """
+    run_dir = Path(root) / cell.name
+    curriculum = cell.spec.curriculum
+    status: dict[str, Any] = {"cell": cell.name, "state": "not started", "problems": [], "stages_done": 0,
+                              "stages": len(curriculum), "episodes_done": 0,
+                              "episodes": sum(stage.episodes for stage in curriculum), "stage_success": [],
+                              "success": {}, "idle_seconds": None}
+    if not (run_dir / "progress.json").is_file():
+        return status
+    problems = resume_problems(run_spec(run_dir), cell.spec)
+    if problems:
+        return {**status, "state": "another spec", "problems": problems}
+    progress, rows = run_progress(run_dir), episode_rows(run_dir)
+    completed = progress["completed"]
+    status["stage_success"] = [success_rate(stage) or 0.0 for stage in stage_episodes(run_dir, progress)]
+    metrics = run_dir / "metrics.jsonl"
+    status.update(stages_done=len(completed), episodes_done=rows[-1]["episode"] if rows else 0,
+                  idle_seconds=max(0.0, time.time() - metrics.stat().st_mtime) if metrics.is_file() else None)
+    for world in worlds:
+        summary = evaluation_summary(run_dir, world, pairs)
+        if summary is not None:
+            status["success"][load_world(world).name] = summary["success_rate"]
+    if len(completed) < len(curriculum):
+        status["state"] = "training"
+    else:
+        status["state"] = "done" if len(status["success"]) == len(worlds) else "evaluating"
+    return status
 
 
 def train_cell(config: dict) -> None:
@@ -135,7 +183,7 @@ def train_cell(config: dict) -> None:
 
     run_dir.mkdir(parents=True, exist_ok=True)
     with open(run_dir / "sweep.log", "a") as log, contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
-        if not curriculum_finished(run_dir):
+        if not curriculum_finished(run_dir, spec):
             train(run_dir, spec, resume=(run_dir / "checkpoint.pt").is_file(), progress_bar=False, report=report)
         summaries = {}
         for world in config["worlds"]:

@@ -102,12 +102,14 @@ def run_progress(run_dir: str | Path) -> dict:
     return json.loads((Path(run_dir) / "progress.json").read_text())
 
 
-def curriculum_finished(run_dir: str | Path) -> bool:
-    """Whether the run in ``run_dir`` has completed every stage of its spec's curriculum."""
+def curriculum_finished(run_dir: str | Path, spec: Optional[RunSpec] = None) -> bool:
+    """Whether the run in ``run_dir`` has completed every stage of ``spec``'s curriculum (default:
+    its own spec's). A run resumed with stages appended (:func:`resume_problems`) is finished only
+    once it has trained those too, so a caller about to resume it passes the spec it resumes with."""
     run_dir = Path(run_dir)
     if not (run_dir / "progress.json").is_file():
         return False
-    return len(run_progress(run_dir)["completed"]) >= len(run_spec(run_dir).curriculum)
+    return len(run_progress(run_dir)["completed"]) >= len((spec or run_spec(run_dir)).curriculum)
 
 
 # Where and how a run computes, not what it computes: a run may resume with others.
@@ -311,16 +313,20 @@ def progress_report(run_dir: Path, spec: RunSpec, progress: dict, learner: Optio
     completed stage (``stage_success``, 0 before one has ended), which with ``stages_done`` is what
     a sweep's scheduler compares trials on. Counts come from ``learner`` while one trains, else
     from ``progress``."""
-    rows = [row for row in episode_rows(run_dir) if "success" in row]
     start, completed = progress["stage_start_episode"], progress["completed"]
-    current = [row["success"] for row in rows if row["episode"] > start]
-    last = completed[-1] if completed else {"first_episode": 1, "last_episode": 0}
-    ended = [row["success"] for row in rows if last["first_episode"] <= row["episode"] <= last["last_episode"]]
+    current = [row for row in episode_rows(run_dir) if row["episode"] > start]
+    ended = stage_episodes(run_dir, progress)[-1] if completed else []
     return {"episodes": learner.num_episodes if learner else start,
             "steps": learner.num_timesteps if learner else (completed[-1]["steps_at_end"] if completed else 0),
             "stages_done": len(completed), "stages": len(spec.curriculum),
-            "stage_success_so_far": sum(current) / len(current) if current else 0.0,
-            "stage_success": sum(ended) / len(ended) if ended else 0.0}
+            "stage_success_so_far": success_rate(current) or 0.0, "stage_success": success_rate(ended) or 0.0}
+
+
+def success_rate(rows: Sequence[dict]) -> Optional[float]:
+    """The fraction of the episode ``rows`` that carry an outcome and succeeded; ``None`` if none
+    carries one (no episodes, or a run logged before episode rows carried it)."""
+    outcomes = [row["success"] for row in rows if "success" in row]
+    return sum(outcomes) / len(outcomes) if outcomes else None
 
 
 def episode_rows(run_dir: str | Path) -> list[dict]:
@@ -335,6 +341,14 @@ def episode_rows(run_dir: str | Path) -> list[dict]:
             if row["kind"] == "episode":
                 rows[row["episode"]] = row
     return [rows[k] for k in sorted(rows)]
+
+
+def stage_episodes(run_dir: str | Path, progress: dict) -> list[list[dict]]:
+    """The episode rows of ``metrics.jsonl`` in each of ``progress``'s completed stages. An episode
+    logged twice (a run resumed from a checkpoint taken before it) counts once: its later row."""
+    episodes = {row["episode"]: row for row in episode_rows(run_dir)}
+    return [[episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
+            for stage in progress["completed"]]
 
 
 def _forget_after_checkpoint(run_dir: Path, learner: Learner) -> None:
