@@ -20,7 +20,7 @@ from spikerl import backends
 from mav_nav.experiment.provenance import training_code
 from mav_nav.experiment.sb3_baseline import SB3_AGENT
 from mav_nav.experiment.spec import CURRICULUM, DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
-from mav_nav.experiment.training import CODE_KEY, curriculum_finished, run_progress, run_spec, stage_episodes
+from mav_nav.experiment.training import CODE_KEY, curriculum_finished, episode_rows, run_progress, run_spec, stage_episodes
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR
 from mav_nav.sim.worlds import COLLISION_DISTANCE
 from mav_nav.task.task_settings import DEFAULT_HISTORY, VZ_MAX, TaskSettings
@@ -163,7 +163,7 @@ def digest_run(run_dir: str | Path) -> dict:
     config = spec.config.to_dict()
     spiking = spec.agent in SPIKING_AGENTS
     stages = []
-    for stage, rows in zip(progress["completed"], stage_episodes(run_dir, progress)):
+    for stage, rows in zip(progress["completed"], stage_episodes(episode_rows(run_dir), progress)):
         entry = {key: stage[key] for key in ("world", "episodes", "seconds", "steps_at_end", "updates_at_end")}
         entry["reward_curve"] = _windowed([r["return"] for r in rows], REWARD_WINDOW)
         if rows and all("success" in r for r in rows):  # runs logged before episode rows carried it have none

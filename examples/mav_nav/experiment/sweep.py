@@ -151,7 +151,7 @@ def cell_status(cell: Cell, root: str | Path, worlds: Sequence[str] = EVALUATION
         return {**status, "state": "another spec", "problems": problems}
     progress, rows = run_progress(run_dir), episode_rows(run_dir)
     completed = progress["completed"]
-    status["stage_success"] = [success_rate(stage) or 0.0 for stage in stage_episodes(run_dir, progress)]
+    status["stage_success"] = [success_rate(stage) or 0.0 for stage in stage_episodes(rows, progress)]
     metrics = run_dir / "metrics.jsonl"
     status.update(stages_done=len(completed), episodes_done=rows[-1]["episode"] if rows else 0,
                   idle_seconds=max(0.0, time.time() - metrics.stat().st_mtime) if metrics.is_file() else None)

@@ -314,8 +314,9 @@ def progress_report(run_dir: Path, spec: RunSpec, progress: dict, learner: Optio
     a sweep's scheduler compares trials on. Counts come from ``learner`` while one trains, else
     from ``progress``."""
     start, completed = progress["stage_start_episode"], progress["completed"]
-    current = [row for row in episode_rows(run_dir) if row["episode"] > start]
-    ended = stage_episodes(run_dir, progress)[-1] if completed else []
+    rows = episode_rows(run_dir)
+    current = [row for row in rows if row["episode"] > start]
+    ended = stage_episodes(rows, progress)[-1] if completed else []
     return {"episodes": learner.num_episodes if learner else start,
             "steps": learner.num_timesteps if learner else (completed[-1]["steps_at_end"] if completed else 0),
             "stages_done": len(completed), "stages": len(spec.curriculum),
@@ -343,10 +344,10 @@ def episode_rows(run_dir: str | Path) -> list[dict]:
     return [rows[k] for k in sorted(rows)]
 
 
-def stage_episodes(run_dir: str | Path, progress: dict) -> list[list[dict]]:
-    """The episode rows of ``metrics.jsonl`` in each of ``progress``'s completed stages. An episode
-    logged twice (a run resumed from a checkpoint taken before it) counts once: its later row."""
-    episodes = {row["episode"]: row for row in episode_rows(run_dir)}
+def stage_episodes(rows: Sequence[dict], progress: dict) -> list[list[dict]]:
+    """The episode ``rows`` of a run (:func:`episode_rows`: each episode once, its later row where a
+    resumed run logged it twice) in each of ``progress``'s completed stages."""
+    episodes = {row["episode"]: row for row in rows}
     return [[episodes[k] for k in range(stage["first_episode"], stage["last_episode"] + 1) if k in episodes]
             for stage in progress["completed"]]
 

@@ -20,14 +20,14 @@ from pathlib import Path
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.experiment.training import run_progress, run_spec, stage_episodes, success_rate
+from mav_nav.experiment.training import episode_rows, run_progress, run_spec, stage_episodes, success_rate
 
 
 def health(run_dir: Path, window: int) -> dict:
     """The row of one run directory."""
     progress = run_progress(run_dir)
     stage_success = [None if (rate := success_rate(rows)) is None else 100.0 * rate
-                     for rows in stage_episodes(run_dir, progress)]
+                     for rows in stage_episodes(episode_rows(run_dir), progress)]
     with open(run_dir / "metrics.jsonl") as f:
         train = [row for row in map(json.loads, f) if row["kind"] == "train" and "critic_loss" in row]
     last_step = train[-1]["step"] if train else 0
