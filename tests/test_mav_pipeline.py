@@ -17,7 +17,7 @@ from mav_nav.task.pieces import make_env
 from mav_nav.task.reward import ProximityPenalty
 from mav_nav.task.task_settings import TaskSettings
 from mav_nav.experiment.spec import CURRICULUM, RunSpec, resolve
-from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, observation_settings
+from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, evaluation_settings
 from mav_nav.experiment.demo import POLICY_DIR, SHIPPED_POLICIES, run_demo
 from mav_nav.experiment.provenance import TRAINING_CODE
 from mav_nav.experiment.results import (PAPER_SUCCESS, add_to_digest, digest, evaluated_worlds, markdown_table, merge_digests,
@@ -484,7 +484,7 @@ def test_shipped_policies_load_into_the_current_code_and_fly(name):
                                        "config.compile": spec.config.compile})
     if agent.spiking:
         assert agent.config.time_steps == 5
-    env = make_env("eval-1", **observation_settings(POLICY_DIR / name))  # the observations it was trained on
+    env = make_env("eval-1", **evaluation_settings(POLICY_DIR / name))  # the observations it was trained on
     try:
         observation, _ = env.reset(seed=0)
         action, _ = agent.predict(observation, deterministic=True)

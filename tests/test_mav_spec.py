@@ -22,7 +22,7 @@ OTHER_VALUES = {
     "curriculum": [{"world": "train-2", "episodes": 5}, {"world": "eval-1", "episodes": 1}], "restart_noise": True,
     "task.history": [], "task.collision_distance": 0.75, "task.proximity_penalty": {"weight": 0.3, "band": 1.5, "over_pillars": True},
     "task.proximity_penalty.over_pillars": False, "task.privileged_critic": True, "task.obstacle_memory": True,
-    "task.sensor": "all-pixels", "task.action_map": "box", "task.vz_limit": 0.1,
+    "task.sensor": "all-pixels", "task.action_map": "box", "task.vz_limit": 0.1, "task.collision_rule": "eq13",
 }
 
 

@@ -59,7 +59,8 @@ def test_the_environment_gets_the_settings_and_the_observation_only_the_actors_p
     chosen = TaskSettings((5,), 0.75, ProximityPenalty(0.5, 1.0), True, True, OLD_SENSOR)
     camera = SENSORS[OLD_SENSOR]
     assert chosen.observation_kwargs() == {"history": (5,), "obstacle_memory": True, "camera": camera}
-    assert chosen.env_kwargs() == {"history": (5,), "obstacle_memory": True, "camera": camera, "collision_distance": 0.75,
+    assert chosen.env_kwargs() == {"history": (5,), "obstacle_memory": True, "camera": camera, "collision_rule": "face",
+                                   "collision_distance": 0.75,
                                    "proximity_penalty": ProximityPenalty(0.5, 1.0), "critic_observation": True}
 
 

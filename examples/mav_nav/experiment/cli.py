@@ -29,6 +29,7 @@ import torch
 from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.experiment.demo import SIMULATORS, WORKERS
+from mav_nav.task.collision import COLLISION_RULES
 from mav_nav.experiment.spec import AGENTS, DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
 
 if TYPE_CHECKING:
@@ -94,10 +95,13 @@ def _evaluate(args: argparse.Namespace) -> None:
     for checkpoint, name in zip(args.checkpoint, names):
         out = args.out / name if len(args.checkpoint) > 1 else args.out
         for world in args.worlds:
-            s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed, progress_bar=not args.no_progress)
+            s = evaluate(checkpoint, world, out, pairs=args.pairs, seed=args.seed, progress_bar=not args.no_progress,
+                         collision_rule=args.collision)
             means = ("no mean path or speed (no success)" if s["mean_path_length"] is None else
                      f"mean path {s['mean_path_length']:.2f} m, mean speed {s['mean_speed']:.3f} m/s")
-            print(f"{Path(checkpoint).name} on {world}: success {100 * s['success_rate']:.1f} % "
+            judged = ("" if s["collision_rule"] == s["trained_collision_rule"] else
+                      f" [re-judged under {s['collision_rule']!r}; trained under {s['trained_collision_rule']!r}]")
+            print(f"{Path(checkpoint).name} on {world}{judged}: success {100 * s['success_rate']:.1f} % "
                   f"(collision {100 * s['collision_rate']:.1f} %, out of bounds {100 * s['out_of_bounds_rate']:.1f} %, "
                   f"timeout {100 * s['truncated_rate']:.1f} %), {means} over {s['episodes']} pairs")
 
@@ -119,7 +123,7 @@ def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: i
     """Observations met while flying ``checkpoint``'s policy over the first ``pairs`` stored pairs
     (one per control step of each episode while it runs)."""
     from mav_nav.task.batched import evaluate_pairs
-    from mav_nav.experiment.training import EvaluationPolicy, load_for_inference, observation_settings
+    from mav_nav.experiment.training import EvaluationPolicy, load_for_inference, evaluation_settings
     from mav_nav.sim.worlds import load_pairs
 
     stored = load_pairs(world)
@@ -127,7 +131,7 @@ def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: i
         raise ValueError(f"pairs must be at most the {len(stored)} stored pairs of world {world!r}, got {pairs}")
     seen: list[np.ndarray] = []  # only the running episodes': an ended one repeats its last observation
     evaluate_pairs(EvaluationPolicy(load_for_inference(checkpoint), seed), world, stored[:pairs],
-                   env_kwargs=observation_settings(checkpoint), observe=seen.append)
+                   env_kwargs=evaluation_settings(checkpoint), observe=seen.append)
     return np.concatenate(seen)
 
 
@@ -419,6 +423,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pairs", type=_positive_int, default=None, help="use only the first N stored pairs (default: all 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the spiking encoder")
     p.add_argument("--out", type=Path, required=True, help="directory for episodes-<world>.jsonl and summary-<world>.json")
+    p.add_argument("--collision", choices=COLLISION_RULES, default=None,
+                   help="re-judge under this collision rule for a study (default: the rule the spec names); its "
+                        "files are named <world>-judged-<rule>")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(run=_evaluate)
 

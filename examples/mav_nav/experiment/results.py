@@ -124,6 +124,8 @@ def variant(agent: str, config: dict, num_envs: int, restart_noise: bool = False
         changed.append(f"history {'/'.join(map(str, history))} steps" if history else "the paper's memoryless state")
     if settings.collision_distance != COLLISION_DISTANCE:
         changed.append(f"trained to a {settings.collision_distance:g} m collision distance")
+    if settings.collision_rule != "face":
+        changed.append(f"collision rule {settings.collision_rule}")
     if penalty is not None:
         changed.append(("" if penalty.over_pillars else "in-plane ") + f"proximity penalty {penalty.weight:g} within {penalty.band:g} m")
     if settings.obstacle_memory:
@@ -147,6 +149,8 @@ def digest_evaluation(eval_dir: str | Path) -> tuple[dict, dict]:
     evaluation, trajectories = {}, {}
     for summary_path in sorted(eval_dir.glob("summary-*.json")):
         summary = json.loads(summary_path.read_text())
+        if summary.get("collision_rule", "face") != summary.get("trained_collision_rule", "face"):
+            continue  # a study's re-judgment under another rule is not the run's evaluation
         world = summary["world"]
         evaluation[world] = {key: summary[key] for key in ("episodes", "success_rate", "collision_rate",
                                                            "out_of_bounds_rate", "truncated_rate", "mean_path_length",
@@ -172,7 +176,7 @@ def digest_run(run_dir: str | Path) -> dict:
     evaluation, trajectories = digest_evaluation(run_dir / "eval")
     return {
         "run": run_dir.name, "agent": spec.agent, "method": method_label(spec.agent, config["backend"] if spiking else None),
-        "variant": spec_variant(spec), "sensor": spec.task.sensor,
+        "variant": spec_variant(spec), "sensor": spec.task.sensor, "collision_rule": spec.task.collision_rule,
         "backend": config["backend"] if spiking else None, "time_steps": config["time_steps"] if spiking else None,
         "seed": config["seed"], "num_envs": spec.num_envs, "gradient_steps": config["gradient_steps"],
         "finished": curriculum_finished(run_dir), "stages": stages,

@@ -24,6 +24,7 @@ from spikerl.validation import check_int
 
 from mav_nav.experiment.sb3_baseline import SB3_AGENT, config_problems as sb3_config_problems
 from mav_nav.sim.camera import SENSORS
+from mav_nav.task.collision import COLLISION_RULES
 from mav_nav.task.env import DEFAULT_MAX_STEPS
 from mav_nav.task.task_settings import ACTION_MAPS, VZ_MAX, TaskSettings
 
@@ -362,6 +363,9 @@ FLAGS: tuple[Flag, ...] = (
          "memoryless state)", {"type": int, "nargs": "*", "metavar": "K"}, tokens=lambda value: [str(k) for k in value]),
     Flag("--collision-distance", "task.collision_distance", "end training episodes at M metres from an obstacle "
          "(at least Table I's 0.5; evaluation always uses 0.5)", {"type": float, "metavar": "M"}),
+    Flag("--collision-rule", "task.collision_rule", "what the collision distance is measured to, in training and "
+         "evaluation: face (a pillar's footprint, the strictest reading) or eq13 (eq. 13's distance to a pillar's "
+         "centre, or the Iris's body touching a pillar or wall)", {"choices": list(COLLISION_RULES)}),
     Flag("--proximity-penalty", "task.proximity_penalty", "a training cost for every step within BAND metres of an "
          "obstacle: WEIGHT at the collision distance, falling linearly to 0 at BAND (not in the paper)",
          {"type": float, "nargs": 2, "metavar": ("WEIGHT", "BAND")},

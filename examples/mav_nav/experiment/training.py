@@ -40,6 +40,7 @@ from mav_nav.experiment.spec import RunSpec, resolve, spec_from_progress
 from mav_nav.sim.worlds import load_pairs, load_world
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
 from mav_nav.task.batched import EpisodeOutcome, evaluate_pairs, summarize
+from mav_nav.task.collision import check_collision_rule
 from mav_nav.task.pieces import critic_observation_space, make_env
 from mav_nav.task.task_settings import TaskSettings
 
@@ -467,23 +468,27 @@ def checkpoint_spec(checkpoint: str | Path) -> RunSpec:
         raise ValueError(f"{checkpoint}: its embedded run spec is not valid: {error}") from None
 
 
-def observation_settings(checkpoint: str | Path) -> dict[str, Any]:
+def evaluation_settings(checkpoint: str | Path) -> dict[str, Any]:
     """The :func:`~mav_nav.task.pieces.make_env` arguments that make the observation ``checkpoint``'s actor was
-    trained on (``history``, ``obstacle_memory``, ``camera``), from its embedded spec."""
-    return checkpoint_spec(checkpoint).task.observation_kwargs()
+    trained on (``history``, ``obstacle_memory``, ``camera``) and judge its flights under its
+    ``collision_rule``, from its embedded spec."""
+    return checkpoint_spec(checkpoint).task.evaluation_kwargs()
 
 
 def evaluate(checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Optional[int] = None, seed: int = 0,
              progress_bar: bool = False, simulators: Optional[int] = None,
-             on_episode: Optional[Callable[[EpisodeOutcome], None]] = None) -> dict:
+             on_episode: Optional[Callable[[EpisodeOutcome], None]] = None,
+             collision_rule: Optional[str] = None) -> dict:
     """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all), on
-    the observation its embedded spec names (:func:`checkpoint_spec`), all pairs as one batch;
+    the observation its embedded spec names (:func:`checkpoint_spec`) and judged under its
+    collision rule, or re-judged under ``collision_rule`` for a study, all pairs as one batch;
     ``progress_bar`` shows the episodes as they end and ``on_episode`` is called with each.
     ``simulators`` caps the pybullet clients alive at once (:func:`evaluate_pairs`; default one
     per pair, about 30 MB each); the outcomes are the same for any number.
 
     Writes ``episodes-<world name>.jsonl`` (one row per episode, with its trajectory) and
-    ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last, and
+    ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last (named
+    ``…-<world name>-judged-<rule>…`` when re-judged under a rule other than the spec's), and
     returns the summary (:func:`~mav_nav.task.batched.summarize`'s, with ``None``, JSON's null, for
     the means over the successful episodes when none succeeded).
     """
@@ -491,20 +496,24 @@ def evaluate(checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Opt
         check_int("pairs", pairs)
     name = load_world(world).name  # a world given as a file path is stored under its name
     task = checkpoint_spec(checkpoint).task
+    rule = task.collision_rule if collision_rule is None else check_collision_rule(collision_rule)
     agent = load_for_inference(checkpoint)
     chosen = load_pairs(world)[:pairs] if pairs is not None else None
-    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen, env_kwargs=task.observation_kwargs(),
+    outcomes = evaluate_pairs(EvaluationPolicy(agent, seed), world, chosen,
+                              env_kwargs={**task.evaluation_kwargs(), "collision_rule": rule},
                               simulators=simulators, progress_bar=progress_bar, on_episode=on_episode)
     out_dir = Path(out_dir)
+    label = name if rule == task.collision_rule else f"{name}-judged-{rule}"
     rows = "".join(json.dumps(outcome_record(outcome)) + "\n" for outcome in outcomes).encode()
-    atomic_write(out_dir / f"episodes-{name}.jsonl", lambda f: f.write(rows))
+    atomic_write(out_dir / f"episodes-{label}.jsonl", lambda f: f.write(rows))
     summary = {"checkpoint": str(checkpoint), "agent": type(agent).__name__, "world": name,
                "backend": agent.config.backend if agent.spiking else None,
                "time_steps": agent.config.time_steps if agent.spiking else None, "history": list(task.history),
                "obstacle_memory": task.obstacle_memory, "sensor": task.sensor,
+               "collision_rule": rule, "trained_collision_rule": task.collision_rule,
                # JSON has no NaN: a mean over no successful episode is null
                **{key: None if isinstance(value, float) and not math.isfinite(value) else value
                   for key, value in summarize(outcomes).items()}}
     text = json.dumps(summary, indent=1, allow_nan=False).encode()  # strict JSON, readable by any parser
-    atomic_write(out_dir / f"summary-{name}.json", lambda f: f.write(text))
+    atomic_write(out_dir / f"summary-{label}.json", lambda f: f.write(text))
     return summary

@@ -21,12 +21,12 @@ from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.task.batched import evaluate_pairs, summarize
 from mav_nav.task.scripted import ScriptedPolicy
-from mav_nav.experiment.training import EvaluationPolicy, load_for_inference, observation_settings
+from mav_nav.experiment.training import EvaluationPolicy, load_for_inference, evaluation_settings
 
 
 def judged_at(policy_name: str, make_policy, observation: dict, world: str, distance: float) -> dict:
     """One row: ``make_policy()`` flown over ``world``'s stored pairs on the ``observation`` it
-    takes (:func:`observation_settings`), collisions at ``distance``."""
+    takes (:func:`evaluation_settings`), collisions at ``distance``."""
     outcomes = evaluate_pairs(make_policy(), world, env_kwargs={**observation, "collision_distance": distance})
     summary = summarize(outcomes)
     return {"policy": policy_name, "world": world, "collision_distance": distance,
@@ -47,7 +47,7 @@ def main() -> None:
     bad = [d for d in args.distances if not d > 0]
     if bad:
         parser.error(f"--distances must be > 0 metres, got {bad}")
-    agents = [(str(c), load_for_inference(c), observation_settings(c)) for c in args.checkpoints]  # each loaded once
+    agents = [(str(c), load_for_inference(c), evaluation_settings(c)) for c in args.checkpoints]  # each loaded once
     # a fresh EvaluationPolicy per row: every row's encoder generators start from the same seeds
     policies = [(name, (lambda agent=agent: EvaluationPolicy(agent)), observation) for name, agent, observation in agents]
     if args.scripted:

@@ -20,7 +20,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from mav_nav.sim.camera import CameraConfig
-from mav_nav.task.reward import nearest_obstacle
+from mav_nav.task.collision import nearest_obstacle
 from mav_nav.sim.vehicle import Rates
 from mav_nav.sim.worlds import COLLISION_DISTANCE, World, xy_distance_to_boundary, xy_distance_to_footprint
 

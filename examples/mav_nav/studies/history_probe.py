@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from mav_nav.task.pieces import make_env, observation_channels
 from mav_nav.task.surroundings import SECTORS
-from mav_nav.experiment.training import load_for_inference, observation_settings
+from mav_nav.experiment.training import load_for_inference, evaluation_settings
 
 HISTORIES = {"none (the paper's state)": (), "1 / 2 / 4 s (the task's)": (10, 20, 40),
              "every 0.5 s to 4 s": tuple(range(5, 41, 5)), "every 0.2 s to 2 s": tuple(range(2, 21, 2)),
@@ -42,8 +42,9 @@ def fly(checkpoint: Path, world: str, episodes: int, longest: int,
     """Per episode: ``[steps, longest + 1, 21]`` observations (now, 1 step before, …), ``[steps, 8]``
     obstacle memory channels and ``[steps, 8]`` sectors."""
     agent = load_for_inference(checkpoint)
-    own = observation_settings(checkpoint)
-    env = make_env(world, history=tuple(range(1, longest + 1)), critic_observation=True, obstacle_memory=True)
+    own = evaluation_settings(checkpoint)
+    env = make_env(world, history=tuple(range(1, longest + 1)), critic_observation=True, obstacle_memory=True,
+                   collision_rule=own["collision_rule"])
     width = observation_channels()
     generator = torch.Generator().manual_seed(seed)
     frames, memories, sectors = [], [], []

@@ -28,7 +28,8 @@ from spikerl.validation import check_int, check_positive
 
 from mav_nav.sim.camera import CameraConfig, pool_depth
 from mav_nav.task.observation import normalize_state, observation_size, raw_state
-from mav_nav.task.reward import ProximityPenalty, collides, judge_step
+from mav_nav.task.collision import check_collision_rule, collides
+from mav_nav.task.reward import ProximityPenalty, judge_step
 from mav_nav.sim.simulator import MAVSimulator
 from mav_nav.sim.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
 from mav_nav.sim.worlds import COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair
@@ -63,6 +64,9 @@ class MAVNavEnv(gym.Env):
         vehicle, gains: quadrotor parameters and controller gains.
         include_depth_image: put the ``[H, W]`` metric depth image in ``info["depth_image"]``.
         collision_distance: the Fig. 6 threshold ε_obs,th in metres.
+        collision_rule: what ``collision_distance`` is measured to (:data:`mav_nav.task.collision.COLLISION_RULES`):
+            ``"face"``, a pillar's or wall's face, or ``"eq13"``, a pillar's centre, with the
+            vehicle's body touching a pillar or wall ending the episode too.
         proximity_penalty: a cost per step flown near an obstacle (:class:`ProximityPenalty`; not in
             the paper's eq. 13, so ``None`` by default).
         profile: accumulate physics/control/camera seconds in ``self.sim.timings``.
@@ -74,7 +78,7 @@ class MAVNavEnv(gym.Env):
                  max_steps: int = DEFAULT_MAX_STEPS, camera: CameraConfig | None = None, rates: Rates | None = None,
                  vehicle: VehicleParams | None = None, gains: ControllerGains | None = None,
                  include_depth_image: bool = False, collision_distance: float = COLLISION_DISTANCE,
-                 profile: bool = False, proximity_penalty: ProximityPenalty | None = None):
+                 profile: bool = False, proximity_penalty: ProximityPenalty | None = None, collision_rule: str = "face"):
         # every argument is checked before the simulator connects, so a refused one leaks no pybullet client
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
@@ -87,6 +91,7 @@ class MAVNavEnv(gym.Env):
             if not isinstance(value, bool):  # a truthy "no" would switch it on
                 raise ValueError(f"{name} must be a bool, got {value!r}")
         collision_distance = check_positive("collision_distance", collision_distance)
+        self.collision_rule = check_collision_rule(collision_rule)
         if proximity_penalty is not None and not isinstance(proximity_penalty, ProximityPenalty):
             raise ValueError(f"proximity_penalty must be None or a ProximityPenalty, got {proximity_penalty!r}")
         self.proximity_penalty = None if proximity_penalty is None else proximity_penalty.check(collision_distance)
@@ -140,14 +145,17 @@ class MAVNavEnv(gym.Env):
         return sample_pair(self.world, self.np_random)
 
     def _check_pair(self, pair: Pair) -> None:
-        (sx, sy, _), goal = pair.start, pair.goal
+        (sx, sy, yaw), goal = pair.start, pair.goal
         low, high = self.world.height_band
-        if collides(self.world, (sx, sy, self.world.takeoff_altitude), self.collision_distance):
-            raise ValueError(f"start {list(pair.start)} is within {self.collision_distance} m of an obstacle at take-off altitude")
+        rule = f"(collision rule {self.collision_rule!r})"
+        if collides(self.world, (sx, sy, self.world.takeoff_altitude), self.collision_distance, self.collision_rule, yaw):
+            raise ValueError(f"start {list(pair.start)} is within {self.collision_distance} m of an obstacle at "
+                             f"take-off altitude {rule}")
         if not low < goal[2] < high:
             raise ValueError(f"goal height must lie inside the height band {list(self.world.height_band)}, got {goal[2]}")
-        if collides(self.world, goal, self.collision_distance):
-            raise ValueError(f"goal {list(goal)} is within {self.collision_distance} m of an obstacle")
+        # the heading on arrival is the policy's: a goal must be clear at any
+        if any(collides(self.world, goal, self.collision_distance, self.collision_rule, k * math.pi / 8) for k in range(8)):
+            raise ValueError(f"goal {list(goal)} is within {self.collision_distance} m of an obstacle {rule}")
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         """Spawn on the floor at the start, take off to the world's altitude, observe."""
@@ -201,8 +209,9 @@ class MAVNavEnv(gym.Env):
         meas = self.sim.measure()
         self._path_length += math.dist(self._position, meas.position)
         self._position = meas.position
+        yaw = yaw_of(rotation_matrix(meas.quaternion))
         result = judge_step(self.world, meas.position, self._goal, self._distance, self.collision_distance,
-                            self.proximity_penalty)
+                            self.proximity_penalty, self.collision_rule, yaw)
         self._distance = math.dist(meas.position, self._goal)
         self._steps += 1
         truncated = not result.terminated and self._steps >= self.max_steps

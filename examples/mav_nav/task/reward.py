@@ -1,4 +1,5 @@
-"""Reward (eq. 13) and episode end: goal, the Fig. 6 collision judgment, the height band.
+"""Reward (eq. 13) and episode end: goal, the Fig. 6 collision judgment (under the run's rule,
+:mod:`mav_nav.task.collision`), the height band.
 
 All pure functions of the world and the MAV's position. They are evaluated once per agent step
 (10 Hz): at the top speed of 0.5 m/s the MAV moves 5 cm between checks, a tenth of the 0.5 m
@@ -11,41 +12,13 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Optional
 
-from mav_nav.sim.worlds import COLLISION_DISTANCE, Pillar, World, xy_distance_to_boundary, xy_distance_to_footprint
+from mav_nav.sim.worlds import COLLISION_DISTANCE, World, xy_distance_to_boundary
+from mav_nav.task.collision import collides, nearest_obstacle, pillar_clearance, wall_clearance
 
 GOAL_REWARD = 30.0  # r_goal, Table I
 COLLISION_REWARD = -30.0  # r_obs, Table I
 PROGRESS_GAIN = 15.0  # σ, Table I
 GOAL_DISTANCE = 0.54  # ε_goal,th, Table I (3D distance)
-
-
-def counted_pillars(world: World, height: float) -> list[tuple[int, Pillar]]:
-    """(index in the world file, pillar) of the pillars Fig. 6's judgment counts at ``height``:
-    those as tall as the MAV or taller; a lower one is passable."""
-    return [(i, p) for i, p in enumerate(world.pillars) if p.height >= height]
-
-
-def nearest_obstacle(world: World, position: tuple[float, float, float]) -> tuple[float, str]:
-    """(xy distance, name) of the nearest obstacle the Fig. 6 judgment counts at ``position``'s
-    height: the :func:`counted_pillars` (``"pillar <i>"``) and the walls (``"wall"``, infinitely
-    tall: flying over them would leave the arena). ``(inf, "")`` where none counts."""
-    x, y, z = position
-    counted = [(xy_distance_to_footprint(x, y, p), f"pillar {i}") for i, p in counted_pillars(world, z)]
-    if world.walls:
-        counted.append((xy_distance_to_boundary(x, y, world), "wall"))
-    return min(counted, default=(math.inf, ""))
-
-
-def collides(world: World, position: tuple[float, float, float], threshold: float = COLLISION_DISTANCE) -> bool:
-    """Fig. 6: a pillar lower than the MAV's height is passable; a taller one (or one of equal
-    height), or a wall, collides when the xy distance to it is under ``threshold``.
-
-    The same answer as ``nearest_obstacle(world, position)[0] < threshold``, without naming the
-    nearest obstacle: it is asked at every step."""
-    x, y, z = position
-    if world.walls and xy_distance_to_boundary(x, y, world) < threshold:
-        return True
-    return any(p.height >= z and xy_distance_to_footprint(x, y, p) < threshold for p in world.pillars)
 
 
 def out_of_bounds(world: World, position: tuple[float, float, float]) -> bool:
@@ -69,13 +42,15 @@ class StepResult(NamedTuple):
         return self.success or self.collision or self.out_of_bounds
 
 
-def distance_to_solids(world: World, position: tuple[float, float, float]) -> float:
-    """3D distance from ``position`` to the nearest pillar's solid (its footprint from the floor
-    to its top) or wall: a pillar the MAV flies over counts by how far above its top it is."""
-    x, y, z = position
-    distances = [math.hypot(xy_distance_to_footprint(x, y, p), max(z - p.height, 0.0)) for p in world.pillars]
-    if world.walls:
-        distances.append(xy_distance_to_boundary(x, y, world))
+def distance_to_solids(world: World, position: tuple[float, float, float], rule: str = "face", yaw: float = 0.0,
+                       threshold: float = COLLISION_DISTANCE) -> float:
+    """3D clearance from ``position`` to the nearest pillar's solid (its footprint from the floor to
+    its top) or wall, each pillar's xy clearance as ``rule`` measures it
+    (:func:`~mav_nav.task.collision.pillar_clearance`; under ``face`` the distance to its face): a
+    pillar the MAV flies over counts by how far above its top it is."""
+    distances = [math.hypot(pillar_clearance(position, yaw, p, rule, threshold), max(position[2] - p.height, 0.0))
+                 for p in world.pillars]
+    distances.append(wall_clearance(position, yaw, world, rule, threshold))
     return min(distances, default=math.inf)
 
 
@@ -117,18 +92,23 @@ class ProximityPenalty:
         closeness = (self.band - clearance) / (self.band - collision_distance)
         return -self.weight * min(max(closeness, 0.0), 1.0)
 
-    def __call__(self, world: World, position: tuple[float, float, float], collision_distance: float) -> float:
-        """:meth:`cost` at ``position``, measured as ``over_pillars`` says."""
-        clearance = distance_to_solids(world, position) if self.over_pillars else nearest_obstacle(world, position)[0]
+    def __call__(self, world: World, position: tuple[float, float, float], collision_distance: float,
+                 rule: str = "face", yaw: float = 0.0) -> float:
+        """:meth:`cost` at ``position``, measured as ``over_pillars`` says, each obstacle's clearance
+        as the collision ``rule`` measures it (so that the cost reaches its ``weight`` exactly where
+        the rule ends the episode)."""
+        clearance = (distance_to_solids(world, position, rule, yaw, collision_distance) if self.over_pillars
+                     else nearest_obstacle(world, position, rule, yaw, collision_distance)[0])
         return self.cost(clearance, collision_distance)
 
 
 def judge_step(world: World, position: tuple[float, float, float], goal: tuple[float, float, float],
                previous_distance: float, threshold: float = COLLISION_DISTANCE,
-               proximity: Optional[ProximityPenalty] = None) -> StepResult:
+               proximity: Optional[ProximityPenalty] = None, rule: str = "face", yaw: float = 0.0) -> StepResult:
     """Eq. 13 with the progress sign as intended (approaching the goal earns a positive reward).
 
-    Checked in eq. 13's order: the goal first (+30), then a collision (−30). Leaving the height
+    Checked in eq. 13's order: the goal first (+30), then a collision (−30) under the collision
+    ``rule`` at ``threshold`` (``yaw``, the MAV's heading, places its body for ``eq13``). Leaving the height
     band also ends the episode as a failure and costs r_obs (the paper gives it no reward of
     its own). Otherwise σ times the decrease of the 3D distance to the goal since the last step,
     plus ``proximity``'s cost when one is given (a departure from eq. 13).
@@ -136,12 +116,12 @@ def judge_step(world: World, position: tuple[float, float, float], goal: tuple[f
     distance = math.dist(position, goal)
     if distance < GOAL_DISTANCE:
         return StepResult(GOAL_REWARD, True, False, False)
-    if collides(world, position, threshold):
+    if collides(world, position, threshold, rule, yaw):
         return StepResult(COLLISION_REWARD, False, True, False)
     if out_of_bounds(world, position):
         return StepResult(COLLISION_REWARD, False, False, True)
     # eq. 13 (r_other, sign flipped from the printed equation)
     reward = PROGRESS_GAIN * (previous_distance - distance)
     if proximity is not None:
-        reward += proximity(world, position, threshold)
+        reward += proximity(world, position, threshold, rule, yaw)
     return StepResult(reward, False, False, False)

@@ -14,7 +14,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from mav_nav.task.reward import counted_pillars
+from mav_nav.task.collision import counted_pillars
 from mav_nav.sim.worlds import World, nearest_point_of_footprint, nearest_points_of_walls
 
 SECTORS = 8  # 45° each, the first centred straight ahead

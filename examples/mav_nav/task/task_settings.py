@@ -3,8 +3,9 @@ how the training episodes end and are rewarded.
 
 A run stores its :class:`TaskSettings` in ``progress.json`` (``ship`` copies the observation's
 into a shipped policy's record) and keeps them when it resumes; a sweep refuses a cell directory
-made with others; evaluation reads the observation's back, so that a checkpoint is flown on the
-observation it was trained on and judged at Table I's 0.5 m whatever it trained to.
+made with others; evaluation reads the observation's and the collision rule back, so that a
+checkpoint is flown on the observation it was trained on and judged under its rule at Table I's
+0.5 m whatever distance it trained to.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any, Optional
 
 from mav_nav.sim.camera import DEFAULT_SENSOR, OLD_SENSOR, sensor_camera
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
+from mav_nav.task.collision import check_collision_rule
 from mav_nav.task.pieces import check_history
 from mav_nav.task.reward import ProximityPenalty
 from mav_nav.sim.worlds import COLLISION_DISTANCE
@@ -61,6 +63,10 @@ class TaskSettings:
         vz_limit: the largest vertical speed the action map commands, m/s (eq. 7's α₃; at most
             the env's :data:`VZ_MAX`, the paper's 0.18); below it, a pinned v_z output leaves the
             height band more slowly (not in the paper).
+        collision_rule: what ``collision_distance`` is measured to, in training and evaluation alike
+            (:mod:`mav_nav.task.collision`): ``"face"``, a pillar's footprint (the strictest
+            reading, and every run's before the rule was a setting), or ``"eq13"``, eq. 13's
+            point distance to a pillar's centre, with the Iris's body touching a pillar or wall.
 
     A bad value is refused by name (a ValueError) when the settings are made.
     """
@@ -73,10 +79,12 @@ class TaskSettings:
     sensor: str = DEFAULT_SENSOR
     action_map: str = "eq7"
     vz_limit: float = VZ_MAX
+    collision_rule: str = "face"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "history", check_history(self.history))
         object.__setattr__(self, "collision_distance", check_collision_distance(self.collision_distance))
+        check_collision_rule(self.collision_rule)
         if self.proximity_penalty is not None:
             if not isinstance(self.proximity_penalty, ProximityPenalty):
                 raise ValueError(f"proximity_penalty must be a ProximityPenalty or None, got {self.proximity_penalty!r}")
@@ -95,6 +103,7 @@ class TaskSettings:
     def record(self) -> dict[str, Any]:
         """The settings as ``progress.json`` stores them (JSON values)."""
         return {"history": list(self.history), "collision_distance": self.collision_distance,
+                "collision_rule": self.collision_rule,
                 "proximity_penalty": None if self.proximity_penalty is None else asdict(self.proximity_penalty),
                 "privileged_critic": self.privileged_critic, "obstacle_memory": self.obstacle_memory,
                 "sensor": self.sensor, "action_map": self.action_map, "vz_limit": self.vz_limit}
@@ -103,11 +112,12 @@ class TaskSettings:
     def of_record(cls, record: dict) -> "TaskSettings":
         """The settings in a run's ``progress.json`` or a shipped policy's record (as a dict). A
         setting the record lacks is what runs made before it existed had: the paper's memoryless
-        state, Table I's collision distance, eq. 13's reward, eq. 9's critic of the state, no
+        state, Table I's collision distance measured to a pillar's face, eq. 13's reward, eq. 9's critic of the state, no
         obstacle memory, the old all-pixel sensor and eq. 7's action map with its v_z range; a penalty stored before ``over_pillars`` existed was measured in the plane."""
         penalty = record.get("proximity_penalty")
         return cls(history=tuple(record.get("history", ())),
                    collision_distance=record.get("collision_distance", COLLISION_DISTANCE),
+                   collision_rule=record.get("collision_rule", "face"),
                    proximity_penalty=None if penalty is None else ProximityPenalty(**{"over_pillars": False, **penalty}),
                    privileged_critic=record.get("privileged_critic", False),
                    obstacle_memory=record.get("obstacle_memory", False),
@@ -118,9 +128,14 @@ class TaskSettings:
         """The :func:`~mav_nav.task.pieces.make_env` arguments that make the actor's observation."""
         return {"history": self.history, "obstacle_memory": self.obstacle_memory, "camera": sensor_camera(self.sensor)}
 
+    def evaluation_kwargs(self) -> dict[str, Any]:
+        """The :func:`~mav_nav.task.pieces.make_env` arguments of an evaluation episode: the actor's
+        observation, judged under the run's collision rule at Table I's distance."""
+        return {**self.observation_kwargs(), "collision_rule": self.collision_rule}
+
     def env_kwargs(self) -> dict[str, Any]:
         """The :func:`~mav_nav.task.pieces.make_env` arguments of a training episode."""
-        return {**self.observation_kwargs(), "collision_distance": self.collision_distance,
+        return {**self.evaluation_kwargs(), "collision_distance": self.collision_distance,
                 "proximity_penalty": self.proximity_penalty, "critic_observation": self.privileged_critic}
 
     def differences(self, other: "TaskSettings") -> list[str]:
