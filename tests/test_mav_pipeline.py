@@ -25,6 +25,7 @@ from mav_nav.experiment.results import (PAPER_SUCCESS, add_to_digest, digest, ev
 from mav_nav.experiment.plots import variant_dashes
 from mav_nav.experiment.sweep import cell_finished, cell_status, check_cell_dirs, grid, run_sweep
 from mav_tiny import tiny_overrides, write_tiny_files
+from recorded import assert_matches_record
 
 CONFIGS = Path(__file__).resolve().parents[1] / "examples" / "mav_nav" / "configs"
 DEFAULT_ENVS = resolve().num_envs
@@ -530,8 +531,8 @@ def test_the_old_sensors_shipped_policies_fly_as_they_did_before_their_files_emb
     """The policies shipped before the Kinect sensor (``policies/old-sensor/``), on the first
     stored pairs: the code before run specs recorded each episode of both flown as one batch of four
     (tests/data/shipped-policies-first-pairs.json); flown again from their converted files, in a
-    batch of ``pairs``, every episode ends the same way after as many steps, as far (an episode's
-    actions do not depend on the other rows of its batch)."""
+    batch of ``pairs``, every episode ends the same way after as many steps, as far to the
+    recording's tolerance (an episode's actions do not depend on the other rows of its batch)."""
     from mav_nav.experiment.training import evaluate
 
     recorded = json.loads((Path(__file__).parent / "data" / "shipped-policies-first-pairs.json").read_text())
@@ -540,4 +541,4 @@ def test_the_old_sensors_shipped_policies_fly_as_they_did_before_their_files_emb
         before = before[:pairs]
         evaluate(POLICY_DIR / "old-sensor" / name, world, tmp_path / name, pairs=pairs)
         after = [json.loads(line) for line in open(tmp_path / name / f"episodes-{world}.jsonl")]
-        assert [{k: e[k] for k in before[0]} for e in after] == before, key
+        assert_matches_record([{k: e[k] for k in before[0]} for e in after], before)

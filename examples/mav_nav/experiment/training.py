@@ -57,7 +57,7 @@ def make_agent(spec: RunSpec) -> Learner:
     action map (4 rates → 3 velocities); a privileged critic also sees the env's critic
     observation (:mod:`mav_nav.task.surroundings`). The ``sb3-td3`` baseline acts on the
     velocities directly (:mod:`mav_nav.experiment.sb3_baseline`)."""
-    env = make_env(spec.curriculum[0].world, **spec.task.observation_kwargs(), critic_observation=spec.task.privileged_critic)
+    env = make_env(spec.curriculum[0].world, **spec.task.evaluation_kwargs(), critic_observation=spec.task.privileged_critic)
     try:
         if spec.agent == SB3_AGENT:
             return SB3TD3.create(env.observation_space, env.action_space, spec.config, spec.num_envs)
@@ -385,12 +385,14 @@ def load_for_inference(checkpoint: str | Path) -> Learner:
     return agent
 
 
-POLICY_ROW_MULTIPLE = 4
-"""An :class:`EvaluationPolicy` call computes a multiple of this many rows. Measured on this CPU's
-torch: the BLAS multiplies a matrix of 1 to 3 rows by another kernel than a taller one, and the
-vectorized sigmoid rounds the tail of a buffer that is not a whole number of vectors otherwise
-than the rest; the MAV actors' layers are 512 and 4 wide, so with rows in fours neither happens,
-and each row's actions are the same bits whichever rows share its call."""
+POLICY_BLOCK_ROWS = 4
+"""An :class:`EvaluationPolicy` computes its rows in calls of exactly this many. A matrix product's
+rounding depends on its shape, not on the values of the other rows: the BLAS multiplies 1 to 3
+rows by another kernel than a taller matrix, and on some CPUs (AVX-512) a 4-row product rounds a
+few rows otherwise than an 8- or 64-row one, while the vectorized sigmoid rounds the tail of a
+buffer that is not a whole number of vectors otherwise than the rest. With every call the same
+shape, a row's actions are the same bits on a given machine whichever rows share its call; across
+machines they may differ in the last bits (see the README's reproducibility paragraph)."""
 
 
 class EvaluationPolicy:
@@ -424,11 +426,11 @@ class EvaluationPolicy:
         """The actions of the rows in flight (all rows until :meth:`in_flight` says otherwise);
         the other rows' actions are zeros, which :func:`evaluate_pairs` ignores.
 
-        Only the rows in flight are computed, padded to a multiple of :data:`POLICY_ROW_MULTIPLE`
-        (spare rows repeat one in flight and draw from the spare generator): each row's actions
-        are then independent of the other rows, so an outcome does not depend on the batch or on
-        how many simulators fly it, and a demo flying 100 pairs on 12 simulators computes the 12
-        or fewer rows that count rather than 100 a call.
+        Only the rows in flight are computed, in blocks of :data:`POLICY_BLOCK_ROWS` (the last
+        padded with copies of its first row, which draw from the spare generator): each row's
+        actions are then independent of the other rows, so an outcome does not depend on the batch
+        or on how many simulators fly it, and a demo flying 100 pairs on 12 simulators computes the
+        12 or fewer rows that count rather than 100 a call.
         """
         if len(self.generators) != len(observations):
             raise RuntimeError(f"reset({len(observations)}) must be called before a batch of {len(observations)} episodes")
@@ -437,10 +439,13 @@ class EvaluationPolicy:
         actions = np.zeros((len(observations), *space.shape), dtype=space.dtype)
         if not rows:
             return actions
-        spares = -len(rows) % POLICY_ROW_MULTIPLE
-        generators = [self.generators[row] for row in rows] + [self._spare] * spares
-        computed = self.agent.predict(observations[rows + rows[:1] * spares], deterministic=True, generator=generators)[0]
-        actions[rows] = computed[:len(rows)]
+        for start in range(0, len(rows), POLICY_BLOCK_ROWS):
+            block = rows[start:start + POLICY_BLOCK_ROWS]
+            spares = POLICY_BLOCK_ROWS - len(block)
+            generators = [self.generators[row] for row in block] + [self._spare] * spares
+            computed = self.agent.predict(observations[block + block[:1] * spares], deterministic=True,
+                                          generator=generators)[0]
+            actions[block] = computed[:len(block)]
         return actions
 
 
