@@ -229,6 +229,36 @@ def test_a_training_collision_distance_ends_training_episodes_there_and_evaluati
     assert not (files / "closer" / "checkpoint.pt").exists()
 
 
+def test_a_run_records_its_collision_rule_trains_and_is_judged_by_it_and_refuses_another_on_resume(files, monkeypatch, capsys):
+    from mav_nav.experiment.results import digest_run
+
+    made = envs_made(monkeypatch, "collision_rule")
+    out = files / "eq13"
+    main(train_args(files, out, "--collision-rule", "eq13"))
+    assert stored(out, "task.collision_rule") == "eq13"
+    assert made == ["eq13"] * 5  # the agent's spaces and both stages' two training envs
+    assert "collision rule eq13" in digest_run(out)["variant"]
+    made.clear()
+    main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval")])
+    summary = json.loads((out / "eval" / "summary-eval-1.json").read_text())
+    assert made and set(made) == {"eq13"} and summary["collision_rule"] == summary["trained_collision_rule"] == "eq13"
+    made.clear()
+    main(["evaluate", "--checkpoint", str(out / "checkpoint.pt"), "--worlds", "eval-1", "--pairs", "1", "--out", str(out / "eval"),
+          "--collision", "face"])
+    assert set(made) == {"face"} and "[re-judged under 'face'; trained under 'eq13']" in capsys.readouterr().out
+    rejudged = json.loads((out / "eval" / "summary-eval-1-judged-face.json").read_text())
+    assert (rejudged["collision_rule"], rejudged["trained_collision_rule"]) == ("face", "eq13")
+    assert json.loads((out / "eval" / "summary-eval-1.json").read_text()) == summary  # its own judgment is kept
+    with pytest.raises(SystemExit, match='these differ: task.collision_rule: "eq13" → "face"'):
+        main(train_args(files, out, "--resume", "--collision-rule", "face"))
+    with pytest.raises(ValueError, match='these differ: task.collision_rule: "eq13" → "face"'):
+        train(out, tiny_spec(files), resume=True)
+    with pytest.raises(SystemExit):
+        main(train_args(files, files / "centre", "--collision-rule", "centre"))
+    assert not (files / "centre").exists()
+    assert digest_run(files / "eq13")["collision_rule"] == "eq13"
+
+
 def test_a_proximity_penalty_shapes_the_training_reward_and_not_the_evaluation(files, monkeypatch):
     from mav_nav.experiment import training
     from mav_nav.task.reward import ProximityPenalty
