@@ -1,9 +1,11 @@
 """What the camera has seen: a map of the obstacle points behind the depth images, for the actor.
 
-Not in the paper, whose state is memoryless. The forward camera sees 58°, and most collisions
-of the trained policies are near misses of pillars that had left its view (the README's failure
-modes); a probe found that no history of observations tells where such a pillar is (sides
-R² ≤ 0.12, ``examples/mav_nav/studies/memory_probe.py``). This module keeps that knowledge explicitly: every
+Not in the paper, whose state is memoryless. The forward camera sees 58°, and many collisions
+of the trained policies are with pillars that had left its view (with the Kinect sensor, 31 of the
+68 collisions in 100 eval-1 episodes of the memoryless ``paper`` preset's DDPG with TD3's update:
+docs/results.md §2.6); a probe of the old sensor's policies found that no history of observations
+tells where such a pillar is (sides R² ≤ 0.12, an old-sensor figure: docs/archive/old-sensor.md
+§3.6, ``examples/mav_nav/studies/memory_probe.py``). This module keeps that knowledge explicitly: every
 depth image's hits go into a 2D grid over the arena (each cell keeps the highest point seen in
 it), and the actor reads, per body-frame sector, how near the nearest remembered obstacle is.
 

@@ -1,7 +1,7 @@
 """What the camera does not see: the obstacles all round the MAV, for an asymmetric critic.
 
-Not in the paper. The forward camera sees 58°, and most collisions of the trained policies are
-near misses of pillars that had left its view (the README's failure modes). A critic trained in
+Not in the paper. The forward camera sees 58°, and many collisions of the trained policies are
+with pillars that had left its view (docs/results.md §2.6, §3.12). A critic trained in
 simulation may know more than the sensor: given the obstacles beside and behind the MAV, it can
 value a turn into one the actor no longer sees, and its gradient (eq. 11) teaches the actor,
 which still acts on the observation alone, to avoid it.
@@ -35,7 +35,8 @@ def surroundings(world: World, position: tuple[float, float, float], yaw: float,
     Obstacles are those Fig. 6's judgment counts at the MAV's height (:func:`counted_pillars`
     and the walls), each by its point nearest to the MAV: the one a collision would touch.
     The MAV's height is left out: with it, the first two runs' actors were pinned within 300
-    training episodes, one climbing out of the band on every episode (the README's results).
+    training episodes, one climbing out of the band on every episode (old-sensor runs:
+    docs/archive/old-sensor.md §3.6).
     """
     x, y, z = position
     points = [nearest_point_of_footprint(x, y, p) for _, p in counted_pillars(world, z)]

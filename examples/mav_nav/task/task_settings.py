@@ -22,8 +22,10 @@ from mav_nav.sim.worlds import COLLISION_DISTANCE
 
 # Not in the paper, whose state is memoryless: the observations of 1, 2 and 4 s before (at 10 Hz)
 # let a policy remember a pillar its 58° camera has lost sight of while still within collision
-# distance. Scripted reflexes fly 63 % of eval-1 with such memory and 16 % without, and every
-# memoryless RL run stayed near 20 % (the README's Neuro-Planner results, "Why the history").
+# distance. With the task's Kinect sensor the scripted reflexes fly 90 % / 99 % of eval-1 / eval-2
+# with a 4 s memory of an obstacle's side and 33 % / 33 % without, and no memoryless RL run flies
+# more than 38 % of any evaluation world (docs/results.md §1.1, §2.5, §2.6). The runs that set this
+# default used the old sensor (docs/archive/old-sensor.md §3.3).
 DEFAULT_HISTORY: tuple[int, ...] = (10, 20, 40)
 # The actor's action maps by name: eq. 7 (the paper's), or one rate per velocity onto its range.
 ACTION_MAPS: tuple[str, ...] = ("eq7", "box")
