@@ -6,8 +6,8 @@
 
 Every run evaluates 10 deterministic episodes (fixed evaluation seeds, a fixed encoder
 generator) every ``--eval-every`` steps, checkpoints at the same points, and resumes from its
-checkpoint if it was stopped; finished runs are skipped. Per-task hyperparameters are in
-``benchmarks/configs/pendulum.json``. Results: ``benchmarks/results/pendulum/<agent>-seed<k>.json``.
+checkpoint if it was stopped; finished runs are skipped. Hyperparameters: the library's
+``AgentConfig.preset("small-task", agent)``. Results: ``benchmarks/results/pendulum/<agent>-seed<k>.json``.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ def run(agent_name: str, seed: int, steps: int, eval_every: int, out_dir: Path, 
             # stopped between the checkpoint and its progress file: evaluate the checkpoint now
             progress["evaluations"].append({"step": agent.num_timesteps, "mean_return": evaluate(agent)})
     else:
-        config = AgentConfig.from_json(HERE / "configs" / "pendulum.json", agent_name).replace(seed=seed)
+        config = AgentConfig.preset("small-task", agent_name, seed=seed)
         agent = cls(env.observation_space, env.action_space, config)
         progress = {"evaluations": [], "train_seconds": 0.0}
     while agent.num_timesteps < steps:

@@ -3,7 +3,7 @@
     python -m benchmarks.sb3_pendulum --json benchmarks/results/sb3-pendulum.json   # 3 seeds × 30 000 steps
     python -m benchmarks.sb3_pendulum --seeds 0 --steps 2000                         # a smoke run
 
-Both learners train the same spiking actor, the "hddpg" entry of ``benchmarks/configs/pendulum.json``
+Both learners train the same spiking actor, ``AgentConfig.preset("small-task", "hddpg")``
 (10 Gaussian receptive fields per observation dimension, 256-256 TS-LIF hidden layers, 5 rate
 channels per torque polarity, T = 5, stbp), against twin 256-256 critics with the same learning
 rates, γ, τ, batch, buffer and random warm-up, and TD3's update: clipped double-Q, target policy
@@ -42,16 +42,14 @@ import torch
 from spikerl.agents import HDDPG, AgentConfig, evaluate_episodes
 from spikerl.agents.checkpoint import atomic_write_json
 
-HERE = Path(__file__).resolve().parent
 TARGET = -200.0
 EVAL_EPISODES, EVAL_SEED = 10, 10_000
 
 
 def hddpg_config(seed: int, target_noise_std: float, target_noise_clip: float) -> AgentConfig:
-    """The Pendulum HDDPG of ``configs/pendulum.json`` with TD3's update."""
-    return AgentConfig.from_json(HERE / "configs" / "pendulum.json", "hddpg").replace(
-        twin_critics=True, target_noise_std=target_noise_std, target_noise_clip=target_noise_clip, policy_delay=2,
-        seed=seed)
+    """The Pendulum HDDPG of the "small-task" preset with TD3's update."""
+    return AgentConfig.preset("small-task", "hddpg", twin_critics=True, target_noise_std=target_noise_std,
+                              target_noise_clip=target_noise_clip, policy_delay=2, seed=seed)
 
 
 def sb3_settings(config: AgentConfig) -> dict:

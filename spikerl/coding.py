@@ -12,7 +12,8 @@ import numpy as np
 import torch
 
 from spikerl.randomness import draw
-from spikerl.validation import check_finite, check_int, check_positive, check_rates, check_spikes
+from spikerl.validation import (check_finite, check_fits, check_generator, check_int, check_positive, check_rates,
+                                check_real_array, check_spikes)
 
 
 def uniform_encode(
@@ -33,9 +34,10 @@ def uniform_encode(
     check_int("time_steps", time_steps)
     check_rates("normalized_state", normalized_state)
     batch, channels = normalized_state.shape
+    check_generator("generator", generator, batch)
+    check_fits("time_steps", time_steps, (time_steps, batch, channels), normalized_state.dtype, normalized_state.device,
+               "the [T, B, N] spike train")
     if isinstance(generator, Sequence):
-        if len(generator) != batch:
-            raise ValueError(f"generator must be one torch.Generator or {batch} of them (one per row), got {len(generator)}")
         draws = torch.stack([draw(torch.rand, (time_steps, channels), g, normalized_state) for g in generator], dim=1)
     else:
         draws = draw(torch.rand, (batch, time_steps, channels), generator, normalized_state).transpose(0, 1)
@@ -56,6 +58,8 @@ def bipolar(x: torch.Tensor, scale: torch.Tensor | float) -> torch.Tensor:
     For ``x`` of shape ``[..., N]`` the result is ``[..., 2N]`` with each element's positive and
     negative channel side by side, as eq. 2 orders φ, v_yaw and v_z.
     """
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"x must be a torch.Tensor of signed values [..., N], got {type(x).__name__} (torch.as_tensor converts an array)")
     if isinstance(scale, torch.Tensor):
         if not bool((torch.isfinite(scale) & (scale > 0)).all()):
             raise ValueError(f"scale must be finite and > 0, got {scale}")
@@ -76,8 +80,8 @@ class BoxNormalizer:
     """
 
     def __init__(self, low: Sequence[float] | np.ndarray, high: Sequence[float] | np.ndarray, out_of_bounds: str = "raise"):
-        low_t = torch.as_tensor(np.asarray(low, dtype=np.float64).reshape(-1))
-        high_t = torch.as_tensor(np.asarray(high, dtype=np.float64).reshape(-1))
+        low_t = torch.as_tensor(check_real_array("low", low, "(a Box's lower bounds)").reshape(-1))
+        high_t = torch.as_tensor(check_real_array("high", high, "(a Box's upper bounds)").reshape(-1))
         if low_t.shape != high_t.shape:
             raise ValueError(f"low and high must have the same shape, got {tuple(low_t.shape)} and {tuple(high_t.shape)}")
         if low_t.numel() == 0:

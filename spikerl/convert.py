@@ -12,6 +12,7 @@ buffer, so a run resumes from it exactly as from the original.
 from __future__ import annotations
 
 import argparse
+import pickle
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -20,7 +21,7 @@ import numpy as np
 import torch
 
 from spikerl.agents.agent import AGENT_CLASSES, CHECKPOINT_FORMAT, ActorCriticAgent
-from spikerl.agents.checkpoint import CheckpointError
+from spikerl.agents.checkpoint import SB3_ZIP_MESSAGE, CheckpointError, is_sb3_model_zip
 from spikerl.agents.replay import FIELDS as REPLAY_FIELDS
 from spikerl.coding import coding_spec
 
@@ -70,7 +71,12 @@ def convert(old: str | Path, new: str | Path) -> ActorCriticAgent:
     old, new = Path(old), Path(new)
     if not old.is_file():
         raise FileNotFoundError(f"checkpoint {str(old)!r} does not exist")
-    data = torch.load(old, map_location="cpu", weights_only=False)  # the one guarded unpickling: see WARNING
+    if is_sb3_model_zip(old.read_bytes()):
+        raise CheckpointError(SB3_ZIP_MESSAGE.format(path=old))
+    try:
+        data = torch.load(old, map_location="cpu", weights_only=False)  # the one guarded unpickling: see WARNING
+    except (RuntimeError, EOFError, pickle.UnpicklingError) as error:
+        raise CheckpointError(f"{old} is not a checkpoint of spikerl's old format: {error}") from None
     record, tensors = legacy_record(data)
     kind = record["agent_class"]
     if kind not in AGENT_CLASSES:

@@ -247,6 +247,52 @@ def test_batched_predict_equals_per_sample(cls):
     assert env.action_space.contains(single[0])
 
 
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+@pytest.mark.parametrize("observation, message", [
+    ("abc", r"observation must be real numbers of shape \(3,\) or \(B, \*\(3,\)\), got a str of dtype <U3"),
+    (["a", "b", "c"], r"observation must be real numbers of shape \(3,\) .*got a list of dtype <U1"),
+    ([[0.0, 0.0, 0.0], [0.0, 0.0]], r"observation must be real numbers of shape \(3,\) .*as an array or lists of "
+                                    r"equal length; got a list that numpy cannot read as an array"),
+    (np.array([0.1, 0.2, 0.3]) + 1j, r"observation must be real numbers .*got a ndarray of dtype complex128"),
+])
+def test_predict_refuses_strings_and_ragged_lists_naming_the_observation(cls, observation, message):
+    with pytest.raises(ValueError, match=message):
+        make(cls, pendulum()).predict(observation)
+
+
+@pytest.mark.parametrize("generator, error, message", [
+    ([torch.Generator(), torch.Generator()], ValueError, r"generator must be None, one torch.Generator or 1 of them "
+                                                          r"\(one per row\), got a sequence of 2"),
+    (5, TypeError, r"generator must be None, one torch.Generator or 1 of them \(one per row\), got int 5"),
+    ("abc", TypeError, "generator must be .*, got str 'abc'"),
+    (["x"], TypeError, "generator\\[0\\] must be a torch.Generator, got str 'x'"),
+])
+def test_ddpg_and_hddpg_refuse_the_same_generators_in_predict(generator, error, message):
+    env = pendulum()
+    obs = env.observation_space.sample()
+    for cls in (DDPG, HDDPG):  # an ANN actor draws nothing in deterministic predict, and still refuses
+        with pytest.raises(error, match=message):
+            make(cls, env).predict(obs, generator=generator)
+    assert make(DDPG, env).predict(obs, generator=[torch.Generator()])[0].shape == (1,)  # one per row is fine
+
+
+def test_save_to_a_directory_says_a_file_path_is_needed_and_writes_nothing(tmp_path, monkeypatch):
+    agent = make(DDPG, pendulum())
+    monkeypatch.setattr(agent_module, "save_checkpoint", lambda *a: pytest.fail("the checkpoint was made first"))
+    for save in (agent.save, agent.save_policy):
+        with pytest.raises(IsADirectoryError, match=f"path must be a file path, got '{tmp_path}', which is a "
+                                                    f"directory; name a file in it"):
+            save(tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("tau", [0.0, -0.1, 1.5])
+def test_a_tau_that_would_leave_the_targets_still_or_overshoot_is_refused(tau):
+    with pytest.raises(ValueError, match=rf"tau must lie in \(0, 1\], got {tau}"):
+        AgentConfig(tau=tau)
+    assert AgentConfig(tau=1.0).tau == 1.0  # a hard copy every update is a valid η
+
+
 @pytest.mark.parametrize("backend", ["bptt", "slayer", "stbp"])
 def test_hddpg_trains_with_every_backend(backend, tmp_path):
     agent = make(HDDPG, pendulum(), backend=backend)
@@ -398,7 +444,7 @@ def test_config_validation_and_json(tmp_path):
     ({"seed": -1}, ValueError, "seed must be an int >= 0, got -1"),
     ({"check_inputs": "no"}, TypeError, "check_inputs must be a bool, got 'no'"),
     ({"actor_lr": float("nan")}, ValueError, "actor_lr must be finite and > 0, got nan"),
-    ({"tau": float("inf")}, ValueError, r"tau must lie in \[0, 1\], got inf"),
+    ({"tau": float("inf")}, ValueError, r"tau must lie in \(0, 1\], got inf"),
     ({"threshold": float("inf")}, ValueError, "threshold"),
 ])
 def test_config_refuses_values_that_would_train_wrongly_or_crash_later(fields, error, message):
@@ -620,3 +666,70 @@ def test_the_actor_update_leaves_the_critic_gradient_its_own_loss_made(monkeypat
     after_actor = [p.grad for p in agent.critic.parameters()]
     assert all(torch.equal(a, b) for a, b in zip(steps[0], after_actor))  # the actor's pass added nothing
     assert all(p.requires_grad for p in agent.critic.parameters())
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_sb3s_evaluate_policy_flies_an_agent_through_predicts_sb3_signature(cls):
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    env = pendulum(steps=20)
+    agent = make(cls, env)
+    mean, std = evaluate_policy(agent, env, n_eval_episodes=2)
+    assert np.isfinite(mean) and np.isfinite(std)
+    obs, _ = env.reset(seed=0)
+    generator = lambda: torch.Generator().manual_seed(1)
+    positional, state = agent.predict(obs, None, None, True, generator())
+    assert state is None and np.array_equal(positional, agent.predict(obs, generator=generator())[0])
+    marker = object()  # a memoryless actor hands back the state it is given
+    assert agent.predict(obs, state=marker, episode_start=np.array([True]))[1] is marker
+
+
+def test_predict_on_what_env_reset_returns_says_to_pass_the_observation():
+    env = pendulum()
+    with pytest.raises(TypeError, match=r"observation is a tuple \(observation, info\), as env.reset\(\) returns"):
+        make(DDPG, env).predict(env.reset(seed=0))
+
+
+def test_numpy_values_in_a_config_seed_train_and_save_like_python_ones(tmp_path):
+    env = pendulum()
+    plain = make(HDDPG, env, seed=3, actor_hidden=(16,), actor_lr=1e-3)
+    numpy = make(HDDPG, env, seed=np.int64(3), actor_hidden=np.array([16]), actor_lr=np.float64(1e-3))
+    assert numpy.config == plain.config and type(numpy.config.seed) is int
+    for a, b in zip(plain.actor.parameters(), numpy.actor.parameters()):
+        assert torch.equal(a, b)
+    numpy.learn(pendulum(), 40, progress_bar=False)
+    numpy.save(tmp_path / "numpy.safetensors")
+    json.dumps(numpy.config.to_dict())  # JSON-safe, as documented
+    assert HDDPG.load(tmp_path / "numpy.safetensors").config.seed == 3
+
+
+def test_seed_none_draws_a_fresh_seed_that_the_checkpoint_keeps(tmp_path):
+    env = pendulum()
+    first, second = make(DDPG, env, seed=None), make(DDPG, env, seed=None)
+    assert isinstance(first.config.seed, int) and first.config.seed != second.config.seed
+    assert not torch.equal(next(first.actor.parameters()), next(second.actor.parameters()))
+    first.save(tmp_path / "first.safetensors")
+    again = make(DDPG, env, seed=DDPG.load(tmp_path / "first.safetensors").config.seed)  # the run repeats
+    assert torch.equal(next(first.actor.parameters()), next(again.actor.parameters()))
+    assert first.config.replace(batch_size=8).seed == first.config.seed  # a copy keeps the drawn seed
+
+
+@pytest.mark.parametrize("field", ["actor_hidden", "critic_hidden"])
+def test_a_hidden_width_that_is_not_a_sequence_is_refused_by_name(field):
+    with pytest.raises(TypeError, match=rf"{field} must be a sequence of ints such as \(64, 64\), got int 64"):
+        AgentConfig(**{field: 64})
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_an_agent_of_an_unbounded_observation_space_saves_and_loads(cls, tmp_path):
+    from spikerl.coding import BoxNormalizer
+
+    space = gym.spaces.Box(np.array([-np.inf, -1.0, 0.0]), np.array([np.inf, 1.0, np.inf]), dtype=np.float32)
+    agent = cls(space, gym.spaces.Box(-1.0, 1.0, (1,)), AgentConfig(**TINY),
+                normalizer=BoxNormalizer([-10.0, -1.0, 0.0], [10.0, 1.0, 5.0], out_of_bounds="clip"))
+    agent.save(tmp_path / "unbounded.safetensors")
+    loaded = cls.load(tmp_path / "unbounded.safetensors")
+    assert loaded.observation_space == space
+    obs = np.array([[-30.0, 0.5, 2.0], [3.0, -0.2, 9.0]], np.float32)
+    seeded = lambda: torch.Generator().manual_seed(0)
+    np.testing.assert_array_equal(loaded.predict(obs, generator=seeded())[0], agent.predict(obs, generator=seeded())[0])

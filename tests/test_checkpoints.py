@@ -215,6 +215,9 @@ def lying(tmp_path: Path, agent, change) -> Path:
     (lambda r, t: t.__setitem__("generator", torch.zeros(3, dtype=torch.uint8)), r"generator must be a torch.uint8 state"),
     (lambda r, t: r.update(rng={"bit_generator": "MT19937"}), r"rng is not a PCG64 state"),
     (lambda r, t: r.update(format=7), r"not a spikerl agent checkpoint of format 2 \(found format 7\)"),
+    # the same bytes read as other numbers: only the dtype tells
+    (lambda r, t: t.__setitem__("modules/actor/net.layers.0.weight", t["modules/actor/net.layers.0.weight"].view(torch.int32)),
+     r"actor: net.layers.0.weight is torch.int32 in the checkpoint but torch.float32 here"),
 ])
 def test_a_checkpoint_that_lies_is_refused_whole_and_leaves_the_agent_untouched(tmp_path, change, message):
     agent = trained()
@@ -226,6 +229,46 @@ def test_a_checkpoint_that_lies_is_refused_whole_and_leaves_the_agent_untouched(
     assert_unchanged(before, other)
     with pytest.raises(CheckpointError, match=message):
         HDDPG.load(path)
+
+
+@pytest.mark.parametrize("field, network", [("actor_hidden", "actor"), ("critic_hidden", "critic")])
+def test_a_forged_width_is_refused_before_anything_is_built(tmp_path, field, network):
+    # 10**9 units: building it would try to allocate about 24 GB
+    path = lying(tmp_path, trained(), lambda r, t: r["config"].update({field: [10**9]}))
+    with pytest.raises(CheckpointError, match=rf"lying.pt .*config.{field} is \[1000000000\] but the file's {network} "
+                                              r"weights have hidden widths \[8\]"):
+        load_agent(path)
+
+
+def test_a_policy_file_naming_a_critic_wider_than_any_tensor_confirms_is_refused(tmp_path):
+    trained().save_policy(tmp_path / "policy.pt")
+    record, tensors = read_checkpoint(tmp_path / "policy.pt")
+    record["config"]["critic_hidden"] = [10**9]
+    with pytest.raises(CheckpointError, match=r"config.critic_hidden is \[1000000000\]: wider than 4096 for a critic the "
+                                              "file does not hold"):
+        load_agent(save_checkpoint(tmp_path / "wide.pt", record, tensors))
+    record["config"]["critic_hidden"] = [32]  # a narrower fresh critic is the file's to choose
+    assert load_agent(save_checkpoint(tmp_path / "narrow.pt", record, tensors)).config.critic_hidden == (32,)
+
+
+def test_a_file_without_a_checksum_is_refused_unless_trusted_then_given_one(tmp_path):
+    from spikerl.agents.checkpoint import RECORD_KEY, add_checksum
+
+    agent = trained()
+    agent.save(tmp_path / "good.pt")
+    record, tensors = read_checkpoint(tmp_path / "good.pt")
+    bare = tmp_path / "bare.pt"
+    bare.write_bytes(safetensors.torch.save(tensors, metadata={RECORD_KEY: json.dumps(record)}))
+    for load in (lambda: load_agent(bare), lambda: agent.load_parameters(bare)):
+        with pytest.raises(CheckpointError, match=r"bare.pt has no 'sha256' checksum, so it cannot be verified; .*add_checksum"):
+            load()
+    assert read_checkpoint(bare, trust_unverified=True)[0] == record
+    add_checksum(bare)
+    loaded = load_agent(bare)
+    assert all(torch.equal(a, b) for a, b in zip(loaded.actor.parameters(), agent.actor.parameters()))
+    before = bare.read_bytes()
+    add_checksum(bare)  # a verified file is left as it is
+    assert bare.read_bytes() == before
 
 
 def test_several_problems_are_named_together(tmp_path):

@@ -121,6 +121,27 @@ def test_encoder_state_validated(state, error):
         uniform_encode(state, 4)
 
 
+@pytest.mark.parametrize("generator, message", [
+    (42, r"generator must be None, one torch.Generator or 2 of them \(one per row\), got int 42"),
+    ("abc", r"generator must be None, one torch.Generator or 2 of them \(one per row\), got str 'abc'"),
+    ("ab", r"got str 'ab'"),  # as long as the batch: still not generators
+    ([torch.Generator(), 7], r"generator\[1\] must be a torch.Generator, got int 7"),
+])
+def test_encoder_refuses_a_generator_that_is_not_one_naming_it(generator, message):
+    with pytest.raises(TypeError, match=message):
+        uniform_encode(torch.full((2, 3), 0.5), 5, generator)
+
+
+def test_encoder_refuses_time_steps_whose_spikes_would_not_fit_before_drawing(monkeypatch):
+    import spikerl.coding as coding
+
+    monkeypatch.setattr(coding, "draw", lambda *a: pytest.fail("the draws were allocated first"))
+    with pytest.raises(ValueError, match=r"time_steps=1000000000000 would make the \[T, B, N\] spike train of shape "
+                                         r"\[1000000000000, 2, 3\] \(torch.float64\) take 48.0 TB, more than the .* "
+                                         r"of memory of cpu; time_steps must be smaller"):
+        uniform_encode(torch.full((2, 3), 0.5, dtype=F64), 10**12)
+
+
 # --------------------------------------------------------------------------------------------
 # bipolar (eq. 2)
 # --------------------------------------------------------------------------------------------
@@ -172,6 +193,11 @@ def test_bipolar_refuses_bad_scale(scale):
 def test_bipolar_refuses_non_finite_input():
     with pytest.raises(ValueError, match=r"\bx\b"):
         bipolar(torch.tensor([[float("nan"), 0.5]]), 1.0)
+
+
+def test_bipolar_refuses_an_array_naming_x():
+    with pytest.raises(TypeError, match=r"x must be a torch.Tensor of signed values \[\.\.\., N\], got ndarray"):
+        bipolar(np.ones(3), 1.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -558,6 +584,18 @@ def test_a_normalizer_needs_a_dimension_and_a_span_that_does_not_overflow():
         BoxNormalizer([0.0, -1e308], [1.0, 1.5e308])
     wide = BoxNormalizer([-1e308], [1e308])  # symmetric: two bipolar channels, no span needed
     assert wide(np.array([[1e308]])).tolist() == [[1.0, 0.0]]
+
+
+@pytest.mark.parametrize("cls", [BoxNormalizer, PopulationNormalizer])
+@pytest.mark.parametrize("low, high, message", [
+    (np.array(["a", "b"]), np.array([1.0, 1.0]), r"low must be real numbers \(a Box's lower bounds\), got a ndarray of dtype <U1"),
+    (np.zeros(2), "ab", r"high must be real numbers \(a Box's upper bounds\), got a str of dtype <U2"),
+    ([[0.0], [0.0, 1.0]], [1.0, 1.0], r"low must be real numbers .*as an array or lists of equal length"),
+    (np.array([]), np.array([]), "low and high must bound at least one dimension, got empty bounds"),
+])
+def test_normalizers_refuse_string_ragged_or_empty_bounds_by_name(cls, low, high, message):
+    with pytest.raises(ValueError, match=message):
+        cls(low, high)
 
 
 def test_codings_round_trip_through_their_json_spec():

@@ -114,6 +114,23 @@ def test_the_compile_cache_folder_is_the_users_choice_first(monkeypatch, tmp_pat
     assert use_persistent_compile_cache() == str(tmp_path / "mine")
 
 
+AGENT_FIRST = """
+import json, os
+import numpy as np
+from gymnasium import spaces
+from spikerl.agents import HDDPG
+HDDPG(spaces.Box(-1, 1, (3,), np.float32), spaces.Box(-1, 1, (1,), np.float32), actor_hidden=(8,), critic_hidden=(8,))
+print(json.dumps({"cache": os.environ.get("TORCHINDUCTOR_CACHE_DIR")}))
+"""
+
+
+def test_a_process_whose_first_torch_work_is_an_agent_compiles_into_the_persistent_cache(tmp_path):
+    # the agent's fused Adam would otherwise point inductor at the temp folder before any
+    # spiking layer asks for the persistent one
+    result, _ = run_script(AGENT_FIRST, tmp_path)
+    assert result["cache"] == str(tmp_path / "spikerl" / "torchinductor")
+
+
 def test_a_failure_the_eager_loop_shares_is_raised_not_swallowed():
     def broken(*args):
         raise ValueError("bad input")

@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -229,6 +230,25 @@ def test_camera_config_validation():
     with pytest.raises(TypeError, match="camera height must be an int >= 1, got float 48.0"):
         CameraConfig(height=48.0)
     assert CameraConfig(width=96, height=48, grid=(2, 6)).patches == 12
+
+
+@pytest.mark.parametrize("grid, error, message", [
+    ((3,), ValueError, r"camera grid must be \(rows, cols\), two ints such as \(3, 4\), got \(3,\)"),
+    ((3, 4, 1), ValueError, r"camera grid must be \(rows, cols\), .*got \(3, 4, 1\)"),
+    (12, ValueError, r"camera grid must be \(rows, cols\), .*got 12"),
+    ("34", ValueError, r"camera grid must be \(rows, cols\), .*got '34'"),
+    ((3, 4.0), TypeError, r"camera grid\[1\] must be an int >= 1, got float 4.0"),
+])
+def test_a_grid_that_is_not_two_ints_is_refused_by_name(grid, error, message):
+    with pytest.raises(error, match=message):
+        CameraConfig(grid=grid)
+    assert CameraConfig(grid=[2, 6]) == CameraConfig(grid=(2, 6))  # a JSON list stands for the pair
+
+
+@pytest.mark.parametrize("sensor", [["kinect"], None, 3])
+def test_a_sensor_that_is_not_a_name_is_refused_naming_the_sensors(sensor):
+    with pytest.raises(ValueError, match=rf"sensor must be one of \['all-pixels', 'kinect', .*\], got {re.escape(repr(sensor))}"):
+        sensor_camera(sensor)
 
 
 def test_vehicle_does_not_see_itself():

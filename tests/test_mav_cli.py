@@ -413,6 +413,21 @@ def test_a_user_error_prints_one_line_and_exits_2(files, capsys):
     assert not (files / "r").exists() and not (files / "e").exists()
 
 
+def test_ship_beside_a_corrupt_policies_json_names_it_and_writes_nothing(files, capsys):
+    out, policies = files / "run", files / "P"
+    main(train_args(files, out, episodes=(1,)))
+    policies.mkdir()
+    for content, message in [("{not json", r"P/policies.json is not valid JSON \(Expecting .*\); repair or remove it"),
+                             ("[1, 2]", r"P/policies.json must hold a JSON object of policy file name -> record, got a list")]:
+        (policies / "policies.json").write_text(content)
+        refused(capsys, ["ship", "--run", str(out), "--out", str(policies / "x.pt"), "--command-line", "x"], message)
+        assert sorted(p.name for p in policies.iterdir()) == ["policies.json"]  # no x.pt, no temporary file
+        assert (policies / "policies.json").read_text() == content
+    (policies / "policies.json").unlink()
+    main(["ship", "--run", str(out), "--out", str(policies / "x.pt"), "--command-line", "x"])
+    assert set(json.loads((policies / "policies.json").read_text())) == {"x.pt"}
+
+
 def test_debug_shows_the_traceback_of_a_user_error(files, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["--debug", "train", "--curriculum", "nowhere:1", "--out", str(files / "r"), "--no-progress"])

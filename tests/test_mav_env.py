@@ -146,6 +146,43 @@ def test_bad_actions(env, action, message):
         env.step(action)
 
 
+def test_a_complex_action_is_refused_not_stripped_of_its_imaginary_part(env):
+    env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's ComplexWarning would be the only sign of a dropped part
+        with pytest.raises(ValueError, match=r"action must be real numbers \(v_xy, v_yaw, v_z\), got a ndarray of dtype complex128"):
+            env.step(np.array([0.3, 0.0, 0.0]) + 0.1j)
+    assert env.step(np.array([0.3, 0.0, 0.0]))[4]["steps"] == 1  # the refused step did not count
+
+
+@pytest.mark.parametrize("seed, error, message", [
+    (-1, ValueError, "seed must be an int >= 0, got -1"),
+    ("a", TypeError, "seed must be an int >= 0, got str 'a'"),
+    (1.5, TypeError, "seed must be an int >= 0, got float 1.5"),
+])
+def test_a_bad_reset_seed_is_refused_by_name(env, seed, error, message):
+    with pytest.raises(error, match=message):
+        env.reset(seed=seed)
+    assert env.reset(seed=np.int64(3))[1]["steps"] == 0  # a numpy integer is an int
+
+
+def test_a_start_or_goal_outside_a_wall_less_arena_is_refused():
+    from mav_nav.sim.worlds import world_to_dict
+
+    data = world_to_dict(load_world("train-1"))
+    data["arena"]["walls"] = False  # no wall to collide with: only the arena's bounds refuse a start out there
+    e = MAVNavEnv(data)
+    try:
+        with pytest.raises(ValueError, match=r"start must lie inside the arena x∈\[-6.0, 6.0\], y∈\[-6.0, 6.0\] of "
+                                             r"world 'train-1', got \[50.0, 50.0, 0.0\]"):
+            e.reset(options={"start": [50, 50, 0], "goal": [1.0, 1.0, 1.0]})
+        with pytest.raises(ValueError, match=r"goal must lie inside the arena .*got \[1.0, -7.0, 1.0\]"):
+            e.reset(options={"start": [1.0, 1.0, 0.0], "goal": [1.0, -7.0, 1.0]})
+        assert e.reset(options={"start": [1.0, 1.0, 0.0], "goal": [-3.0, -3.0, 1.0]})[1]["steps"] == 0
+    finally:
+        e.close()
+
+
 def test_rounding_overshoot_of_eq7_is_clamped_before_the_simulator(env, monkeypatch):
     env.reset(seed=0)
     sent = []
@@ -315,6 +352,40 @@ def test_bad_history_is_refused_before_the_simulator_connects(history, monkeypat
     monkeypatch.setattr(env_module, "MAVSimulator", lambda *a, **k: pytest.fail("the simulator was made first"))
     with pytest.raises(ValueError, match="history must be strictly increasing step offsets >= 1"):
         make_env("train-1", history=history)
+
+
+@pytest.mark.parametrize("history", [5, "10", None, 2.0])
+def test_a_history_that_is_not_a_sequence_says_it_must_be_one(history, monkeypatch):
+    from mav_nav.task import env as env_module
+    from mav_nav.task.pieces import make_env
+
+    monkeypatch.setattr(env_module, "MAVSimulator", lambda *a, **k: pytest.fail("the simulator was made first"))
+    with pytest.raises(ValueError, match=rf"history must be a sequence of ints, strictly increasing step offsets >= 1 "
+                                         rf"such as \(10, 20, 40\) or \(\) for none, got {type(history).__name__}"):
+        make_env("train-1", history=history)
+
+
+@pytest.mark.parametrize("history, max_steps, bound", [((10**7,), DEFAULT_MAX_STEPS, 1200), ((10, 1201), DEFAULT_MAX_STEPS, 1200),
+                                                        ((1201,), 25, 1200), ((2001,), 2000, 2000)])
+def test_a_history_lag_longer_than_any_episode_is_refused_before_the_simulator_connects(history, max_steps, bound,
+                                                                                       monkeypatch):
+    from mav_nav.task import env as env_module
+    from mav_nav.task.pieces import ObservationHistory, make_env
+
+    monkeypatch.setattr(env_module, "MAVSimulator", lambda *a, **k: pytest.fail("the simulator was made first"))
+    with pytest.raises(ValueError, match=rf"history offsets must be at most {bound} steps, the longer of the episode's "
+                                         rf"step limit max_steps={max_steps} and the task's 1200 \(a longer lag only ever "
+                                         rf"repeats the episode's first observation\), got \[{', '.join(map(str, history))}\]"):
+        make_env("train-1", history=history, max_steps=max_steps)
+    monkeypatch.undo()
+    core = MAVNavEnv("train-1", max_steps=max_steps)
+    try:
+        with pytest.raises(ValueError, match=f"history offsets must be at most {bound} steps"):
+            ObservationHistory(core, history)  # the wrapper, composed by hand, keeps the same bound
+        # a policy of the task's lags is still flown in a short episode (a quick evaluation, a test)
+        assert ObservationHistory(core, (10, bound)).history == (10, bound)
+    finally:
+        core.close()
 
 
 def test_the_core_env_is_the_papers_memoryless_state_and_takes_no_departures():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pickle
 import os
 import shutil
 import signal
@@ -53,7 +54,8 @@ def test_an_interrupted_sweep_resumes_training_each_cell_once_as_train_would(tmp
     assert not all(curriculum_finished(root / c.name) for c in cells), "the sweep finished before it was interrupted"
     again = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stdout + again.stderr
-    assert "restoring" in again.stdout and "2 of 2 cells complete" in again.stdout  # Tune's own experiment, restored
+    assert "2 of 2 cells complete" in again.stdout  # restored from the run directories, not Tune's pickles
+    assert not list(root.rglob("*.pkl"))  # Tune's state went with the sweep that wrote it
     reference = tmp_path / "by-train"
     for cell in cells:
         run_dir = root / cell.name
@@ -128,3 +130,48 @@ def test_a_scheduler_stops_lagging_cells_after_a_stage_and_lets_the_others_finis
         run_dir = tmp_path / "runs" / cell.name
         evaluated = (run_dir / "eval" / "summary-eval-1.json").is_file()
         assert evaluated == (status[cell.name] == "done") and (curriculum_finished(run_dir) or not evaluated)
+
+
+def test_pickles_planted_where_tune_kept_its_state_run_no_code_on_a_rerun(tmp_path):
+    from mav_nav.experiment.sweep import run_sweep
+
+    files = write_tiny_files(tmp_path)
+    root, marker = tmp_path / "runs", tmp_path / "ran"
+    cells = grid(["ddpg"], [], [], [0], overrides=tiny_overrides(files))
+    payload = pickle.dumps(Planted(str(marker)))
+    planted = [root / ".tune" / "sweep-0123456789" / name for name in ("tuner.pkl", "experiment_state.pkl", "trainable.pkl")]
+    planted += [root / cells[0].name / "params.pkl", root / "sweep" / "tuner.pkl"]
+    for path in planted:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(payload)
+    status = run_sweep(cells, root, worlds=["eval-1"], pairs=1)
+    assert status == {cells[0].name: "done"} and not marker.exists()
+    assert sorted(root.rglob("*.pkl")) == sorted(planted)  # the sweep added no pickle of its own
+    again = run_sweep(cells, root, worlds=["eval-1"], pairs=1)  # and a rerun, with them all still there
+    assert again == {cells[0].name: "done"} and not marker.exists()
+
+
+class Planted:
+    """A pickle that, once loaded, writes the file it names (code run by unpickling)."""
+
+    def __init__(self, path: str):
+        self.path = path
+
+    def __reduce__(self):
+        return (Path(self.path).write_text, ("code ran",))
+
+
+def test_a_cell_a_scheduler_stopped_stays_stopped_on_a_rerun_under_that_scheduler(tmp_path, capsys):
+    from mav_nav.experiment import sweep
+
+    files = write_tiny_files(tmp_path)
+    cells = grid(["ddpg"], [], [], [0], overrides=tiny_overrides(files))
+    run_dir = tmp_path / "runs" / cells[0].name
+    run_dir.mkdir(parents=True)
+    (run_dir / sweep.STOPPED_FILE).write_text(json.dumps({"scheduler": "asha", "stages_done": 1}))
+    assert sweep.run_sweep(cells, tmp_path / "runs", scheduler="asha") == {cells[0].name: "stopped by the scheduler"}
+    assert "stopped by the asha scheduler before, skipped" in capsys.readouterr().out
+    assert sweep.stopped_by(run_dir) == "asha" and sweep.stopped_by(tmp_path) is None
+    (run_dir / sweep.STOPPED_FILE).write_text("[1]")
+    with pytest.raises(ValueError, match=r"sweep-stopped.json is not a JSON object naming the scheduler"):
+        sweep.run_sweep(cells, tmp_path / "runs", scheduler="asha")

@@ -3,6 +3,7 @@
 import copy
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -87,6 +88,33 @@ def test_validation_names_the_field(edit, message):
     edit(data)
     with pytest.raises(WorldError, match=message):
         parse_world(data)
+
+
+@pytest.mark.parametrize("band", [[0.3, 10.0], [0.3, 6.01], [3.0, 5.0], [4.0, 5.0]])
+def test_a_height_band_outside_the_arena_is_refused(band):
+    data = _valid()  # a 3 m arena
+    data.update(height_band=band)
+    with pytest.raises(WorldError, match=rf"world 'train-2': height_band must be inside the 3 m arena: low below "
+                                         rf"arena.height 3 m and high at most 2 × arena.height = 6 m, got \[{band[0]}, {band[1]}\]"):
+        parse_world(data)
+    # the paper raises evaluation world #2's ceiling above its 3 m pillars; up to twice the arena's height is inside
+    for ceiling in (3.6, 6.0):
+        assert parse_world({**data, "height_band": [0.3, ceiling]}).height_band == (0.3, ceiling)
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{not json", " is not valid JSON"),
+    (json.dumps([{"start": [0, 0, 0], "goal": [1, 1, 1]}]), r" must hold a JSON object \{\"world\", \"seed\", \"pairs\"\}, got a list"),
+    (json.dumps({"world": "eval-1", "seed": 0, "pairs": 5}), r": \"pairs\" must be a list of \{\"start\", \"goal\"\} objects, got 5"),
+    (json.dumps({"world": "eval-1", "seed": 0}), r": \"pairs\" must be a list of .* got None"),
+    (json.dumps({"world": "eval-1", "seed": 0, "pairs": [{"start": [0, 0], "goal": [1, 1, 1]}]}),
+     r": pairs\[0\] must have start \[x, y, yaw\] and goal \[x, y, z\]"),
+])
+def test_a_broken_pairs_file_is_refused_naming_the_file(tmp_path, content, message):
+    path = tmp_path / "broken.pairs.json"
+    path.write_text(content)
+    with pytest.raises(WorldError, match=re.escape(f"pairs file '{path}'") + message):
+        load_pairs("eval-1", path)
 
 
 def test_bad_names_and_files(tmp_path):

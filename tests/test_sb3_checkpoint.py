@@ -83,7 +83,14 @@ def test_files_that_are_not_such_a_checkpoint_are_refused_naming_them(trained, t
     trained.save(tmp_path / "sb3.zip")  # SB3's own format: a zip of pickles, never unpickled here
     with pytest.raises(CheckpointError, match="sb3.zip is a zip, as SB3's own model.save writes, .* it was not read"):
         load_model(tmp_path / "sb3.zip")
-    from spikerl.agents import DDPG
+    from spikerl.agents import DDPG, HDDPG
+    from spikerl.convert import main as convert_main
+
+    # spikerl's own loaders and its converter of old pickles point an SB3 zip to the SB3 checkpoints
+    with pytest.raises(CheckpointError, match=r"sb3.zip is a Stable-Baselines3 model zip, .* not read.*integrations.sb3_checkpoint.save_model"):
+        HDDPG.load(tmp_path / "sb3.zip")
+    assert convert_main(["--trust", str(tmp_path / "sb3.zip"), str(tmp_path / "converted.pt")]) == 2
+    assert not (tmp_path / "converted.pt").exists()
 
     agent = DDPG(trained.observation_space, trained.action_space)
     agent.save(tmp_path / "agent.pt")
@@ -97,3 +104,27 @@ def test_files_that_are_not_such_a_checkpoint_are_refused_naming_them(trained, t
     save_checkpoint(tmp_path / "narrow.safetensors", narrower, tensors)
     with pytest.raises(CheckpointError, match="narrow.safetensors does not hold a loadable TD3 model: .*size mismatch"):
         load_model(tmp_path / "narrow.safetensors")
+
+
+def test_only_the_filled_rows_of_the_buffer_are_written_and_a_wrapped_buffer_round_trips(trained, tmp_path):
+    path = save_model(trained, tmp_path / "td3.safetensors")
+    record, tensors = read_checkpoint(path)
+    filled = trained.replay_buffer.pos
+    assert tensors["replay/observations"].shape == (filled, 2, 3) < trained.replay_buffer.observations.shape
+    wrapped = td3(buffer_size=60)  # 30 rows per env: 300 steps wrap it
+    wrapped.learn(100)
+    assert wrapped.replay_buffer.full
+    loaded = load_model(save_model(wrapped, tmp_path / "wrapped.safetensors"), device="cpu")
+    for name in ("observations", "actions", "rewards", "dones"):
+        np.testing.assert_array_equal(getattr(loaded.replay_buffer, name), getattr(wrapped.replay_buffer, name))
+    assert (loaded.replay_buffer.pos, loaded.replay_buffer.full) == (wrapped.replay_buffer.pos, True)
+
+
+def test_a_file_holding_every_row_of_capacity_as_earlier_ones_did_still_loads(trained, tmp_path):
+    from spikerl.agents.checkpoint import save_checkpoint
+
+    record, tensors = read_checkpoint(save_model(trained, tmp_path / "td3.safetensors"))
+    for name in ("observations", "next_observations", "actions", "rewards", "dones", "timeouts"):
+        tensors[f"replay/{name}"] = torch.from_numpy(getattr(trained.replay_buffer, name).copy())
+    loaded = load_model(save_checkpoint(tmp_path / "old.safetensors", record, tensors), device="cpu")
+    np.testing.assert_array_equal(loaded.replay_buffer.observations, trained.replay_buffer.observations)

@@ -8,10 +8,12 @@ target smoothing and delayed policy updates are options of the same update (``Ag
 
 from __future__ import annotations
 
+import collections
 import copy
 import json
 import math
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
@@ -22,17 +24,18 @@ from torch.profiler import record_function
 from gymnasium.vector import AutoresetMode, SyncVectorEnv, VectorEnv
 from tqdm.auto import tqdm
 
-from spikerl.agents.checkpoint import (CheckpointError, architecture_problems, box_from_record, box_record, read_checkpoint,
-                                      save_checkpoint)
+from spikerl.agents.checkpoint import (CheckpointError, architecture_problems, box_from_record, box_record, hidden_widths,
+                                      read_checkpoint, save_checkpoint)
 from spikerl.agents.config import AgentConfig, resolve_device
 from spikerl.agents.losses import (actor_loss, clipped_double_q, critic_loss, frozen, inverted_gradients,
                                   smoothed_rates, soft_update_, td_target)
-from spikerl.agents.metrics import MetricsLogger
+from spikerl.agents.metrics import MetricsLogger, training_summary
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import FIELDS as REPLAY_FIELDS, ReplayBuffer
+from spikerl.backends.common import use_persistent_compile_cache
 from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer, coding_from_spec, coding_spec
 from spikerl.randomness import draw
-from spikerl.validation import check_int
+from spikerl.validation import check_file_path, check_generator, check_int, check_real_array
 
 # 1: a pickle (refused now; spikerl.convert converts it); 2: safetensors and a JSON record.
 CHECKPOINT_FORMAT = 2
@@ -42,12 +45,48 @@ COUNTERS = ("num_timesteps", "num_updates", "num_episodes", "exploration_start")
 # Where an env puts what only an asymmetric critic sees, in the info of every reset and step.
 CRITIC_OBSERVATION_KEY = "critic_observation"
 Callback = Callable[["ActorCriticAgent", dict], Optional[bool]]
+SUMMARY_WINDOW = 100  # episodes the verbose summary averages over, as Stable-Baselines3's ep_info_buffer
+
+
+class ReproducibilityWarning(UserWarning):
+    """A run continues under settings that change its floats: it is correct, but it will not repeat
+    bit for bit the run that was never interrupted."""
+
+
+def execution_record(config: AgentConfig) -> dict:
+    """What a run's floats depend on beyond its seed and config values: the CPU thread count
+    (matmul kernels split their sums by it) and whether the spiking layers run compiled (fused
+    kernels round in another order). A checkpoint records it; a resumed run compares."""
+    return {"threads": torch.get_num_threads(), "compile": bool(config.compile)}
 
 
 def _require_box(name: str, space: Any, who: str) -> gym.spaces.Box:
     if not isinstance(space, gym.spaces.Box):
         raise TypeError(f"{who} needs a gymnasium Box {name}, got {space!r}")
+    if space.shape == ():  # the codings read a row of channels per observation or action
+        raise ValueError(f"{who}: the {name} must have at least one dimension, got {space!r} of shape (); "
+                         f"for a single number use shape (1,)")
     return space
+
+
+class _ShapeChecked(gym.Wrapper):
+    """An env whose every observation is checked against its observation space's shape, so that a
+    wrong one is named here rather than deep in the vector env that stacks it."""
+
+    def _checked(self, observation: Any, call: str) -> Any:
+        shape = np.shape(observation)
+        if shape != self.observation_space.shape:
+            raise ValueError(f"env.{call}() returned an observation of shape {shape}, but the env's observation_space "
+                             f"{self.observation_space} has shape {self.observation_space.shape}")
+        return observation
+
+    def reset(self, **kwargs: Any) -> tuple:
+        observation, info = self.env.reset(**kwargs)
+        return self._checked(observation, "reset"), info
+
+    def step(self, action: Any) -> tuple:
+        observation, *rest = self.env.step(action)
+        return (self._checked(observation, "step"), *rest)
 
 
 class ActorCriticAgent:
@@ -56,7 +95,10 @@ class ActorCriticAgent:
     Args:
         observation_space: a gymnasium ``Box``; it must be bounded unless ``normalizer`` is given.
         action_space: a gymnasium ``Box``; bounded unless ``action_map`` is given.
-        config: an :class:`AgentConfig` (Table I defaults); keyword ``overrides`` replace fields.
+        config: an :class:`AgentConfig` (Table I defaults, sized for the MAV task; for a small
+            task start from ``AgentConfig.preset("small-task", "hddpg")``).
+        **overrides: any AgentConfig field as a keyword (``time_steps=5``, ``actor_lr=1e-3``, ...),
+            replacing the config's; ``help(AgentConfig)`` gives each field's meaning.
         normalizer: callable ``obs [B, ...] -> [B, C]`` states in [0, 1] with ``num_channels``;
             default: :class:`~spikerl.coding.BoxNormalizer` of the observation space.
         action_map: callable ``rates [B, K] -> actions [B, D]`` with ``channels``; default:
@@ -124,6 +166,9 @@ class ActorCriticAgent:
         # Adam's fused kernel (one pass over all parameters) where torch has one: ~7x faster on the
         # CPU than the loop over parameters, with the same update up to float rounding
         fused = self.device.type in ("cpu", "cuda")
+        # before the first fused Adam: building one points torch.compile's cache at the temp
+        # folder, and the compiled backends would then compile cold in every process
+        use_persistent_compile_cache()
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=fused)
         self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr,
                                                  fused=fused)
@@ -136,6 +181,8 @@ class ActorCriticAgent:
         self.num_updates = 0
         self.num_episodes = 0
         self.exploration_start = 0  # the step σ's schedule counts from (see restart_exploration)
+        self.wall_time = 0.0  # seconds spent in learn(), over all its calls and resumes
+        self._loaded_execution: Optional[dict] = None  # a loaded checkpoint's, until learn() compares it
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         raise NotImplementedError
@@ -196,27 +243,40 @@ class ActorCriticAgent:
     def predict(
         self,
         observation: np.ndarray,
+        state: Any = None,
+        episode_start: Optional[np.ndarray] = None,
         deterministic: bool = True,
         generator: Optional[torch.Generator | Sequence[torch.Generator]] = None,
-    ) -> tuple[np.ndarray, None]:
-        """Actions for one observation or a batch, in Stable-Baselines3's form ``(action, None)``.
+    ) -> tuple[np.ndarray, Any]:
+        """Actions for one observation or a batch, in Stable-Baselines3's form ``(action, state)``.
 
-        ``deterministic=True`` omits the exploration noise κ; a spiking actor's Bernoulli
-        encoder still draws from ``generator`` (default: the agent's own prediction generator),
-        so pass a seeded generator for repeatable evaluation. A batch gives the same actions as
-        its observations passed one at a time from the same generator; a sequence of one
-        generator per row makes each row independent of the others in its batch (the noise of
-        ``deterministic=False`` then comes from the first).
+        The signature is SB3's ``predict(observation, state, episode_start, deterministic)``, so
+        SB3's ``evaluate_policy`` and similar tools fly an agent as they fly an SB3 model. This
+        actor has no state across calls: ``state`` comes back as given and ``episode_start`` is
+        ignored. ``deterministic=True`` (the default, as SB3's TD3 adds no noise in predict
+        either) omits the exploration noise κ; a spiking actor's Bernoulli encoder still draws
+        from ``generator`` (default: the agent's own prediction generator), so pass a seeded
+        generator for repeatable evaluation. A batch gives the same actions as its observations
+        passed one at a time from the same generator; a sequence of one generator per row makes
+        each row independent of the others in its batch (the noise of ``deterministic=False``
+        then comes from the first).
         """
-        obs = np.asarray(observation, dtype=np.float64)
+        if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
+            raise TypeError("observation is a tuple (observation, info), as env.reset() returns: "
+                            "pass its first element, e.g. obs, info = env.reset(); agent.predict(obs)")
+        obs = check_real_array("observation", observation, f"of shape {self.observation_space.shape} or "
+                               f"(B, *{self.observation_space.shape})")
         single = obs.shape == self.observation_space.shape
         if not single and obs.shape[1:] != self.observation_space.shape:
             raise ValueError(
                 f"observation must have shape {self.observation_space.shape} or (B, *{self.observation_space.shape}), got {obs.shape}"
             )
         batch = obs.reshape(1, *obs.shape) if single else obs
+        # checked here, not only by the spiking actor's encoder, so that an ANN actor, which draws
+        # from it only for noise, refuses what a spiking one would
+        check_generator("generator", generator, len(batch))
         if len(batch) == 0:  # an empty batch has no actions, rather than no shape to act on
-            return np.zeros((0, *self.action_space.shape), dtype=self.action_space.dtype), None
+            return np.zeros((0, *self.action_space.shape), dtype=self.action_space.dtype), state
         self._check_actor_finite()
         generator = generator if generator is not None else self.predict_generator
         with torch.no_grad():
@@ -224,7 +284,7 @@ class ActorCriticAgent:
             if not deterministic:
                 rates = self._with_noise(rates, generator[0] if isinstance(generator, Sequence) else generator)
             actions = self.action_map(rates.cpu()).numpy().astype(self.action_space.dtype)
-        return (actions[0] if single else actions), None
+        return (actions[0] if single else actions), state
 
     def _check_actor_finite(self) -> None:
         # A spike is U > u_th, which is False for NaN: a broken actor would act as a silent one.
@@ -310,6 +370,7 @@ class ActorCriticAgent:
         checkpoint_path: Optional[str | Path] = None,
         checkpoint_every: Optional[int] = None,
         progress_bar: bool = True,
+        verbose: int = 0,
     ) -> "ActorCriticAgent":
         """Train for ``total_timesteps`` more environment transitions (Algorithm 2).
 
@@ -320,10 +381,25 @@ class ActorCriticAgent:
         the step that only resets a sub-env is never stored. Each call starts fresh episodes.
 
         ``callback(agent, info)`` runs after every environment step; returning ``False`` stops
-        training. ``log_path`` receives JSON-lines metrics; ``checkpoint_path`` is rewritten
-        atomically every ``checkpoint_every`` steps and at the end.
+        training (:class:`~spikerl.agents.callbacks.EvalCallback` and
+        :class:`~spikerl.agents.callbacks.CheckpointCallback` are two). ``log_path`` receives
+        JSON-lines metrics: a row per episode and one every ``config.log_interval`` steps (losses,
+        mean Q, spike rates, σ, ``wall_time``: seconds in ``learn`` over every call and resume).
+        ``tensorboard_dir`` mirrors those scalars to TensorBoard (``pip install tensorboard``;
+        without it, a warning and the JSON lines alone). ``checkpoint_path`` is rewritten
+        atomically every ``checkpoint_every`` steps and at the end. ``progress_bar`` shows a tqdm
+        bar of the steps; ``verbose=1`` also prints a summary every ``config.log_interval`` steps
+        (episodes; mean return and length over the last 100; success rate where the env reports
+        ``info["is_success"]``; steps/s; losses), as Stable-Baselines3's ``verbose=1``.
+
+        A loaded agent whose checkpoint was saved under another thread count or compile setting
+        warns (:class:`ReproducibilityWarning`) here: it trains correctly, but its floats part
+        from those of the run that was never stopped.
         """
         check_int("total_timesteps", total_timesteps)
+        if verbose not in (0, 1):
+            raise ValueError(f"verbose must be 0 or 1, got {verbose!r}")
+        self._warn_if_execution_changed()
         if checkpoint_every is not None:
             check_int("checkpoint_every", checkpoint_every)
             if checkpoint_path is None:
@@ -341,7 +417,9 @@ class ActorCriticAgent:
         losses: list[dict] = []
         next_log = self.num_timesteps + cfg.log_interval
         next_checkpoint = self.num_timesteps + checkpoint_every if checkpoint_every else None
-        start_time = time.perf_counter()
+        start_time, wall_at_start = time.perf_counter(), self.wall_time
+        recent = collections.deque(maxlen=SUMMARY_WINDOW)  # (return, length, success or None) of the last episodes
+        last_summary = (self.num_timesteps, self.wall_time)
         bar = tqdm(total=total_timesteps, disable=not progress_bar, desc=type(self).__name__, unit="step")
         try:
             while self.num_timesteps < end:
@@ -366,6 +444,8 @@ class ActorCriticAgent:
                 episode_length[stored] += 1
                 for i in np.flatnonzero(done):
                     self.num_episodes += 1
+                    recent.append((float(episode_return[i]), int(episode_length[i]),
+                                   bool(infos["is_success"][i]) if "is_success" in infos else None))
                     logger.log({"kind": "episode", "step": self.num_timesteps + int(stored[: i + 1].sum()),
                                 "episode": self.num_episodes, "return": float(episode_return[i]),
                                 "length": int(episode_length[i]), "terminated": bool(terminated[i]),
@@ -379,13 +459,18 @@ class ActorCriticAgent:
                 observations, critic_extras = next_observations, next_critic_extras
                 new = int(stored.sum())
                 self.num_timesteps += new
+                self.wall_time = wall_at_start + time.perf_counter() - start_time
                 bar.update(new)
 
                 if self.num_timesteps >= cfg.learning_starts and len(self.replay) >= cfg.batch_size:
                     for _ in range(cfg.gradient_steps):
                         losses.append(self.train_step())
                 if self.num_timesteps >= next_log:
-                    logger.log(self._train_row(losses, states, start_time))
+                    row = self._train_row(losses, states)
+                    logger.log(row)
+                    if verbose:
+                        tqdm.write(training_summary(row, list(recent), last_summary))
+                        last_summary = (self.num_timesteps, self.wall_time)
                     losses = []
                     next_log += cfg.log_interval
                 if next_checkpoint is not None and self.num_timesteps >= next_checkpoint:
@@ -410,7 +495,7 @@ class ActorCriticAgent:
                 raise ValueError("env: vector envs with autoreset_mode=SAME_STEP are not supported; use NEXT_STEP or DISABLED")
         elif isinstance(env, gym.Env):
             obs_space, act_space = env.observation_space, env.action_space
-            envs = SyncVectorEnv([lambda: env], copy=True, autoreset_mode=AutoresetMode.DISABLED)
+            envs = SyncVectorEnv([lambda: _ShapeChecked(env)], copy=True, autoreset_mode=AutoresetMode.DISABLED)
             mode = AutoresetMode.DISABLED
         else:
             raise TypeError(f"env must be a gymnasium Env or VectorEnv, got {type(env).__name__}")
@@ -456,10 +541,20 @@ class ActorCriticAgent:
                     f"(sub-env {env_index}): {np.asarray(value)[env_index]}"
                 )
 
-    def _train_row(self, losses: list[dict], states: torch.Tensor, start_time: float) -> dict:
+    def _warn_if_execution_changed(self) -> None:
+        saved, now = self._loaded_execution, execution_record(self.config)
+        self._loaded_execution = None  # once per load
+        if saved is None or saved == now:
+            return
+        changed = ", ".join(f"{key} {saved.get(key)!r} -> {value!r}" for key, value in now.items() if saved.get(key) != value)
+        warnings.warn(f"this agent's checkpoint was saved under other execution settings ({changed}): training "
+                      "continues correctly, but will not repeat bit for bit the run that was never stopped "
+                      "(that needs the same seed, thread count, compile setting and machine)",
+                      ReproducibilityWarning, stacklevel=3)
+
+    def _train_row(self, losses: list[dict], states: torch.Tensor) -> dict:
         row: dict = {"kind": "train", "step": self.num_timesteps, "updates": self.num_updates,
-                     "episodes": self.num_episodes, "noise_std": self.noise_std,
-                     "wall_time": time.perf_counter() - start_time}
+                     "episodes": self.num_episodes, "noise_std": self.noise_std, "wall_time": self.wall_time}
         for key in ("critic_loss", "actor_loss", "mean_q"):
             values = [loss[key] for loss in losses if key in loss]  # a delayed policy skips actor_loss
             if values:
@@ -494,8 +589,7 @@ class ActorCriticAgent:
 
     def _save(self, path: str | Path, modules: dict[str, torch.nn.Module], include_replay_buffer: bool,
               metadata: Optional[dict]) -> Path:
-        if path is None:
-            raise ValueError("path must be a file path, got None")
+        check_file_path("path", path)
         if metadata is not None and not isinstance(metadata, dict):
             raise ValueError(f"metadata must be a dict of JSON values or None, got {type(metadata).__name__}")
         policy_only = "critic" not in modules
@@ -528,6 +622,8 @@ class ActorCriticAgent:
             "generator_device": self.generator.device.type,  # a generator's state fits its device type only
             "counters": {"num_timesteps": self.num_timesteps, "num_updates": self.num_updates, "num_episodes": self.num_episodes,
                          "exploration_start": self.exploration_start},
+            "wall_time": self.wall_time,
+            "execution": execution_record(self.config),
             "replay": replay,
             "metadata": metadata or {},
         }
@@ -562,6 +658,9 @@ class ActorCriticAgent:
         try:
             config = AgentConfig.from_dict(record["config"])
             critic_space = record["critic_observation_space"]
+            problems = _width_problems(config, record.get("modules"), tensors)
+            if problems:  # before anything is built: a forged width would allocate what it names
+                raise ValueError("its config does not describe the networks it holds: " + "; ".join(problems))
             agent = cls(
                 box_from_record(record["observation_space"]), box_from_record(record["action_space"]), config.replace(**overrides),
                 normalizer=coding_from_spec(record["normalizer"]), action_map=coding_from_spec(record["action_map"]),
@@ -627,6 +726,8 @@ class ActorCriticAgent:
         counters = record["counters"]
         self.num_timesteps, self.num_updates, self.num_episodes, self.exploration_start = (
             counters[k] for k in COUNTERS)
+        self.wall_time = float(record.get("wall_time", 0.0))  # files from before it was recorded: 0
+        self._loaded_execution = record.get("execution")
         # a checkpoint saved without its buffer resumes with an empty one (and refills it)
         if replay is not None:
             self.replay.load_state_dict(replay)
@@ -668,6 +769,12 @@ class ActorCriticAgent:
         counters = record.get("counters")
         if not isinstance(counters, dict) or any(not _count(counters.get(k)) for k in COUNTERS):
             problems.append(f"counters must hold {list(COUNTERS)} as ints >= 0, got {counters!r}")
+        wall_time = record.get("wall_time", 0.0)
+        if isinstance(wall_time, bool) or not isinstance(wall_time, (int, float)) or not 0 <= wall_time < math.inf:
+            problems.append(f"wall_time must be a number of seconds >= 0, got {wall_time!r}")
+        execution = record.get("execution")
+        if execution is not None and (not isinstance(execution, dict) or set(execution) != set(execution_record(self.config))):
+            problems.append(f"execution must be None or a dict of {sorted(execution_record(self.config))}, got {execution!r}")
         replay = None
         if record.get("replay") is not None:
             replay = {**record["replay"], **{k: t.numpy() for k, t in _prefixed(tensors, "replay/").items()}}
@@ -722,6 +829,28 @@ class ActorCriticAgent:
         return states
 
 
+MAX_UNVERIFIED_WIDTH = 4096
+"""The widest hidden layer a checkpoint may name for a network it does not hold (a policy file's
+critic, built afresh): no tensor in the file can confirm it, and ours are 512 wide."""
+
+
+def _width_problems(config: AgentConfig, modules: Any, tensors: dict[str, torch.Tensor]) -> list[str]:
+    """Hidden widths in ``config`` that the checkpoint's own weights contradict (or, for a network
+    the file does not hold, that pass :data:`MAX_UNVERIFIED_WIDTH`), found without building anything."""
+    held = modules if isinstance(modules, list) else []
+    problems = []
+    for network, field in (("actor", "actor_hidden"), ("critic", "critic_hidden"), ("twin_critic", "critic_hidden")):
+        widths = list(getattr(config, field))
+        if network in held:
+            found = hidden_widths(_prefixed(tensors, f"modules/{network}/"))
+            if found != widths:
+                problems.append(f"config.{field} is {widths} but the file's {network} weights have hidden widths {found}")
+        elif network != "twin_critic" and max(widths, default=0) > MAX_UNVERIFIED_WIDTH:
+            problems.append(f"config.{field} is {widths}: wider than {MAX_UNVERIFIED_WIDTH} for a {network} the file "
+                            "does not hold, so no tensor confirms it")
+    return problems
+
+
 def _generators_fit(record: dict, generator: torch.Generator) -> bool:
     """Whether a checkpoint's generator states are of ``generator``'s device type (a checkpoint
     from before the field was written: the CPU's)."""
@@ -760,7 +889,13 @@ def _count(value: Any) -> bool:
 
 class HDDPG(ActorCriticAgent):
     """Hybrid DDPG: a spiking actor (encoder → SpikingMLP on ``config.backend`` → rate decoder)
-    trained against a deep ANN critic (Neuro-Planner, Algorithm 2)."""
+    trained against a deep ANN critic (Neuro-Planner, Algorithm 2).
+
+    ``HDDPG(observation_space, action_space, config=None, *, normalizer=None, action_map=None,
+    critic_observation_space=None, **overrides)``: see :class:`ActorCriticAgent` for the
+    arguments; every :class:`AgentConfig` field is a keyword override (``help(AgentConfig)``
+    gives each one's meaning).
+    """
 
     spiking = True
 
@@ -770,7 +905,12 @@ class HDDPG(ActorCriticAgent):
 
 
 class DDPG(ActorCriticAgent):
-    """Plain DDPG with an ANN actor of the same sizes ending in a sigmoid (the paper's baseline)."""
+    """Plain DDPG with an ANN actor of the same sizes ending in a sigmoid (the paper's baseline).
+
+    Constructed as :class:`HDDPG` is, every :class:`AgentConfig` field a keyword override
+    (``help(AgentConfig)``); the spiking actor's fields (T, the neuron's parameters, backend,
+    compile) do not apply to its actor.
+    """
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         return AnnActor(sizes)

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import io
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import BinaryIO, Callable
 
@@ -60,16 +62,25 @@ def remove_stale_temporaries(path: str | Path) -> list[Path]:
     return removed
 
 
+def _json_bounds(bounds: np.ndarray) -> list:
+    """``bounds`` as nested JSON lists, ±inf (an unbounded dimension) as the strings "inf" and
+    "-inf": strict JSON has no infinities, and a checkpoint's record is strict JSON."""
+    values = bounds.astype(object)
+    values[np.isposinf(bounds)], values[np.isneginf(bounds)] = "inf", "-inf"
+    return values.tolist()
+
+
 def box_record(space: gym.spaces.Box) -> dict:
     """A gymnasium ``Box`` as JSON values (bounds, shape, dtype), as checkpoints record spaces."""
-    return {"low": space.low.tolist(), "high": space.high.tolist(), "shape": list(space.shape), "dtype": str(space.dtype)}
+    return {"low": _json_bounds(space.low), "high": _json_bounds(space.high), "shape": list(space.shape),
+            "dtype": str(space.dtype)}
 
 
 def box_from_record(record: dict) -> gym.spaces.Box:
     """The ``Box`` of a :func:`box_record`."""
     dtype = np.dtype(record["dtype"])
-    return gym.spaces.Box(np.array(record["low"], dtype=dtype), np.array(record["high"], dtype=dtype),
-                          tuple(record["shape"]), dtype)
+    low, high = (np.array(record[key], dtype=object).astype(dtype) for key in ("low", "high"))
+    return gym.spaces.Box(low, high, tuple(record["shape"]), dtype)
 
 
 class CheckpointError(ValueError):
@@ -82,6 +93,10 @@ RECORD_KEY = "spikerl"
 DIGEST_KEY = "sha256"
 _HEADER_BYTES = 8  # little-endian u64: the JSON header's length
 CONVERT_COMMAND = "python -m spikerl.convert --trust OLD.pt NEW.pt"
+ADD_CHECKSUM_COMMAND = "python -c 'import spikerl.agents.checkpoint as c; c.add_checksum(\"FILE\")'"
+SB3_ZIP_MESSAGE = ("{path} is a Stable-Baselines3 model zip, not a spikerl checkpoint; it was not read. Load it with "
+                   "Stable-Baselines3 itself if you trust its source (its data are pickled), then save it as data with "
+                   "spikerl.integrations.sb3_checkpoint.save_model")
 
 
 def save_checkpoint(path: str | Path, record: dict, tensors: dict[str, torch.Tensor]) -> Path:
@@ -103,20 +118,21 @@ def _digest(header: str, tensors: dict[str, torch.Tensor]) -> str:
     return digest.hexdigest()
 
 
-def read_checkpoint(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
+def read_checkpoint(path: str | Path, trust_unverified: bool = False) -> tuple[dict, dict[str, torch.Tensor]]:
     """The record and tensors of a checkpoint written by :func:`save_checkpoint`.
 
     Raises ``FileNotFoundError`` for a missing file and :class:`CheckpointError` for anything else
     that is not such a checkpoint: a truncated, corrupt, empty or foreign file, or a checkpoint
-    of spikerl's old pickle format (refused unread, with the command that converts it).
+    of spikerl's old pickle format (refused unread, with the command that converts it). A file
+    without the SHA-256 that :func:`save_checkpoint` writes cannot be verified (a flipped bit in
+    a weight would load) and is refused unless ``trust_unverified``; :func:`add_checksum` gives
+    such a file, if trusted, its checksum once.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist")
     data = path.read_bytes()
-    if _is_pickle(data):
-        raise CheckpointError(f"{path} is a pickle checkpoint (spikerl's old format), which can run code when loaded; "
-                              f"it was not read. If you trust its source, convert it once: {CONVERT_COMMAND}")
+    _refuse_pickles(path, data)
     try:
         header, digest = _header_metadata(data)
         record = json.loads(header)
@@ -126,9 +142,19 @@ def read_checkpoint(path: str | Path) -> tuple[dict, dict[str, torch.Tensor]]:
     except (ValueError, UnicodeDecodeError, SafetensorError, OverflowError, RecursionError) as error:
         raise CheckpointError(f"{path} is not a spikerl checkpoint: {error}") from None
     # a flipped bit in a weight would still parse: only the checksum tells the file is not as saved
+    if digest is None and not trust_unverified:
+        raise CheckpointError(f"{path} has no {DIGEST_KEY!r} checksum, so it cannot be verified; if you trust its "
+                              f"source, add one once with {ADD_CHECKSUM_COMMAND}")
     if digest is not None and digest != _digest(header, tensors):
         raise CheckpointError(f"{path} is corrupt: its content does not match the SHA-256 it was saved with")
     return record, tensors
+
+
+def add_checksum(path: str | Path) -> Path:
+    """Rewrite a trusted checkpoint that has no checksum with one, atomically (record and tensors
+    unchanged); a file that has one is checked and left as it is."""
+    record, tensors = read_checkpoint(path, trust_unverified=True)
+    return save_checkpoint(path, record, tensors) if _header_metadata(Path(path).read_bytes())[1] is None else Path(path)
 
 
 def checkpoint_record(path: str | Path) -> dict:
@@ -141,7 +167,7 @@ def checkpoint_record(path: str | Path) -> dict:
     with open(path, "rb") as f:
         head = f.read(_HEADER_BYTES)
         if _is_pickle(head + f.read(1)):
-            raise CheckpointError(f"{path} is a pickle checkpoint (spikerl's old format); convert it once: {CONVERT_COMMAND}")
+            _refuse_pickles(path, path.read_bytes())
         length = int.from_bytes(head, "little") if len(head) == _HEADER_BYTES else 0
         f.seek(0)
         data = f.read(_HEADER_BYTES + min(length, path.stat().st_size))
@@ -172,6 +198,29 @@ def replace_metadata(path: str | Path, metadata: dict) -> Path:
     return save_checkpoint(path, {**record, "metadata": metadata}, tensors)
 
 
+def _refuse_pickles(path: Path, data: bytes) -> None:
+    """A CheckpointError, unread, for a file of pickled data (``data``: its bytes): a Stable-Baselines3
+    zip, pointed to the data-only SB3 checkpoints, or spikerl's old format, with the command that
+    converts it."""
+    if is_sb3_model_zip(data):
+        raise CheckpointError(SB3_ZIP_MESSAGE.format(path=path))
+    if _is_pickle(data):
+        raise CheckpointError(f"{path} is a pickle checkpoint (spikerl's old format), which can run code when loaded; "
+                              f"it was not read. If you trust its source, convert it once: {CONVERT_COMMAND}")
+
+
+def is_sb3_model_zip(data: bytes) -> bool:
+    """A zip that Stable-Baselines3's ``save`` wrote: it names its SB3 version in a member of its
+    own (read from the zip's directory, which holds no code)."""
+    if not data.startswith(b"PK\x03\x04"):
+        return False
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            return "_stable_baselines3_version" in archive.namelist()
+    except (zipfile.BadZipFile, OSError, ValueError):
+        return False
+
+
 def _is_pickle(data: bytes) -> bool:
     """A torch.save zip archive, or a bare pickle stream (PROTO 2-5), spikerl's first format; a
     safetensors file whose header length happens to start with byte 0x80 has its header's
@@ -199,7 +248,8 @@ def _header_metadata(data: bytes) -> tuple[str, str | None]:
 
 
 def architecture_problems(module: nn.Module, state: dict) -> list[str]:
-    """Each parameter or buffer whose presence or shape differs between ``module`` and ``state``."""
+    """Each parameter or buffer whose presence, shape or dtype differs between ``module`` and
+    ``state`` (a dtype relabelled in a file reads the same bytes as other numbers)."""
     own = module.state_dict()
     problems = []
     for key in sorted(set(own) | set(state)):
@@ -209,4 +259,15 @@ def architecture_problems(module: nn.Module, state: dict) -> list[str]:
             problems.append(f"{key} in the checkpoint but not in this network")
         elif tuple(own[key].shape) != tuple(state[key].shape):
             problems.append(f"{key} has shape {list(state[key].shape)} in the checkpoint but {list(own[key].shape)} here")
+        elif own[key].dtype != state[key].dtype:
+            problems.append(f"{key} is {state[key].dtype} in the checkpoint but {own[key].dtype} here")
     return problems
+
+
+def hidden_widths(state: dict[str, torch.Tensor]) -> list[int]:
+    """The hidden widths of an MLP from its state dict alone: the output sizes of its 2-D weights
+    in layer order, but the last (what a checkpoint's tensors say, before anything is built)."""
+    def layer_order(key: str) -> list[tuple[int, int | str]]:
+        return [(0, int(part)) if part.isdigit() else (1, part) for part in key.split(".")]
+    weights = [state[key] for key in sorted(state, key=layer_order) if key.endswith("weight") and state[key].dim() == 2]
+    return [int(w.shape[0]) for w in weights[:-1]]

@@ -6,10 +6,12 @@ import dataclasses
 import json
 import math
 import numbers
+import secrets
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
+import numpy as np
 import torch
 
 from spikerl import backends
@@ -20,6 +22,25 @@ from spikerl.validation import check_int, check_positive, check_unit_interval
 # and numpy's default_rng with ``seed``; the signed 64-bit range leaves room for both and fits
 # the int64 columns that results tables store seeds in.
 MAX_SEED = 2**63 - 1
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with NumPy scalars and arrays as the Python numbers and lists they hold, so that a
+    config built from NumPy values seeds torch and saves to JSON like one built from literals."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return type(value)(_plain(v) for v in value)
+    return value
+
+
+def _layer_widths(name: str, value: Any) -> tuple:
+    """``value`` as a tuple of hidden widths (each checked by the caller), or a TypeError naming ``name``."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise TypeError(f"{name} must be a sequence of ints such as (64, 64), got {type(value).__name__} {value!r}")
+    return tuple(value)
 
 
 def check_device_name(name: str) -> str:
@@ -71,6 +92,52 @@ class AgentConfig:
     ``device`` is where the networks, their optimizers, the replay buffer and every update run;
     the envs step on the CPU, and each vector step moves their observations and transitions there
     and the rates back once.
+
+    ``seed`` seeds the networks' initialisation, the exploration noise, the encoder and the replay
+    sampling (default 0, so that runs repeat). ``None`` draws a fresh seed, as Stable-Baselines3
+    does; the config then holds the drawn seed, and so does every checkpoint, so such a run can be
+    repeated too. NumPy numbers and arrays are taken as the Python values they hold.
+
+    :meth:`preset` gives named starting points (``AgentConfig.preset("small-task", "hddpg")`` for
+    tasks the size of Pendulum-v1). Every field is also a keyword argument of the agents' constructors.
+
+    Attributes:
+        actor_hidden: hidden layer widths of the actor (spiking for HDDPG, ReLU for DDPG).
+        critic_hidden: hidden layer widths of the critic (an ANN of the state and the rates).
+        buffer_size: replay buffer capacity, in transitions.
+        batch_size: transitions per gradient update.
+        tau: η of eq. 12, the soft target update after every gradient update, in (0, 1].
+        actor_lr: Adam's learning rate for the actor.
+        critic_lr: Adam's learning rate for the critic(s).
+        gamma: the discount γ of eq. 10.
+        time_steps: T, the spiking actor's simulation steps per control step (eq. 3-6).
+        backend: the spiking layers' gradient method: ``"stbp"``, ``"bptt"`` or ``"slayer"``.
+        compile: run the backend's fused (torch.compile) form where it has one: the same spikes and
+            gradient, faster; ``False`` runs the eager loops.
+        decay_current: the TS-LIF current decay (eq. 5).
+        decay_voltage: the TS-LIF voltage decay (eq. 5).
+        threshold: the TS-LIF firing threshold (eq. 5).
+        surrogate: the spike's surrogate gradient: ``"rectangular"`` (eq. 28), ``"exponential"``
+            (SLAYER's) or ``"fast_sigmoid"``.
+        detach_reset: leave the reset path out of the gradient (the paper keeps it).
+        observation_population: 0 codes the state by eq. 2's bipolar channels; K >= 2 by K Gaussian
+            receptive fields per observation dimension.
+        action_population: rate channels per action polarity (their mean is the rate).
+        noise_std: σ of the exploration noise of eq. 8 at the start, in rate units.
+        noise_std_final: σ after ``noise_decay_steps``.
+        noise_decay_steps: environment steps over which σ decays linearly.
+        twin_critics: TD3's clipped double-Q.
+        target_noise_std: TD3's target policy smoothing noise, in rate units (0: off).
+        target_noise_clip: the bound of that noise.
+        policy_delay: critic updates per actor and target update (TD3: 2).
+        invert_gradients: scale the critic's gradient on each rate by the room left towards its bound.
+        random_steps: uniformly random rates for the first steps (0: the policy from the start).
+        learning_starts: environment steps before the first gradient update.
+        gradient_steps: gradient updates per (vector) environment step.
+        log_interval: environment steps between metric rows (and ``verbose`` summaries).
+        seed: seeds every random stream of the agent; ``None`` draws one (see above).
+        check_inputs: check that the actor's inputs are 0/1 spikes (the agent's own encoder makes them).
+        device: ``"cpu"``, ``"cuda"``, ``"cuda:1"`` or ``"auto"`` (CUDA if present).
     """
 
     actor_hidden: tuple[int, ...] = (512, 512, 512)
@@ -103,13 +170,17 @@ class AgentConfig:
     learning_starts: int = 256  # environment steps before the first gradient update
     gradient_steps: int = 1  # gradient updates per (vector) environment step
     log_interval: int = 1000  # environment steps between metric rows
-    seed: int = 0
+    seed: Optional[int] = 0
     check_inputs: bool = False  # scan actor inputs for 0/1 (the agent's own encoder makes them)
     device: str = "cpu"  # where the networks and the update run: "cpu", "cuda", "cuda:1", or "auto" (cuda if present)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "actor_hidden", tuple(self.actor_hidden))
-        object.__setattr__(self, "critic_hidden", tuple(self.critic_hidden))
+        for field in dataclasses.fields(self):
+            object.__setattr__(self, field.name, _plain(getattr(self, field.name)))
+        object.__setattr__(self, "actor_hidden", _layer_widths("actor_hidden", self.actor_hidden))
+        object.__setattr__(self, "critic_hidden", _layer_widths("critic_hidden", self.critic_hidden))
+        if self.seed is None:
+            object.__setattr__(self, "seed", secrets.randbelow(MAX_SEED + 1))
         for name in ("buffer_size", "batch_size", "time_steps", "noise_decay_steps", "gradient_steps", "log_interval",
                      "action_population", "policy_delay"):
             check_int(name, getattr(self, name))
@@ -126,7 +197,8 @@ class AgentConfig:
             check_int(f"critic_hidden[{i}]", h)
         for name in ("actor_lr", "critic_lr"):
             check_positive(name, getattr(self, name))
-        check_unit_interval("tau", self.tau, closed_right=True)
+        # η = 0 would leave the target networks at their initial weights for the whole run (eq. 12)
+        check_unit_interval("tau", self.tau, closed_right=True, closed_left=False)
         check_unit_interval("gamma", self.gamma, closed_right=True)
         for name in ("twin_critics", "invert_gradients", "check_inputs", "compile"):
             if not isinstance(getattr(self, name), bool):
@@ -179,6 +251,18 @@ class AgentConfig:
         if unknown:
             raise ValueError(f"unknown AgentConfig keys {unknown}; known keys: {sorted(known)}")
         return cls(**data)
+
+    @classmethod
+    def preset(cls, name: str, agent: str = "hddpg", **overrides: Any) -> "AgentConfig":
+        """A named preset for ``agent`` (``"hddpg"`` or ``"ddpg"``) with ``overrides`` applied;
+        :data:`~spikerl.agents.presets.PRESETS` lists them (``"small-task"``: Pendulum-sized tasks)."""
+        from spikerl.agents.presets import PRESETS
+
+        if name not in PRESETS:
+            raise ValueError(f"preset must be one of {sorted(PRESETS)}, got {name!r}")
+        if agent not in PRESETS[name]:
+            raise ValueError(f"agent must be one of {sorted(PRESETS[name])} for preset {name!r}, got {agent!r}")
+        return cls.from_dict({**PRESETS[name][agent], **overrides})
 
     @classmethod
     def from_json(cls, path: str | Path, section: str | None = None) -> "AgentConfig":

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import math
+import warnings
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 
 class MetricsLogger:
@@ -23,9 +25,10 @@ class MetricsLogger:
         if tensorboard_dir is not None:
             try:
                 from torch.utils.tensorboard import SummaryWriter
-            except ImportError:  # TensorBoard is optional
-                SummaryWriter = None
-            if SummaryWriter is not None:
+            except ImportError:  # TensorBoard is optional, but a user who asked for it should know
+                warnings.warn(f"tensorboard_dir={str(tensorboard_dir)!r} was given but TensorBoard is not installed "
+                              "(pip install tensorboard); the metrics go to log_path alone", stacklevel=3)
+            else:
                 self._writer = SummaryWriter(str(tensorboard_dir))
 
     def log(self, row: dict) -> None:
@@ -50,6 +53,32 @@ class MetricsLogger:
         if self._writer is not None:
             self._writer.close()
             self._writer = None
+
+
+def training_summary(row: dict, recent: Sequence[tuple[float, int, Optional[bool]]],
+                     previous: tuple[int, float]) -> str:
+    """A Stable-Baselines3-style table of a ``"train"`` row (see :class:`MetricsLogger`).
+
+    ``recent`` holds ``(return, length, success or None)`` of the last episodes (at most 100);
+    ``previous`` the ``(step, wall_time)`` of the summary before, for the steps per second since.
+    """
+    entries: list[tuple[str, str]] = [("episodes", str(row["episodes"]))]
+    if recent:
+        entries += [("ep_rew_mean", f"{sum(r for r, _, _ in recent) / len(recent):.4g}"),
+                    ("ep_len_mean", f"{sum(n for _, n, _ in recent) / len(recent):.4g}")]
+        reported = [ok for _, _, ok in recent if ok is not None]
+        if reported:
+            entries.append(("success_rate", f"{sum(reported) / len(reported):.3g}"))
+    seconds = row["wall_time"] - previous[1]
+    entries += [("steps_per_s", f"{(row['step'] - previous[0]) / seconds:.4g}" if seconds > 0 else "-"),
+                ("total_timesteps", str(row["step"])), ("updates", str(row["updates"])),
+                ("noise_std", f"{row['noise_std']:.3g}")]
+    entries += [(key, f"{row[key]:.4g}") for key in ("critic_loss", "actor_loss", "mean_q")
+                if key in row and math.isfinite(row[key])]
+    width = max(len(key) for key, _ in entries)
+    value_width = max(len(value) for _, value in entries)
+    rule = "-" * (width + value_width + 7)
+    return "\n".join([rule, *(f"| {key:<{width}} | {value:<{value_width}} |" for key, value in entries), rule])
 
 
 def truncate_metrics(path: str | Path, num_timesteps: int) -> int:

@@ -17,8 +17,10 @@ from spikerl.deploy.energy import (
     HOROWITZ_45NM_MAC_PJ,
     EnergyReport,
     LayerEnergy,
+    actor_energy,
     ann_macs,
     energy_report,
+    episode_energy,
 )
 from spikerl.deploy.metadata import (
     action_map_metadata,
@@ -45,10 +47,12 @@ __all__ = [
     "LayerEnergy",
     "UnsupportedGraphError",
     "action_map_metadata",
+    "actor_energy",
     "ann_macs",
     "check_metadata",
     "deployment_metadata",
     "energy_report",
+    "episode_energy",
     "from_nir",
     "load_nir",
     "nir_metadata",

@@ -17,12 +17,18 @@ memory traffic — so the ratio compares arithmetic only, as SDDPG and PopSAN do
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
+import numpy as np
 import torch
 
 from spikerl.networks import SpikingMLP
 from spikerl.validation import check_positive, check_sizes, check_spikes
+
+if TYPE_CHECKING:  # hints only: the energy count itself needs neither gymnasium nor the agents
+    import gymnasium as gym
+
+    from spikerl.agents.agent import ActorCriticAgent
 
 HOROWITZ_45NM_ACCUMULATE_PJ = 0.9
 """Energy of one 32-bit float add at 45 nm (Horowitz, ISSCC 2014), in pJ: one SOP."""
@@ -165,3 +171,29 @@ def energy_report(
             )
         )
     return EnergyReport(tuple(layers), time_steps, observations, pj_per_sop, pj_per_mac)
+
+
+def actor_energy(agent: "ActorCriticAgent", observations: np.ndarray, seed: int = 0, **energy: float) -> EnergyReport:
+    """:func:`energy_report` of a spiking agent's actor on ``observations`` ``[N, *obs_shape]``,
+    coded as the agent codes them (its normalizer, then eq. 3 with a generator seeded ``seed``).
+    ``energy``: ``pj_per_sop`` / ``pj_per_mac`` as for :func:`energy_report`."""
+    from spikerl.coding import uniform_encode
+
+    if not getattr(agent, "spiking", False):
+        raise TypeError(f"agent must have a spiking actor (HDDPG), got {type(agent).__name__}: an ANN actor's cost is "
+                        "its MACs, ann_macs(agent.actor_sizes)")
+    states = agent._states(np.asarray(observations))
+    spikes = uniform_encode(states, agent.config.time_steps, torch.Generator(device=states.device).manual_seed(seed))
+    return energy_report(agent.actor.net, spikes, **energy)
+
+
+def episode_energy(agent: "ActorCriticAgent", env: "gym.Env", episodes: int = 1, seed: int = 10_000,
+                   **energy: float) -> EnergyReport:
+    """One call: the energy per inference of a spiking agent's actor over every observation it
+    acts on in ``episodes`` deterministic episodes of ``env``
+    (:func:`~spikerl.agents.evaluation.run_episodes`, then :func:`actor_energy`)."""
+    from spikerl.agents.evaluation import run_episodes
+
+    seen: list[np.ndarray] = []
+    run_episodes(agent, env, episodes, seed, observe=seen.append)
+    return actor_energy(agent, np.stack(seen), seed, **energy)

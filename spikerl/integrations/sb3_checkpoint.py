@@ -50,6 +50,14 @@ REPLAY_ARRAYS = ("observations", "next_observations", "actions", "rewards", "don
 COUNTERS = ("num_timesteps", "_n_updates", "_episode_num")
 
 
+def _filled_rows(replay: dict, capacity: int) -> int:
+    """How many rows of an SB3 ReplayBuffer hold transitions (all once it has wrapped)."""
+    position, full = replay["pos"], replay["full"]
+    if not isinstance(full, bool) or isinstance(position, bool) or not isinstance(position, int) or not 0 <= position < capacity:
+        raise ValueError(f"replay pos must be an int in [0, {capacity}) and full a bool, got {position!r} and {full!r}")
+    return capacity if full else position
+
+
 def save_model(model: Any, path: str | Path, metadata: Optional[dict] = None, include_replay_buffer: bool = True) -> Path:
     """Write an SB3 ``TD3`` or ``DDPG`` model's training state to ``path``, atomically.
 
@@ -89,7 +97,10 @@ def save_model(model: Any, path: str | Path, metadata: Optional[dict] = None, in
             raise ValueError(f"the replay buffer must be SB3's ReplayBuffer without optimize_memory_usage, got "
                              f"{type(buffer).__name__}")
         record["replay"] = {"pos": int(buffer.pos), "full": bool(buffer.full)}
-        tensors |= {f"replay/{name}": torch.from_numpy(getattr(buffer, name)) for name in REPLAY_ARRAYS}
+        # the filled rows only: a fresh 10**6-row buffer would otherwise write ~70 MB of zeros
+        filled = _filled_rows(record["replay"], buffer.buffer_size)
+        tensors |= {f"replay/{name}": torch.from_numpy(np.ascontiguousarray(getattr(buffer, name)[:filled]))
+                    for name in REPLAY_ARRAYS}
     for name, value in tensors.items():
         if value.is_floating_point() and not torch.isfinite(value).all():
             raise FloatingPointError(f"refusing to save: {name} is not finite")
@@ -219,10 +230,12 @@ def _restore(model: Any, record: dict, tensors: dict[str, torch.Tensor]) -> None
         setattr(model, counter, record["counters"][counter])
     if record["replay"] is not None:
         buffer = model.replay_buffer
+        filled = _filled_rows(record["replay"], buffer.buffer_size)
         for name in REPLAY_ARRAYS:
             stored, own = tensors[f"replay/{name}"].numpy(), getattr(buffer, name)
-            if stored.shape != own.shape or stored.dtype != own.dtype:
-                raise ValueError(f"replay {name} is {stored.dtype} {list(stored.shape)}, the buffer's is "
-                                 f"{own.dtype} {list(own.shape)}")
-            own[...] = stored
+            # files written before only the filled rows were: every row of capacity
+            if stored.shape[1:] != own.shape[1:] or stored.shape[0] not in (filled, own.shape[0]) or stored.dtype != own.dtype:
+                raise ValueError(f"replay {name} is {stored.dtype} {list(stored.shape)}, the buffer's {filled} filled rows "
+                                 f"are {own.dtype} {[filled, *own.shape[1:]]}")
+            own[:len(stored)] = stored
         buffer.pos, buffer.full = record["replay"]["pos"], record["replay"]["full"]

@@ -24,11 +24,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
-import torch
 
 from spikerl.agents.checkpoint import atomic_write_json
 
-from mav_nav.experiment.demo import SIMULATORS, WORKERS
+from mav_nav.experiment.demo import WORKERS
+from mav_nav.experiment.training import SIMULATORS
 from mav_nav.task.collision import COLLISION_RULES
 from mav_nav.experiment.spec import AGENTS, DEFAULT_PRESET, FLAGS, GRID_AXES, _positive_int, preset_names, resolve
 
@@ -131,24 +131,21 @@ def collect_observations(checkpoint: str | Path, world: str, pairs: int, seed: i
         raise ValueError(f"pairs must be at most the {len(stored)} stored pairs of world {world!r}, got {pairs}")
     seen: list[np.ndarray] = []  # only the running episodes': an ended one repeats its last observation
     evaluate_pairs(EvaluationPolicy(load_for_inference(checkpoint), seed), world, stored[:pairs],
-                   env_kwargs=evaluation_settings(checkpoint), observe=seen.append)
+                   env_kwargs=evaluation_settings(checkpoint), observe=seen.append, simulators=SIMULATORS)
     return np.concatenate(seen)
 
 
 def energy_rows(checkpoints: Sequence[str | Path], observations: np.ndarray, seed: int = 0) -> list[dict]:
     """One row per checkpoint: SOPs (spiking) or MACs (ANN) and energy per inference."""
-    from spikerl.coding import uniform_encode
-    from spikerl.deploy import HOROWITZ_45NM_MAC_PJ, ann_macs, energy_report
+    from spikerl.deploy import HOROWITZ_45NM_MAC_PJ, actor_energy, ann_macs
 
     from spikerl.agents import load_agent
 
     rows = []
     for checkpoint in checkpoints:
         agent = load_agent(checkpoint)
-        states = agent._states(observations)
         if agent.spiking:
-            spikes = uniform_encode(states, agent.config.time_steps, torch.Generator().manual_seed(seed))
-            report = energy_report(agent.actor.net, spikes)
+            report = actor_energy(agent, observations, seed)
             rows.append({"checkpoint": str(checkpoint), "actor": f"SNN T={agent.config.time_steps}", "sops": report.sops,
                          "macs": report.macs, "energy_uj": report.snn_energy_pj * 1e-6,
                          "ann_energy_uj": report.ann_energy_pj * 1e-6,
@@ -191,8 +188,11 @@ def _sweep(args: argparse.Namespace) -> None:
                        address=args.address, scheduler=args.scheduler, gpus=args.gpus)
     failed = sorted(name for name, state in status.items() if state.startswith("failed"))
     stopped = sorted(name for name, state in status.items() if state == "stopped by the scheduler")
-    print(f"[sweep] {len(status) - len(failed) - len(stopped)} of {len(status)} cells complete"
-          + (f"; stopped by the scheduler: {stopped}" if stopped else "") + (f"; failed: {failed}" if failed else ""))
+    interrupted = sorted(name for name, state in status.items() if state == "interrupted")
+    print(f"[sweep] {len(status) - len(failed) - len(stopped) - len(interrupted)} of {len(status)} cells complete"
+          + (f"; stopped by the scheduler: {stopped}" if stopped else "")
+          + (f"; interrupted (the same command resumes them): {interrupted}" if interrupted else "")
+          + (f"; failed: {failed}" if failed else ""))
     if failed:
         raise SystemExit(1)
 
@@ -272,22 +272,24 @@ def _ship(args: argparse.Namespace) -> None:
     from spikerl.agents import load_agent
 
     from mav_nav.experiment.demo import POLICY_DIR
-    from mav_nav.experiment.training import SHIPPED_KEY, SPEC_KEY, curriculum_finished, run_progress, run_spec
+    from mav_nav.experiment.training import (POLICY_RECORDS, SHIPPED_KEY, SPEC_KEY, curriculum_finished, policy_records,
+                                             run_progress, run_spec)
 
     spec, progress = run_spec(args.run_dir), run_progress(args.run_dir)
     if not curriculum_finished(args.run_dir):
         raise SystemExit(f"{args.run_dir} has finished {len(progress['completed'])} of {len(spec.curriculum)} stages; "
                          "ship a finished run")
-    agent = load_agent(args.run_dir / "checkpoint.pt")
     out = args.out or POLICY_DIR / f"{args.run_dir.name}.pt"
+    # read before anything is written: a policy file without its record would be half a ship
+    records = policy_records(out.parent)
+    agent = load_agent(args.run_dir / "checkpoint.pt")
     shipped = {"command": args.command_line,
                "training_minutes": round(sum(s["seconds"] for s in progress["completed"]) / 60, 1),
                "episodes": agent.num_episodes, "steps": agent.num_timesteps, "updates": agent.num_updates,
                "stages": [{k: s[k] for k in ("world", "episodes", "seconds")} for s in progress["completed"]]}
     agent.save_policy(out, metadata={SPEC_KEY: spec.to_json(), SHIPPED_KEY: shipped})
     # an index for people reading the folder; code reads the record embedded in each file
-    records_path = out.parent / "policies.json"
-    records = json.loads(records_path.read_text()) if records_path.is_file() else {}
+    records_path = out.parent / POLICY_RECORDS
     records[out.name] = {"spec": spec.to_json(), **shipped}
     atomic_write_json(records, records_path)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) and its record in {records_path}")

@@ -28,20 +28,15 @@ from spikerl.validation import check_int
 
 from mav_nav.experiment.spec import SPIKING_AGENTS
 from mav_nav.experiment.results import PAPER_SUCCESS, digest_evaluation, method_label, spec_variant
-from mav_nav.experiment.training import SHIPPED_KEY, checkpoint_spec, evaluate
+from mav_nav.experiment.training import SHIPPED_KEY, SIMULATORS, checkpoint_spec, evaluate
 from mav_nav.sim.worlds import load_pairs
 
 POLICY_DIR = Path(__file__).resolve().parents[1] / "policies"
 SHIPPED_POLICIES: tuple[str, ...] = ("hddpg-stbp-T5.pt", "ddpg.pt")
 WORLDS: tuple[str, ...] = ("eval-1", "eval-2", "eval-3")
-# Worker processes: the machine's two cores. Simulators per worker: a pybullet client holds about
-# 28 MB and a worker about 350 MB besides (torch, the agent); 12 clients a worker keep the two
-# workers and this process at a peak of 1.5 GB (1.49 GB proportional set size, 1.77 GB summed
-# resident). A batch on 12 clients takes about (the sum of its episodes' steps) / 12 policy calls
-# rather than as many as its longest episode has steps, each computing only the rows in flight
-# (:class:`~mav_nav.experiment.training.EvaluationPolicy`).
+# Worker processes: the machine's two cores; each flies on evaluate's bounded pool of SIMULATORS
+# pybullet clients (training.SIMULATORS says what that costs).
 WORKERS = min(2, os.cpu_count() or 1)
-SIMULATORS = 12
 
 _finished: Any = None  # a worker's queue of finished episodes, for the progress bar in the parent
 

@@ -31,7 +31,6 @@ from typing import Any, Callable, Optional
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 from spikerl.agents import AgentConfig
 from spikerl.agents.config import resolve_device
@@ -141,11 +140,11 @@ class SB3TD3:
         self.model._episode_num = self.num_episodes  # SB3 does not count the episodes of a step it was stopped at
         return checkpoint.save_model(self.model, path, metadata=metadata, include_replay_buffer=include_replay_buffer)
 
-    def predict(self, observations: np.ndarray, deterministic: bool = True,
-                generator: Any = None) -> tuple[np.ndarray, None]:
-        """Actions for a batch of observations (``deterministic``: without the action noise);
-        ``generator`` is unused, as the ANN actor draws nothing."""
-        return self.model.predict(observations, deterministic=deterministic)[0], None
+    def predict(self, observations: np.ndarray, state: Any = None, episode_start: Optional[np.ndarray] = None,
+                deterministic: bool = True, generator: Any = None) -> tuple[np.ndarray, Any]:
+        """Actions for a batch of observations in SB3's form (``deterministic``: without the action
+        noise; ``state`` comes back as given); ``generator`` is unused, as the ANN actor draws nothing."""
+        return self.model.predict(observations, deterministic=deterministic)[0], state
 
     def learn(self, envs: gym.vector.SyncVectorEnv, total_timesteps: int,
               callback: Optional[Callable[["SB3TD3", dict], Optional[bool]]] = None,

@@ -14,7 +14,12 @@ flags are such overrides, named in :data:`FLAGS`, and ``--set FIELD=VALUE`` reac
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import numbers
+import types
+import typing
+from collections import abc
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence
@@ -118,7 +123,9 @@ class RunSpec:
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> "RunSpec":
         """Inverse of :meth:`to_json`. Every key is required and unknown ones are refused by name;
-        the task's keys may be a subset (the rest keep :class:`TaskSettings`' defaults)."""
+        the task's keys may be a subset (the rest keep :class:`TaskSettings`' defaults). A value of
+        another JSON type than its field's declared one is refused naming the field, dotted
+        (:func:`json_type_problems`), before the records are made of them."""
         if not isinstance(data, Mapping):
             raise ValueError(f"a run spec must be a JSON object, got {type(data).__name__}")
         known = [f.name for f in dataclasses.fields(cls)]
@@ -134,6 +141,9 @@ class RunSpec:
         config = data["config"]
         if not isinstance(config, Mapping):
             raise ValueError(f"run spec: config must be an object of AgentConfig fields, got {config!r}")
+        problems = json_type_problems(data, cls)
+        if problems:  # by the fields' declared types, before any record is made of them
+            raise ValueError("; ".join(problems))
         return cls(agent=data["agent"], config=AgentConfig.from_dict(dict(config)),
                    task=TaskSettings.of_record({**TaskSettings().record(), **task}),
                    curriculum=tuple(Stage(**s) for s in stages), num_envs=data["num_envs"],
@@ -212,6 +222,115 @@ def _set_field(data: dict, name: str, value: Any) -> None:
     inner[parts[2]] = value
 
 
+# ---------------------------------------------------------------------- JSON types
+def json_type_problems(data: Mapping[str, Any], kind: type, prefix: str = "") -> list[str]:
+    """Where ``data``, a JSON object of the dataclass ``kind``'s fields, breaks their declared types:
+    ``"NAME must be KIND, got VALUE"`` for each field whose value is of another JSON type (NAME dotted
+    below ``prefix``, e.g. ``config.batch_size``), a field ``kind`` lacks, or a missing one without
+    a default. Types only: the records check the values' ranges when they are made."""
+    fields = {f.name: f for f in dataclasses.fields(kind)}
+    hints = _type_hints(kind)
+    problems = []
+    unknown = [name for name in data if name not in fields]
+    if unknown:
+        problems.append(f"{prefix.rstrip('.') or kind.__name__} has no field{'s' * (len(unknown) > 1)} "
+                        f"{', '.join(map(repr, unknown))}; its fields are {list(fields)}")
+    for name, f in fields.items():
+        if name in data:
+            problems += _value_problems(prefix + name, data[name], hints[name])
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            problems.append(f"{prefix}{name} is missing")
+    return problems
+
+
+@functools.lru_cache(maxsize=None)
+def _type_hints(kind: type) -> dict[str, Any]:
+    return typing.get_type_hints(kind)
+
+
+def _value_problems(name: str, value: Any, annotation: Any) -> list[str]:
+    wanted = _described(annotation)
+    if wanted is None:
+        return []  # a type JSON has no form for: its record checks it
+    if not _fits(value, annotation):
+        return [f"{name} must be {wanted}, got {_shown(value)}"]
+    inner = _optional_of(annotation)
+    if value is None or inner is None:
+        return []
+    if dataclasses.is_dataclass(inner):
+        return json_type_problems(value, inner, name + ".")
+    element = _element_of(inner)
+    if element is not None and dataclasses.is_dataclass(element):
+        return [problem for i, item in enumerate(value)
+                for problem in json_type_problems(item, element, f"{name}[{i}].")]
+    return []
+
+
+def _optional_of(annotation: Any) -> Any:
+    """``X`` of ``Optional[X]``, the annotation itself if it is no union, ``None`` for other unions."""
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        others = [arg for arg in typing.get_args(annotation) if arg is not type(None)]
+        return others[0] if len(others) == 1 else None
+    return annotation
+
+
+def _element_of(annotation: Any) -> Any:
+    """``X`` of ``tuple[X, ...]``, ``list[X]`` or ``Sequence[X]``; ``None`` for any other annotation."""
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if (origin is tuple and len(args) == 2 and args[1] is Ellipsis) or (origin in (list, abc.Sequence) and len(args) == 1):
+        return args[0]
+    return None
+
+
+_JSON_KINDS: dict[Any, tuple[str, str]] = {bool: ("true or false", "booleans"), int: ("an int", "ints"),
+                                           float: ("a number", "numbers"), str: ("a string", "strings")}
+
+
+def _described(annotation: Any, plural: bool = False) -> Optional[str]:
+    """What a JSON value of ``annotation`` is, in words (``None``: a type JSON has no form for)."""
+    inner = _optional_of(annotation)
+    if inner is None:
+        return None
+    if inner is not annotation:
+        described = _described(inner, plural)
+        return None if described is None else f"{described} or null"
+    if annotation in _JSON_KINDS:
+        return _JSON_KINDS[annotation][plural]
+    if dataclasses.is_dataclass(annotation):
+        return f"{'objects' if plural else 'an object'} of {annotation.__name__}'s fields"
+    element = _element_of(annotation)
+    if element is not None:
+        described = _described(element, plural=True)
+        return None if described is None or plural else f"a list of {described}"
+    return None
+
+
+def _fits(value: Any, annotation: Any) -> bool:
+    """Whether ``value`` is of the JSON type of ``annotation`` (a list's elements too, not an object's fields)."""
+    inner = _optional_of(annotation)
+    if inner is not annotation:
+        return value is None or _fits(value, inner)
+    if annotation is bool:
+        return isinstance(value, bool)
+    if annotation in (int, float):
+        number = numbers.Integral if annotation is int else numbers.Real
+        return isinstance(value, number) and not isinstance(value, bool)
+    if annotation is str:
+        return isinstance(value, str)
+    if dataclasses.is_dataclass(annotation):
+        return isinstance(value, Mapping)
+    element = _element_of(annotation)
+    return isinstance(value, (list, tuple)) and all(_fits(item, element) for item in value)
+
+
+def _shown(value: Any) -> str:
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 # ---------------------------------------------------------------------- presets
 def preset_names() -> list[str]:
     """The names of the shipped presets (``presets/<name>.json``)."""
@@ -230,14 +349,18 @@ def _preset_path(preset: str | Path) -> Path:
     return path
 
 
-def preset_layers(preset: str | Path) -> dict[str, Any]:
+def preset_layers(preset: str | Path, _below: tuple[Path, ...] = ()) -> dict[str, Any]:
     """A preset's fields, with those of the presets it ``extends`` beneath them (the nearer wins).
 
     A preset is a partial spec: any of the spec's top-level fields, ``config`` and ``task`` as
     objects of some of their fields, and ``config_by_agent``, config fields for one agent only.
-    A full ``spec.json`` is a preset too.
+    A full ``spec.json`` is a preset too. A preset whose ``extends`` leads back to it is refused.
+    ``_below``: the files that extend this one, outermost first.
     """
     path = _preset_path(preset)
+    if path.resolve() in _below:
+        chain = [*_below[_below.index(path.resolve()):], path.resolve()]
+        raise ValueError(f"spec file {chain[0]}: its extends chain runs in a cycle ({' → '.join(p.name for p in chain)})")
     try:
         layer = json.loads(path.read_text())
     except json.JSONDecodeError as error:
@@ -248,9 +371,19 @@ def preset_layers(preset: str | Path) -> dict[str, Any]:
     unknown = sorted(set(layer) - allowed)
     if unknown:
         raise ValueError(f"spec file {path}: unknown keys {unknown}; a preset holds {sorted(allowed)}")
+    for key, kind in (("config", "AgentConfig"), ("task", "TaskSettings")):
+        if not isinstance(layer.get(key, {}), dict):
+            raise ValueError(f"spec file {path}: {key} must be an object of {kind} fields, got {_shown(layer[key])}")
+    by_agent = layer.get("config_by_agent", {})
+    if not (isinstance(by_agent, dict) and set(by_agent) <= set(AGENTS)
+            and all(isinstance(fields, dict) for fields in by_agent.values())):
+        raise ValueError(f"spec file {path}: config_by_agent must be an object from agent names {list(AGENTS)} to "
+                         f"objects of AgentConfig fields, got {_shown(by_agent)}")
     if "extends" not in layer:
         return layer
-    below = preset_layers(layer["extends"])
+    if not isinstance(layer["extends"], str) or not layer["extends"]:
+        raise ValueError(f"spec file {path}: extends must be a preset name or a spec file's path, got {_shown(layer['extends'])}")
+    below = preset_layers(layer["extends"], (*_below, path.resolve()))
     merged = {**below, **layer}
     for key in ("config", "task"):
         merged[key] = {**below.get(key, {}), **layer.get(key, {})}
@@ -403,7 +536,11 @@ def _config_file(path: Path) -> dict:
         raise ValueError(f"--config {path}: not valid JSON ({error})") from None
     if not isinstance(fields, dict):
         raise ValueError(f"--config {path} must hold a JSON object of AgentConfig fields, got a {type(fields).__name__}")
-    return {k: v for k, v in fields.items() if k != "_comment"}
+    fields = {k: v for k, v in fields.items() if k != "_comment"}
+    problems = json_type_problems(fields, AgentConfig)
+    if problems:
+        raise ValueError(f"--config {path}: " + "; ".join(problems))
+    return fields
 
 
 def _config_tokens(fields: Mapping[str, Any]) -> str:
@@ -453,8 +590,16 @@ def spec_from_flags(parsed: Mapping[str, Any], assignments: Sequence[str] = (), 
 
 def spec_from_progress(progress: Mapping[str, Any]) -> RunSpec:
     """The spec of a run made before specs existed, from its ``progress.json``: the settings a
-    record lacks are those runs of that time had (:meth:`TaskSettings.of_record`)."""
-    return RunSpec(agent=progress["agent"], config=AgentConfig.from_dict(progress["config"]),
-                   task=TaskSettings.of_record(progress), curriculum=tuple(Stage(**s) for s in progress["stages"]),
-                   num_envs=progress["num_envs"], max_steps=progress["max_steps"],
-                   restart_noise=progress.get("restart_noise", False))
+    record lacks are those runs of that time had (:meth:`TaskSettings.of_record`). A record that
+    lacks the spec's own fields or holds values of other JSON types is refused naming them."""
+    missing = [key for key in ("agent", "config", "stages", "num_envs", "max_steps") if key not in progress]
+    if missing:
+        raise ValueError(f"a run made before specs keeps its settings in its progress.json, but {missing} are missing")
+    settings = {f.name for f in dataclasses.fields(TaskSettings)}
+    problems = json_type_problems({key: value for key, value in progress.items() if key in settings}, TaskSettings)
+    if problems:
+        raise ValueError("; ".join(problems))
+    return RunSpec.from_json({"agent": progress["agent"], "config": progress["config"],
+                              "task": TaskSettings.of_record(progress).record(), "curriculum": progress["stages"],
+                              "num_envs": progress["num_envs"], "max_steps": progress["max_steps"],
+                              "restart_noise": progress.get("restart_noise", False)})

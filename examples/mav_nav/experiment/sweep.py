@@ -4,11 +4,13 @@ Each cell is one run directory ``<root>/<cell name>`` trained by :func:`~mav_nav
 on the cell's :class:`~mav_nav.experiment.spec.RunSpec` (the code path of ``python -m mav_nav train``)
 and then evaluated into ``<cell>/eval/``. The trials report their progress to Tune after every
 checkpoint and hand it a small checkpoint that points at the run directory, which holds the whole
-state. Tune's experiment lives in ``<root>/.tune/``: running the same sweep command again
-restores it (``Tuner.restore``), so finished trials are not rerun and stopped ones resume from
-their run directory's checkpoint; a cell whose curriculum and evaluations are complete is
-skipped before Ray starts. A cell directory that holds a run of another spec is refused, naming
-the fields, rather than taken for one of its cells.
+state. Running the same sweep command again restores the sweep from the run directories alone
+(data, never code): a cell whose curriculum and evaluations are complete is skipped before Ray
+starts, one that a scheduler stopped is skipped under that scheduler (``sweep-stopped.json``),
+and every other one resumes from its checkpoint. Tune's own experiment state is pickled, and
+unpickling a planted file runs its code, so it is kept in a temporary folder that is removed when
+the sweep ends and never restored (``Tuner.restore`` is not used). A cell directory that holds a
+run of another spec is refused, naming the fields, rather than taken for one of its cells.
 
 Ray starts on this machine when no address is given; ``address`` (or ``RAY_ADDRESS``) runs the
 same sweep on an existing Ray cluster (docs/integrations.md). Ray is an optional extra
@@ -18,7 +20,6 @@ same sweep on an existing Ray cluster (docs/integrations.md). Ray is an optional
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import tempfile
@@ -28,6 +29,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 from spikerl import backends
+from spikerl.agents.checkpoint import atomic_write_json
 
 from mav_nav.experiment.spec import DEFAULT_PRESET, SPIKING_AGENTS, RunSpec, resolve
 from mav_nav.experiment.training import (curriculum_finished, episode_rows, evaluate, progress_report, resume_problems,
@@ -93,6 +95,7 @@ def evaluation_finished(run_dir: Path, worlds: Sequence[str] = EVALUATION_WORLDS
 
 
 SCHEDULERS = ("none", "asha", "median")
+STOPPED_FILE = "sweep-stopped.json"  # in a run directory: the scheduler that stopped the cell, and after how many stages
 INSTALL_HINT = "the sweep runs on Ray Tune, an optional extra: pip install -e '.[sweep]'"
 
 
@@ -216,7 +219,7 @@ def run_sweep(cells: Sequence[Cell], root: str | Path, workers: Optional[int] = 
               worlds: Sequence[str] = EVALUATION_WORLDS, threads: Optional[int] = None, pairs: Optional[int] = None,
               address: Optional[str] = None, scheduler: str = "none", gpus: float = 0.0) -> dict[str, str]:
     """Train and evaluate ``cells`` under ``root`` as Ray Tune trials; each cell's status
-    (``"done"``, ``"stopped by the scheduler"`` or ``"failed: ..."``).
+    (``"done"``, ``"stopped by the scheduler"``, ``"interrupted"`` or ``"failed: ..."``).
 
     ``threads`` (default 1) torch threads and as many CPUs per trial, and ``gpus`` GPUs; at most
     ``workers`` trials at a time (default: as many as the CPUs hold). ``address`` (default
@@ -234,6 +237,10 @@ def run_sweep(cells: Sequence[Cell], root: str | Path, workers: Optional[int] = 
     status = {cell.name: "done" for cell in cells if cell_finished(cell, root, worlds, pairs)}
     for name in status:
         print(f"[sweep] {name}: finished, skipped", flush=True)
+    for cell in cells:
+        if cell.name not in status and stopped_by(root / cell.name) == scheduler:
+            status[cell.name] = "stopped by the scheduler"
+            print(f"[sweep] {cell.name}: stopped by the {scheduler} scheduler before, skipped", flush=True)
     pending = [cell for cell in cells if cell.name not in status]
     if not pending:
         return status
@@ -245,34 +252,60 @@ def run_sweep(cells: Sequence[Cell], root: str | Path, workers: Optional[int] = 
         # "local": a Ray of its own here, never one found running (a `ray start` cluster is joined by --address only)
         ray.init(address=address or "local", include_dashboard=False, log_to_driver=False, configure_logging=False,
                  **({} if address else {"num_cpus": os.cpu_count() or 1}))
-    try:
-        trainable = tune.with_resources(train_cell, {"cpu": threads, "gpu": gpus})
-        space = {"cell": tune.grid_search([{"name": c.name, "spec": c.spec.to_json(), "run_dir": str(root / c.name)}
-                                           for c in pending]),
-                 "worlds": list(worlds), "pairs": pairs, "threads": threads}
-        # one experiment per grid and scheduler: the same command restores it, another one starts its own
-        key = json.dumps([space["cell"], scheduler], sort_keys=True)
-        name = "sweep-" + hashlib.sha256(key.encode()).hexdigest()[:10]
-        storage = root / ".tune"
-        if tune.Tuner.can_restore(storage / name):
-            print(f"[sweep] restoring {storage / name}", flush=True)
-            tuner = tune.Tuner.restore(str(storage / name), trainable, resume_unfinished=True, resume_errored=True)
-        else:
-            tuner = tune.Tuner(trainable, param_space=space,
-                               tune_config=tune.TuneConfig(max_concurrent_trials=workers,
-                                                           scheduler=_scheduler(tune, scheduler, len(pending[0].spec.curriculum))),
-                               run_config=tune.RunConfig(name=name, storage_path=str(storage), verbose=0,
-                                                         failure_config=tune.FailureConfig(max_failures=0)))
-        for result in tuner.fit():
-            cell = result.config["cell"]["name"]
-            if result.error is not None:
-                status[cell] = f"failed: {' '.join(str(result.error).split())[:300]} (see {root / cell / 'sweep.log'})"
-            elif not result.metrics.get("evaluated"):
-                status[cell] = "stopped by the scheduler"
-            else:
-                status[cell] = "done"
-            print(f"[sweep] {cell}: {status[cell]}", flush=True)
-    finally:
+    # Tune's pickled experiment state lives and dies with this call (see the module's docstring)
+    with contextlib.ExitStack() as cleanup:
+        storage = Path(cleanup.enter_context(tempfile.TemporaryDirectory(prefix="mav-sweep-tune-")))
         if started_here:
-            ray.shutdown()
+            cleanup.callback(ray.shutdown)
+        _fit(tune, pending, root, storage, worlds, pairs, threads, workers, gpus, scheduler, status)
     return status
+
+
+def _fit(tune: Any, pending: Sequence[Cell], root: Path, storage: Path, worlds: Sequence[str], pairs: Optional[int],
+         threads: int, workers: Optional[int], gpus: float, scheduler: str, status: dict[str, str]) -> None:
+    """Run ``pending`` as one fresh Tune experiment in ``storage``, recording each cell's status."""
+    trainable = tune.with_resources(train_cell, {"cpu": threads, "gpu": gpus})
+    space = {"cell": tune.grid_search([{"name": c.name, "spec": c.spec.to_json(), "run_dir": str(root / c.name)}
+                                       for c in pending]),
+             "worlds": list(worlds), "pairs": pairs, "threads": threads}
+    tuner = tune.Tuner(trainable, param_space=space,
+                       tune_config=tune.TuneConfig(max_concurrent_trials=workers,
+                                                   scheduler=_scheduler(tune, scheduler, len(pending[0].spec.curriculum))),
+                       run_config=tune.RunConfig(name="sweep", storage_path=str(storage), verbose=0,
+                                                 failure_config=tune.FailureConfig(max_failures=0)))
+    results = tuner.fit()
+    ended = _ended_by_tune(results)
+    for result in results:
+        cell = result.config["cell"]["name"]
+        if result.error is not None:
+            status[cell] = f"failed: {' '.join(str(result.error).split())[:300]} (see {root / cell / 'sweep.log'})"
+        elif result.metrics.get("evaluated"):
+            status[cell] = "done"
+        elif cell in ended:
+            status[cell] = "stopped by the scheduler"
+            atomic_write_json({"scheduler": scheduler, "stages_done": result.metrics.get("stages_done")},
+                              root / cell / STOPPED_FILE)
+        else:  # the sweep itself was stopped (Ctrl-C): the cell resumes on the next run
+            status[cell] = "interrupted"
+        print(f"[sweep] {cell}: {status[cell]}", flush=True)
+
+
+def _ended_by_tune(results: Any) -> set[str]:
+    """The cells whose trials Tune ended itself (a scheduler's stop, or the trial's return), as
+    against those left unfinished when the sweep was interrupted. Ray 2.60 (the pinned version)
+    keeps the trials' states only in the result grid's analysis."""
+    return {trial.config["cell"]["name"] for trial in results._experiment_analysis.trials if trial.status == "TERMINATED"}
+
+
+def stopped_by(run_dir: Path) -> Optional[str]:
+    """The scheduler that stopped the cell in ``run_dir`` in an earlier sweep, or ``None``."""
+    path = run_dir / STOPPED_FILE
+    if not path.is_file():
+        return None
+    try:
+        scheduler = json.loads(path.read_text()).get("scheduler")
+    except (json.JSONDecodeError, AttributeError):
+        raise ValueError(f"{path} is not a JSON object naming the scheduler that stopped the cell") from None
+    if scheduler not in SCHEDULERS:
+        raise ValueError(f"{path} names scheduler {scheduler!r}, not one of {list(SCHEDULERS)}")
+    return scheduler

@@ -6,7 +6,10 @@ agent at the end of stage k, without its replay buffer), ``spec.json`` (the run'
 embeds), ``progress.json`` (stages done, episode counts and wall time per stage), ``metrics.jsonl`` (the agent's per-episode and training rows) and
 ``train.lock`` (held by the process training the run; see :func:`hold_run_dir`). ``progress.json``'s
 ``code`` lists the code each start and resume ran (:func:`~mav_nav.experiment.provenance.code_version`,
-with the first episode it trained), as does every checkpoint's metadata.
+with the first episode it trained), as does every checkpoint's metadata. ``checkpoint.pt`` also
+records the stages done and the episode the next began at, as in the ``progress.json`` written
+after it (:data:`PROGRESS_METADATA_KEY`): a resume holds spec.json and progress.json to their
+checkpoint and refuses a run directory edited since (:func:`train`).
 """
 
 from __future__ import annotations
@@ -28,8 +31,9 @@ import torch
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 from tqdm.auto import tqdm
 
-from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, load_agent
-from spikerl.agents.checkpoint import atomic_write, atomic_write_json, checkpoint_metadata, remove_stale_temporaries
+from spikerl.agents import DDPG, HDDPG, ActorCriticAgent, AgentConfig, load_agent
+from spikerl.agents.checkpoint import (atomic_write, atomic_write_json, checkpoint_metadata, checkpoint_record,
+                                      remove_stale_temporaries)
 from spikerl.agents.metrics import truncate_metrics
 from spikerl.coding import BoxActionMap
 from spikerl.validation import check_int
@@ -93,14 +97,60 @@ def run_spec(run_dir: str | Path) -> RunSpec:
     if (run_dir / "spec.json").is_file():
         return RunSpec.read(run_dir / "spec.json")
     if (run_dir / "progress.json").is_file():
-        return spec_from_progress(json.loads((run_dir / "progress.json").read_text()))
+        progress = run_progress(run_dir)
+        if "agent" not in progress:  # a run made since specs: its settings are in spec.json alone
+            raise FileNotFoundError(f"{run_dir / 'spec.json'} is missing, and {run_dir} keeps the run's settings nowhere "
+                                    f"else but in its checkpoints; restore it (python -m mav_nav upgrade {run_dir} "
+                                    "writes it from the spec checkpoint.pt embeds)")
+        try:
+            return spec_from_progress(progress)
+        except ValueError as error:
+            raise ValueError(f"{run_dir / 'progress.json'}: {error}") from None
     raise FileNotFoundError(f"{run_dir} is not a training run directory: it has no spec.json")
+
+
+def restored_spec(run_dir: str | Path) -> RunSpec:
+    """The spec.json that a run directory lacks: for a run made before specs, its progress.json's
+    (:func:`~mav_nav.experiment.spec.spec_from_progress`); for a later one, the spec its
+    checkpoint.pt embeds (stages a resume appended and was stopped before saving are not in it)."""
+    run_dir = Path(run_dir)
+    if "agent" in run_progress(run_dir):
+        return run_spec(run_dir)
+    return checkpoint_spec(run_dir / "checkpoint.pt")
+
+
+POLICY_RECORDS = "policies.json"  # the index of shipped policies, beside them: file name -> spec and training record
+
+
+def policy_records(directory: str | Path) -> dict:
+    """The :data:`POLICY_RECORDS` index in ``directory`` (``{}`` where it has none), or a ValueError
+    naming the file when it is not a JSON object."""
+    path = Path(directory) / POLICY_RECORDS
+    if not path.is_file():
+        return {}
+    try:
+        records = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not valid JSON ({error}); repair or remove it") from None
+    if not isinstance(records, dict):
+        raise ValueError(f"{path} must hold a JSON object of policy file name -> record, got a {type(records).__name__}; "
+                         "repair or remove it")
+    return records
 
 
 def run_progress(run_dir: str | Path) -> dict:
     """The run's ``progress.json``: the stages it completed (``completed``, with episode counts,
-    steps, updates and wall time each), where the current stage began and its seconds so far."""
-    return json.loads((Path(run_dir) / "progress.json").read_text())
+    steps, updates and wall time each), where the current stage began and its seconds so far.
+    A file that is not JSON, or not an object with a list of ``completed`` stages, is refused
+    naming it; a resume checks the rest (:func:`progress_problems`)."""
+    path = Path(run_dir) / "progress.json"
+    try:
+        progress = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path} is not valid JSON ({error})") from None
+    if not isinstance(progress, dict) or not isinstance(progress.get("completed"), list):
+        raise ValueError(f"{path} must hold a JSON object with a list of completed stages, got {_shown(progress)}")
+    return progress
 
 
 def curriculum_finished(run_dir: str | Path, spec: Optional[RunSpec] = None) -> bool:
@@ -125,6 +175,114 @@ def resume_problems(stored: RunSpec, given: RunSpec) -> list[str]:
     candidate = given.replace(curriculum=stored.curriculum) if extends else given
     execution = {name: candidate.flat()[name] for name in EXECUTION_FIELDS}
     return stored.override(execution).differences(candidate)
+
+
+# ---------------------------------------------------------------------- what a resume reads back
+PROGRESS_METADATA_KEY = "progress"  # a checkpoint's record of the progress.json written after it
+# progress.json's record of a completed stage: each key and its JSON type
+STAGE_RECORD = {"world": str, "episodes": int, "first_episode": int, "last_episode": int, "steps_at_end": int,
+                "updates_at_end": int, "seconds": float}
+
+
+def progress_problems(progress: dict) -> list[str]:
+    """Where a run's ``progress`` (its progress.json, as :func:`run_progress` reads it) is not of the
+    form training writes: keys missing, or values of another JSON type."""
+    missing = [key for key in PROGRESS_KEYS if key != CODE_KEY and key not in progress]
+    if missing:
+        return [f"missing keys {missing}"]
+    problems = [f"{key} must be {kind}, got {_shown(progress[key])}" for key, kind, ok in (
+        ("stage_start_episode", "an int >= 0", _is_count(progress["stage_start_episode"])),
+        ("stage_seconds", "a number of seconds >= 0", _is_seconds(progress["stage_seconds"])),
+        (CODE_KEY, "a list", isinstance(progress.get(CODE_KEY, []), list))) if not ok]
+    for index, stage in enumerate(progress["completed"]):
+        if not isinstance(stage, dict) or set(stage) != set(STAGE_RECORD):
+            problems.append(f"completed[{index}] must be an object of {list(STAGE_RECORD)}, got {_shown(stage)}")
+            continue
+        problems += [f"completed[{index}].{key} must be {_KINDS[kind]}, got {_shown(stage[key])}"
+                     for key, kind in STAGE_RECORD.items()
+                     if not {str: isinstance(stage[key], str), int: _is_count(stage[key]),
+                             float: _is_seconds(stage[key])}[kind]]
+    return problems
+
+
+def progress_order_problems(progress: dict, spec: RunSpec) -> list[str]:
+    """Where a run's ``progress`` (free of :func:`progress_problems`) does not follow ``spec``'s
+    curriculum: completed stages that are not its stages, in order, or episode counts that do not
+    follow on from each other."""
+    end = 0  # the last episode of the stages before
+    for index, stage in enumerate(progress["completed"]):
+        name = f"completed[{index}]"
+        if index >= len(spec.curriculum) or [stage["world"], stage["episodes"]] != [spec.curriculum[index].world,
+                                                                                    spec.curriculum[index].episodes]:
+            return [f"{name} is {stage['world']}:{stage['episodes']}, not stage {index + 1} of the spec's curriculum "
+                    f"{[f'{s.world}:{s.episodes}' for s in spec.curriculum]}"]
+        if stage["first_episode"] != end + 1 or stage["last_episode"] < end + stage["episodes"]:
+            return [f"{name} holds episodes {stage['first_episode']} to {stage['last_episode']}, which are not "
+                    f"{stage['episodes']} episodes after episode {end}"]
+        end = stage["last_episode"]
+    if progress["stage_start_episode"] != end:
+        return [f"stage_start_episode is {progress['stage_start_episode']}, but the completed stages end at episode {end}"]
+    return []
+
+
+def progress_disagreement(progress: dict, recorded: Optional[dict], episodes: int, spec: RunSpec) -> Optional[str]:
+    """How a run's ``progress`` (its progress.json, free of :func:`progress_problems`) disagrees with
+    the checkpoint it resumes from, or ``None``: with the checkpoint's ``recorded`` progress (what it
+    wrote into progress.json after itself), progress.json must be that one or, where a kill came
+    between the two writes, the one before it, a stage behind; without (an older checkpoint), the
+    checkpoint's ``episodes`` must lie within the stage progress.json says is in progress."""
+    done, start = len(progress["completed"]), progress["stage_start_episode"]
+    if recorded is not None:
+        saved_done, saved_start = recorded["stages_done"], recorded["stage_start_episode"]
+        if (done, start) == (saved_done, saved_start) or (done == saved_done - 1 and start < saved_start):
+            return None
+        return (f"progress.json has {done} stages done and the next from episode {start}, but the checkpoint was "
+                f"saved with {saved_done} done and the next from episode {saved_start}")
+    if done > len(spec.curriculum):
+        return None  # more stages than the curriculum's: progress_order_problems names them
+    if done < len(spec.curriculum):  # a stage's last vector step may end one episode in each other env too
+        last = start + spec.curriculum[done].episodes + spec.num_envs - 1
+        if start <= episodes <= last:
+            return None
+        return (f"progress.json has {done} stages done and stage {done + 1} from episode {start}, but the checkpoint "
+                f"holds {episodes} episodes, outside that stage's {start} to {last}")
+    if episodes == start:
+        return None
+    return f"progress.json has the curriculum finished at episode {start}, but the checkpoint holds {episodes} episodes"
+
+
+def check_metrics(path: Path) -> None:
+    """Refuse a ``metrics.jsonl`` that :func:`~spikerl.agents.metrics.truncate_metrics` could not
+    cut back, naming the file and line: a row that is not a JSON object, or whose ``step`` or
+    ``episode`` is not a count. Lines that are not JSON (a row torn by a kill) are let through:
+    truncating drops them."""
+    if not path.is_file():
+        return
+    with open(path) as f:
+        for number, line in enumerate(f, 1):
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if not isinstance(row, dict) or not all(_is_count(row[key]) for key in ("step", "episode") if key in row):
+                raise ValueError(f"{path}: line {number} must be a JSON object with a count as its step (and "
+                                 f"episode), got {_shown(row)}; repair or remove that line")
+
+
+_KINDS = {str: "a string", int: "an int >= 0", float: "a number of seconds >= 0"}
+
+
+def _is_count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _is_seconds(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+
+
+def _shown(value: Any) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 class RunInUseError(RuntimeError):
@@ -209,7 +367,13 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
 
     A resumed run keeps the spec it was started with: ``spec=None`` keeps it, and a given spec
     must equal it (a ValueError names each field that differs), except that it may append stages
-    to the curriculum, which a finished run then goes on to train. Returns the trained agent; a
+    to the curriculum, which a finished run then goes on to train. A run directory edited since
+    is refused before anything in it is written (a ValueError naming the file): a spec.json that
+    is not the spec its checkpoint embeds (:func:`_check_trained_spec`), a progress.json of
+    another form (:func:`progress_problems`), one the checkpoint disagrees with on where the run
+    is (:func:`progress_disagreement`) or one out of step with the curriculum, a metrics.jsonl row
+    that is not an object (:func:`check_metrics`). A resume with no checkpoint yet (a start stopped
+    before its first) starts over and drops the metric rows that start logged. Returns the trained agent; a
     :class:`RunInUseError` if another process is training in ``run_dir``. ``checkpoint_seconds``
     (finite, >= 0; 0: after every step) is the wall time between periodic checkpoints. A run that
     fails to start leaves no folder it made behind (:func:`hold_run_dir`). The run directory's
@@ -229,6 +393,7 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
             raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) to continue it")
         if resume and checkpoint.exists():
             stored = run_spec(run_dir)
+            _check_trained_spec(spec_path, checkpoint, stored)
             if spec is not None:
                 problems = resume_problems(stored, spec)
                 if problems:
@@ -239,9 +404,18 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
             spec = stored
             for stage in spec.curriculum:
                 load_world(stage.world)  # an added stage's world fails now, not when its stage begins
-            learner = load_learner(checkpoint, spec)
-            _forget_after_checkpoint(run_dir, learner)
             stored_progress = run_progress(run_dir)
+            problems = progress_problems(stored_progress)
+            if problems:
+                raise ValueError(f"{progress_path}: " + "; ".join(problems) + "; it is not as training wrote it: put it back")
+            learner = load_learner(checkpoint, spec)
+            _check_resumed_agent(run_dir, spec, stored_progress, learner)
+            problems = progress_order_problems(stored_progress, spec)
+            if problems:
+                raise ValueError(f"{progress_path} does not follow the curriculum of {spec_path}: " + "; ".join(problems)
+                                 + "; put it back as training wrote it")
+            check_metrics(run_dir / "metrics.jsonl")  # before anything is cut from it
+            _forget_after_checkpoint(run_dir, learner)
             # runs made before code was recorded have no "code": their code is unknown, not this one
             progress = {key: stored_progress.get(key, []) if key == CODE_KEY else stored_progress[key]
                         for key in PROGRESS_KEYS}
@@ -251,6 +425,7 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
             for stage in spec.curriculum:
                 load_world(stage.world)  # fail now on a bad world, not after hours
             learner = make_agent(spec)
+            _forget_unsaved_start(run_dir)
             progress = {"completed": [], "stage_start_episode": 0, "stage_seconds": 0.0, CODE_KEY: []}
             spec.write(spec_path)
             # before the first checkpoint: a kill between a checkpoint and its progress.json then
@@ -261,7 +436,9 @@ def train(run_dir: str | Path, spec: Optional[RunSpec] = None, resume: bool = Fa
         metadata = {SPEC_KEY: spec.to_json(), CODE_KEY: code}
 
         def save() -> None:
-            learner.save(checkpoint, metadata=metadata)
+            # the checkpoint records the progress.json written next, which a resume holds that file to
+            recorded = {"stages_done": len(progress["completed"]), "stage_start_episode": progress["stage_start_episode"]}
+            learner.save(checkpoint, metadata={**metadata, PROGRESS_METADATA_KEY: recorded})
             atomic_write_json(progress, progress_path)
             if report is not None:
                 report(progress_report(run_dir, spec, progress, learner))
@@ -337,10 +514,15 @@ def episode_rows(run_dir: str | Path) -> list[dict]:
     path = Path(run_dir) / "metrics.jsonl"
     if not path.is_file():
         return []
+    check_metrics(path)  # a row that is not a JSON object is refused naming the file
     rows: dict[int, dict] = {}
     with open(path) as f:
-        for row in map(json.loads, filter(str.strip, f)):
-            if row["kind"] == "episode":
+        for line in f:
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # blank, or a row torn by a kill (or being written)
+            if row.get("kind") == "episode" and "episode" in row:
                 rows[row["episode"]] = row
     return [rows[k] for k in sorted(rows)]
 
@@ -361,6 +543,61 @@ def _forget_after_checkpoint(run_dir: Path, learner: Learner) -> None:
     if dropped or removed:
         print(f"{run_dir}: resuming at step {learner.num_timesteps}; dropped {dropped} metric rows logged after it"
               + (f", removed unfinished saves {removed}" if removed else ""), file=sys.stderr)
+
+
+def _forget_unsaved_start(run_dir: Path) -> None:
+    """A run that starts where an earlier start was killed before its first checkpoint (a resume
+    of it has nothing to resume from, so it starts over): drop the metric rows that start logged,
+    which the new one logs again from step 1 (the caller holds the lock)."""
+    check_metrics(run_dir / "metrics.jsonl")
+    dropped = truncate_metrics(run_dir / "metrics.jsonl", 0)
+    if dropped:
+        print(f"{run_dir}: no checkpoint to resume from (the earlier start was stopped before its first); starting "
+              f"over, and dropped the {dropped} metric rows it logged", file=sys.stderr)
+
+
+def _check_trained_spec(spec_path: Path, checkpoint: Path, stored: RunSpec) -> None:
+    """Refuse to resume a run whose spec.json (``stored``) is not the spec its ``checkpoint`` embeds:
+    the agent would train on as the checkpoint's, while spec.json and every new checkpoint claimed
+    spec.json's. Stages appended and :data:`EXECUTION_FIELDS` may differ (a resume may change them
+    and be stopped before its first checkpoint). A checkpoint older than specs is checked by
+    :func:`_check_resumed_agent`."""
+    if SPEC_KEY not in checkpoint_metadata(checkpoint):
+        return
+    problems = resume_problems(checkpoint_spec(checkpoint), stored)
+    if problems:
+        raise ValueError(f"{spec_path} is not the spec {checkpoint} embeds, which its agent was trained with "
+                         f"(checkpoint → spec.json: {'; '.join(problems)}); resuming would train the checkpoint's "
+                         "agent under spec.json's settings: put spec.json back as it was, or start a new run")
+
+
+def _check_resumed_agent(run_dir: Path, spec: RunSpec, progress: dict, learner: Learner) -> None:
+    """Refuse a loaded checkpoint that is not where the run's spec.json and progress.json say the
+    run is: a config or env spaces other than the spec's (a checkpoint older than specs embeds
+    none to compare), or a stage count or episode count other than progress.json's."""
+    checkpoint, spec_path = run_dir / "checkpoint.pt", run_dir / "spec.json"
+    if isinstance(learner, ActorCriticAgent):
+        mine, theirs = spec.config.to_dict(), learner.config.to_dict()
+        differ = [f"config.{name}: {json.dumps(theirs[name])} → {json.dumps(mine[name])}" for name in mine
+                  if f"config.{name}" not in EXECUTION_FIELDS and mine[name] != theirs.get(name)]
+        if differ:
+            raise ValueError(f"{spec_path} is not the spec of the agent {checkpoint} holds (checkpoint → spec.json: "
+                             f"{'; '.join(differ)}): put spec.json back as it was, or start a new run")
+        env = make_env(spec.curriculum[0].world, **spec.task.evaluation_kwargs(),
+                       critic_observation=spec.task.privileged_critic)  # as make_agent makes the agent's spaces
+        spaces = env.observation_space.shape, env.action_space.shape
+        env.close()
+        if spaces != (learner.observation_space.shape, learner.action_space.shape):
+            raise ValueError(f"{checkpoint} holds an agent of observation and action shapes "
+                             f"{learner.observation_space.shape} and {learner.action_space.shape}, but the env "
+                             f"{spec_path} describes has {spaces[0]} and {spaces[1]}: the two are not one run's")
+    recorded = checkpoint_metadata(checkpoint).get(PROGRESS_METADATA_KEY)
+    if not (isinstance(recorded, dict) and all(_is_count(recorded.get(k)) for k in ("stages_done", "stage_start_episode"))):
+        recorded = None  # a checkpoint written before checkpoints recorded it
+    disagreement = progress_disagreement(progress, recorded, learner.num_episodes, spec)
+    if disagreement:
+        raise ValueError(f"{run_dir / 'progress.json'} disagrees with {checkpoint} on where the run is ({disagreement}): "
+                         "progress.json was edited or is another run's; put it back as training wrote it")
 
 
 def load_learner(checkpoint: str | Path, spec: RunSpec) -> Learner:
@@ -468,9 +705,30 @@ def checkpoint_spec(checkpoint: str | Path) -> RunSpec:
         raise ValueError(f"{checkpoint} holds no run spec (it was written before checkpoints embedded one); "
                          f"add it once with: python -m mav_nav upgrade {Path(checkpoint).parent}")
     try:
-        return RunSpec.from_json(metadata[SPEC_KEY])
+        spec = RunSpec.from_json(metadata[SPEC_KEY])
     except (ValueError, TypeError) as error:
         raise ValueError(f"{checkpoint}: its embedded run spec is not valid: {error}") from None
+    problems = spec_record_problems(spec, checkpoint_record(checkpoint))
+    if problems:  # the digest and the demo label a policy by its spec: it must be the file's own
+        raise ValueError(f"{checkpoint}: its embedded run spec does not describe the agent it holds: " + "; ".join(problems))
+    return spec
+
+
+def spec_record_problems(spec: RunSpec, record: dict) -> list[str]:
+    """Where a run spec contradicts the checkpoint record it is embedded in: the agent's class, or a
+    config field that shapes the policy (``AgentConfig.POLICY_FIELDS``)."""
+    if spec.agent == SB3_AGENT:
+        from spikerl.integrations.sb3_checkpoint import FORMAT  # the optional extra such a file needs anyway
+
+        return [] if record.get("format") == FORMAT else [
+            f"agent is {spec.agent!r}, but the file is not an SB3 model checkpoint (format {FORMAT!r})"]
+    expected_class = AGENTS[spec.agent].__name__
+    if record.get("agent_class") != expected_class:
+        return [f"agent is {spec.agent!r} ({expected_class}), but the file holds a {record.get('agent_class')!r}"]
+    config = record.get("config") if isinstance(record.get("config"), dict) else {}
+    mine = spec.config.to_dict()
+    return [f"config.{name} is {mine[name]!r} in the spec but {config.get(name)!r} in the file"
+            for name in AgentConfig.POLICY_FIELDS if mine[name] != config.get(name)]
 
 
 def evaluation_settings(checkpoint: str | Path) -> dict[str, Any]:
@@ -480,16 +738,26 @@ def evaluation_settings(checkpoint: str | Path) -> dict[str, Any]:
     return checkpoint_spec(checkpoint).task.evaluation_kwargs()
 
 
+# Simulators an evaluation keeps alive: a pybullet client holds about 28 MB and a process about
+# 350 MB besides (torch, the agent), so one client per stored pair held 3.3 GB for one world. 12
+# clients keep a process under 1 GB, and the demo's two workers and its parent at a peak of
+# 1.5 GB (1.49 GB proportional set size, 1.77 GB summed resident). A batch on 12 clients takes
+# about (the sum of its episodes' steps) / 12 policy calls rather than as many as its longest
+# episode has steps, each computing only the rows in flight (:class:`EvaluationPolicy`); the
+# outcomes are the same for any number.
+SIMULATORS = 12
+
+
 def evaluate(checkpoint: str | Path, world: str, out_dir: str | Path, pairs: Optional[int] = None, seed: int = 0,
-             progress_bar: bool = False, simulators: Optional[int] = None,
+             progress_bar: bool = False, simulators: Optional[int] = SIMULATORS,
              on_episode: Optional[Callable[[EpisodeOutcome], None]] = None,
              collision_rule: Optional[str] = None) -> dict:
     """Evaluate a checkpoint on a world's stored pairs (the first ``pairs`` of them, or all), on
     the observation its embedded spec names (:func:`checkpoint_spec`) and judged under its
     collision rule, or re-judged under ``collision_rule`` for a study, all pairs as one batch;
     ``progress_bar`` shows the episodes as they end and ``on_episode`` is called with each.
-    ``simulators`` caps the pybullet clients alive at once (:func:`evaluate_pairs`; default one
-    per pair, about 30 MB each); the outcomes are the same for any number.
+    ``simulators`` caps the pybullet clients alive at once (:func:`evaluate_pairs`; default
+    :data:`SIMULATORS`, about 28 MB each; ``None``: one per pair); the outcomes are the same for any number.
 
     Writes ``episodes-<world name>.jsonl`` (one row per episode, with its trajectory) and
     ``summary-<world name>.json`` into ``out_dir``, each atomically and the summary last (named

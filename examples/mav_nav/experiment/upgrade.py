@@ -11,10 +11,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from spikerl.agents.checkpoint import checkpoint_metadata, read_checkpoint, replace_metadata
+import torch
+
+from spikerl.agents.checkpoint import CheckpointError, read_checkpoint, replace_metadata
 
 from mav_nav.experiment.spec import RunSpec, spec_from_progress
-from mav_nav.experiment.training import SHIPPED_KEY, SPEC_KEY
+from mav_nav.experiment.training import SHIPPED_KEY, SPEC_KEY, policy_records
 from mav_nav.task.env import DEFAULT_MAX_STEPS
 
 
@@ -41,9 +43,11 @@ def upgrade(path: str | Path) -> list[Path]:
     files = [path] if path.is_file() else sorted(path.glob("*.pt"))
     written = []
     if path.is_dir() and (path / "progress.json").is_file() and not (path / "spec.json").is_file():
-        written.append(spec_from_progress(json.loads((path / "progress.json").read_text())).write(path / "spec.json"))
+        from mav_nav.experiment.training import restored_spec  # a later run's spec.json comes from its checkpoint
+
+        written.append(restored_spec(path).write(path / "spec.json"))
     for checkpoint in files:
-        metadata = checkpoint_metadata(checkpoint)
+        metadata = verified_metadata(checkpoint)
         if SPEC_KEY not in metadata:
             added = {SPEC_KEY: legacy_spec(checkpoint).to_json()}
             entry = _shipped_entry(checkpoint)
@@ -53,11 +57,23 @@ def upgrade(path: str | Path) -> list[Path]:
     return written
 
 
+def verified_metadata(checkpoint: Path) -> dict:
+    """The metadata of a checkpoint read whole: its checksum verified and its tensors finite, so
+    that a damaged file is named as such rather than found to have "nothing to upgrade"."""
+    record, tensors = read_checkpoint(checkpoint)
+    broken = sorted(name for name, tensor in tensors.items() if tensor.is_floating_point() and not torch.isfinite(tensor).all())
+    if broken:
+        raise CheckpointError(f"{checkpoint} holds non-finite values in {broken[:3]}{' and more' if len(broken) > 3 else ''}")
+    metadata = record.get("metadata", {})
+    if not isinstance(metadata, dict):
+        raise CheckpointError(f"{checkpoint} has a metadata record that is not a JSON object")
+    return metadata
+
+
 # What ``ship`` recorded of how a policy was trained, besides its settings.
 SHIPPED_FIELDS = ("command", "training_minutes", "episodes", "steps", "updates", "stages")
 
 
 def _shipped_entry(checkpoint: Path) -> dict | None:
     """The checkpoint's entry in the ``policies.json`` beside it, if a shipped policy has one."""
-    records = checkpoint.parent / "policies.json"
-    return json.loads(records.read_text()).get(checkpoint.name) if records.is_file() else None
+    return policy_records(checkpoint.parent).get(checkpoint.name)

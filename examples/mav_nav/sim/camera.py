@@ -69,7 +69,10 @@ class CameraConfig:
             raise ValueError(f"camera vertical_fov_deg must be in (0, 180), got {self.vertical_fov_deg}")
         if not 0 < self.near < self.d_min < self.d_max:
             raise ValueError(f"camera needs 0 < near < d_min < d_max, got near={self.near}, d_min={self.d_min}, d_max={self.d_max}")
-        rows, cols = self.grid
+        if isinstance(self.grid, (str, bytes)) or not isinstance(self.grid, (tuple, list)) or len(self.grid) != 2:
+            raise ValueError(f"camera grid must be (rows, cols), two ints such as (3, 4), got {self.grid!r}")
+        rows, cols = (check_int(f"camera grid[{i}]", n) for i, n in enumerate(self.grid))
+        object.__setattr__(self, "grid", (rows, cols))  # a list from a JSON file, as the tuple it stands for
         if not (1 <= rows <= self.height and 1 <= cols <= self.width):
             raise ValueError(f"camera grid (rows, cols) needs 1 to {self.height} rows and 1 to {self.width} columns "
                              f"(a pixel per patch at least) for the image {self.height}x{self.width}, got {self.grid}")
@@ -120,7 +123,7 @@ OLD_SENSOR = "all-pixels"
 
 def sensor_camera(sensor: str) -> CameraConfig:
     """The :class:`CameraConfig` of a named sensor (:data:`SENSORS`), or a ValueError naming them."""
-    if sensor not in SENSORS:
+    if not isinstance(sensor, str) or sensor not in SENSORS:  # a list is not even hashable
         raise ValueError(f"sensor must be one of {sorted(SENSORS)}, got {sensor!r}")
     return SENSORS[sensor]
 

@@ -27,6 +27,11 @@ SCHEMA_VERSION = 1
 # the MAV already in collision, so validation refuses them.
 COLLISION_DISTANCE = 0.5
 MAX_SAMPLING_TRIES = 100_000
+# How far above the arena's walls and pillars (arena.height) the height band may reach. The paper
+# raises evaluation world #2's ceiling to 3.6 m over its 3 m arena ("Performance Analysis in
+# Evaluation"), so the band may rise above arena.height; a band several times that height lies
+# outside the arena (a typo, or a unit slip), and twice it is the bound.
+CEILING_FACTOR = 2.0
 
 
 class WorldError(ValueError):
@@ -205,6 +210,10 @@ def parse_world(data: Mapping[str, Any], source: Path | None = None) -> World:
     band = _pair(name, "height_band", data["height_band"])
     if not 0 <= band[0] < band[1]:
         raise _fail(name, "height_band", "[low, high] with 0 <= low < high", list(band))
+    ceiling = CEILING_FACTOR * height
+    if not (band[0] < height and band[1] <= ceiling):
+        raise _fail(name, "height_band", f"inside the {height:g} m arena: low below arena.height {height:g} m and high "
+                    f"at most {CEILING_FACTOR:g} × arena.height = {ceiling:g} m", list(band))
     takeoff = _number(name, "takeoff_altitude", data["takeoff_altitude"], positive=True)
     if not band[0] < takeoff < band[1]:
         raise _fail(name, "takeoff_altitude", f"strictly inside height_band {list(band)}", takeoff)
@@ -359,10 +368,23 @@ def load_pairs(world: str | Path | Mapping[str, Any] | World, path: Path | str |
     path = Path(path) if path is not None else pairs_path(world)
     if not path.is_file():
         raise WorldError(f"world {world.name!r} has no stored pairs: {str(path)!r} does not exist")
-    record = json.loads(path.read_text())
+    try:
+        record = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise WorldError(f"pairs file {str(path)!r} is not valid JSON: {error}") from None
+    if not isinstance(record, dict):
+        raise WorldError(f"pairs file {str(path)!r} must hold a JSON object {{\"world\", \"seed\", \"pairs\"}}, "
+                         f"got a {type(record).__name__}")
     if record.get("world") != world.name:
         raise WorldError(f"pairs file {str(path)!r} is for world {record.get('world')!r}, not {world.name!r}")
-    return [pair_from(p, f"pairs[{i}]") for i, p in enumerate(record["pairs"])]
+    pairs = record.get("pairs")
+    if not isinstance(pairs, list):
+        raise WorldError(f"pairs file {str(path)!r}: \"pairs\" must be a list of {{\"start\", \"goal\"}} objects, "
+                         f"got {pairs!r}")
+    try:
+        return [pair_from(p, f"pairs[{i}]") for i, p in enumerate(pairs)]
+    except ValueError as error:
+        raise WorldError(f"pairs file {str(path)!r}: {error}") from None
 
 
 def pair_from(value: Pair | Mapping[str, Any], name: str = "pair") -> Pair:

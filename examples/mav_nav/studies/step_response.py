@@ -34,9 +34,9 @@ REST = {"v_xy": 0.05, "v_yaw": 0.0, "v_z": 0.0}
 
 
 def empty_world() -> World:
-    """A 40 × 40 m wall-less, pillar-less world for controller tests."""
+    """A 40 × 40 × 10 m wall-less, pillar-less world for controller tests."""
     return load_world({
-        "name": "empty", "arena": {"size": [40.0, 40.0], "height": 3.0, "walls": False}, "pillars": [],
+        "name": "empty", "arena": {"size": [40.0, 40.0], "height": 10.0, "walls": False}, "pillars": [],
         "height_band": [0.1, 10.0], "takeoff_altitude": 1.5,
         "sampling": {"pillar_clearance": 1.0, "wall_clearance": 1.0, "goal_height": [1.0, 2.0], "min_distance": 1.0},
     })

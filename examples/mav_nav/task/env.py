@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import gymnasium as gym
 import numpy as np
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
-from spikerl.validation import check_int, check_positive
+from spikerl.validation import check_int, check_positive, check_real_array
 
 from mav_nav.sim.camera import CameraConfig, pool_depth
 from mav_nav.task.observation import normalize_state, observation_size, raw_state
@@ -32,7 +32,8 @@ from mav_nav.task.collision import check_collision_rule, collides
 from mav_nav.task.reward import ProximityPenalty, judge_step
 from mav_nav.sim.simulator import MAVSimulator
 from mav_nav.sim.vehicle import ControllerGains, Rates, VehicleParams, rotation_matrix, yaw_of
-from mav_nav.sim.worlds import COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair
+from mav_nav.sim.worlds import (COLLISION_DISTANCE, Pair, World, load_pairs, load_world, pair_from, sample_pair,
+                                 xy_distance_to_boundary)
 
 # The largest shipped world (eval-2, 20 × 20 m) has a 28.3 m floor diagonal; at half the top
 # speed (0.25 m/s) and 10 Hz that is 1132 steps. 1200 steps = 120 s of flight.
@@ -148,6 +149,12 @@ class MAVNavEnv(gym.Env):
         (sx, sy, yaw), goal = pair.start, pair.goal
         low, high = self.world.height_band
         rule = f"(collision rule {self.collision_rule!r})"
+        hx, hy = self.world.half_size
+        for name, (x, y) in (("start", (sx, sy)), ("goal", goal[:2])):
+            # a wall-less arena has no wall to refuse it: the first step would end the episode out of bounds
+            if xy_distance_to_boundary(x, y, self.world) < 0:
+                raise ValueError(f"{name} must lie inside the arena x∈[{-hx}, {hx}], y∈[{-hy}, {hy}] of world "
+                                 f"{self.world.name!r}, got {list(getattr(pair, name))}")
         if collides(self.world, (sx, sy, self.world.takeoff_altitude), self.collision_distance, self.collision_rule, yaw):
             raise ValueError(f"start {list(pair.start)} is within {self.collision_distance} m of an obstacle at "
                              f"take-off altitude {rule}")
@@ -161,6 +168,8 @@ class MAVNavEnv(gym.Env):
         """Spawn on the floor at the start, take off to the world's altitude, observe."""
         if self._closed:
             raise RuntimeError("reset() after close(): the env's pybullet client is released; make a new MAVNavEnv")
+        if seed is not None:  # gymnasium's own refusal names neither the argument nor the value
+            seed = check_int("seed", seed, minimum=0)
         super().reset(seed=seed)
         pair = self._pair_from_options(options)
         self._check_pair(pair)
@@ -177,7 +186,8 @@ class MAVNavEnv(gym.Env):
         return obs, info
 
     def _check_action(self, action: Any) -> tuple[float, float, float]:
-        values = np.asarray(action, dtype=np.float64)
+        # refused, not cast: a complex action's imaginary part would be dropped with only a warning
+        values = check_real_array("action", action, "(v_xy, v_yaw, v_z)")
         if values.shape != (3,):
             raise ValueError(f"action must have shape (3,) = (v_xy, v_yaw, v_z), got shape {values.shape}")
         checked = []

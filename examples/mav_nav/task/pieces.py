@@ -22,20 +22,37 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 from spikerl.agents import CRITIC_OBSERVATION_KEY
+from spikerl.validation import check_int
 
 from mav_nav.sim.camera import CameraConfig
-from mav_nav.task.env import MAVNavEnv
+from mav_nav.task.env import DEFAULT_MAX_STEPS, MAVNavEnv
 from mav_nav.task.observation import observation_size
 from mav_nav.task.obstacle_memory import ObstacleMemory
 from mav_nav.task.surroundings import SECTORS, surroundings, surroundings_space
 
 
-def check_history(history: Sequence[int]) -> tuple[int, ...]:
-    """``history`` as a tuple, or a ValueError unless it is strictly increasing integers ≥ 1."""
+def check_history(history: Sequence[int], max_steps: int | None = None) -> tuple[int, ...]:
+    """``history`` as a tuple, or a ValueError unless it is a sequence of strictly increasing
+    integers ≥ 1, where ``max_steps`` (the episode's step limit) is given none longer than it or
+    than the task's :data:`~mav_nav.task.env.DEFAULT_MAX_STEPS`, whichever is longer."""
+    if not (isinstance(history, Sequence) and not isinstance(history, (str, bytes))
+            or isinstance(history, np.ndarray) and history.ndim == 1):
+        raise ValueError(f"history must be a sequence of ints, strictly increasing step offsets >= 1 such as "
+                         f"(10, 20, 40) or () for none, got {type(history).__name__} {history!r}")
     offsets = tuple(history)
     if any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1 for k in offsets) \
             or list(offsets) != sorted(set(offsets)):
         raise ValueError(f"history must be strictly increasing step offsets >= 1, e.g. (10, 20, 40), got {list(offsets)}")
+    if max_steps is not None and offsets:
+        # The observation k steps back exists only from step k on, and an episode observes steps
+        # 0 … max_steps: a longer lag only ever repeats the episode's first observation. A policy
+        # trained on the task's 1200-step episodes is still flown in shorter ones (a quick
+        # evaluation, a test), so its lags up to 1200 stay allowed there.
+        bound = max(check_int("max_steps", max_steps), DEFAULT_MAX_STEPS)
+        if offsets[-1] > bound:
+            raise ValueError(f"history offsets must be at most {bound} steps, the longer of the episode's step limit "
+                             f"max_steps={max_steps} and the task's {DEFAULT_MAX_STEPS} (a longer lag only ever repeats "
+                             f"the episode's first observation), got {list(offsets)}")
     return tuple(int(k) for k in offsets)
 
 
@@ -53,7 +70,7 @@ class ObservationHistory(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, history: Sequence[int]):
         super().__init__(env)
-        self.history = check_history(history)
+        self.history = check_history(history, getattr(env.unwrapped, "max_steps", None))
         if not self.history:
             raise ValueError("history must hold at least one step offset; leave the wrapper out for none")
         self._past: deque[np.ndarray] = deque(maxlen=max(self.history))
@@ -127,7 +144,7 @@ def make_env(world: Any = "train-1", history: Sequence[int] = (), obstacle_memor
     asked for: ``history`` (:class:`ObservationHistory`, none for ``()``), ``obstacle_memory``
     (:class:`RememberedObstacles`) and ``critic_observation`` (:class:`CriticSurroundings`).
     Bad arguments are refused by name before any simulator connects."""
-    history = check_history(history)
+    history = check_history(history, core.get("max_steps", DEFAULT_MAX_STEPS))
     for name, value in (("obstacle_memory", obstacle_memory), ("critic_observation", critic_observation)):
         if not isinstance(value, bool):  # a truthy "no" would switch it on
             raise ValueError(f"{name} must be a bool, got {value!r}")
