@@ -45,7 +45,7 @@ import torch
 from spikerl.agents import DDPG, HDDPG, AgentConfig, load_agent
 from spikerl.agents.checkpoint import CheckpointError, atomic_write_json
 
-from tests.mav_tiny import train_args, write_tiny_files  # the tiny world and config the tests use
+from tests.mav_tiny import SET_PROBES, WRONG_TYPED, train_args, write_tiny_files  # the tiny world and config the tests use
 
 
 
@@ -263,19 +263,10 @@ def run_spec_inputs(directory: Path) -> Iterator[BadInput]:
     def fresh(kind: str, argv: list[str], named: str) -> BadInput:
         return BadInput(kind, one_line([*argv, "--out", str(out)]), line(named), out.exists)
 
-    for assignment, named in (("config.batch_size=x", 'config.batch_size must be an int, got "x"'),
-                              ("config.actor_hidden=5", "config.actor_hidden must be a list of ints, got 5"),
-                              ("config.seed=1.5", r"config.seed must be an int or null, got 1.5"),
-                              ("config.twin_critics=1", "config.twin_critics must be true or false, got 1"),
-                              ("task.history=5", "task.history must be a list of ints, got 5"),
-                              ("task.sensor=[1]", r"task.sensor must be a string, got \[1\]"),
-                              ("num_envs=true", "num_envs must be an int, got true"),
-                              ("num_envs=1e9", r"num_envs must be an int, got 1000000000.0"),
-                              ('curriculum=[{"world": "train-1", "episodes": "x"}]', r'curriculum\[0\].episodes must be an int')):
+    for assignment, named in SET_PROBES:
         yield fresh(f"--set {assignment}", ["train", "--set", assignment], named)
-    wrong_typed = {bool: 1, int: 1.5, float: "x", str: [1], list: 5, type(None): 5}  # by the task preset's value
     for name, value in RunSpec().flat().items():
-        yield fresh(f"--set {name} of another type", ["train", "--set", f"{name}={json.dumps(wrong_typed[type(value)])}"],
+        yield fresh(f"--set {name} of another type", ["train", "--set", f"{name}={json.dumps(WRONG_TYPED[type(value)])}"],
                     re.escape(name))
     presets = {"config-list": {"config": [1]}, "task-number": {"task": 5}, "config_by_agent-list": {"config_by_agent": [1]},
                "config_by_agent-number": {"config_by_agent": {"hddpg": 5}}, "extends-number": {"extends": 5},

@@ -45,3 +45,42 @@ def tiny_spec(files: Path, agent: str = "hddpg", **overrides):
 def train_args(files: Path, out: Path, *extra: str, episodes: tuple[int, ...] = (2, 2)) -> list[str]:
     """The whole ``train`` command line of a tiny HDDPG run into ``out``."""
     return ["train", "--agent", "hddpg", *tiny_schedule(files, episodes), "--out", str(out), "--no-progress", *extra]
+
+
+def refused(capsys, argv: list[str], message: str) -> str:
+    """``python -m mav_nav``'s ``main(argv)`` exits with status 2 after one line on stderr,
+    ``python -m mav_nav: error: ...``, in which ``message`` (a regex) is found; returns the line."""
+    import re
+
+    import pytest
+
+    from mav_nav.experiment.cli import main
+
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("python -m mav_nav: error: ") and err.count("\n") == 1, err
+    assert re.search(message, err), err
+    return err
+
+
+# A value of another JSON type than a field's, by the type of the task preset's value.
+WRONG_TYPED = {bool: 1, int: 1.5, float: "x", str: [1], list: 5, type(None): 5}
+
+# ``--set`` assignments of a value of the wrong type, each with (a regex of) the one line that
+# must refuse it: the tests and the fault suite (benchmarks/fault_injection.py) probe the same.
+SET_PROBES: list[tuple[str, str]] = [
+    ("config.batch_size=x", 'config.batch_size must be an int, got "x"'),
+    ("config.actor_hidden=5", "config.actor_hidden must be a list of ints, got 5"),
+    ("config.seed=1.5", r"config.seed must be an int or null, got 1.5"),
+    ("config.twin_critics=1", "config.twin_critics must be true or false, got 1"),
+    ("task.history=5", "task.history must be a list of ints, got 5"),
+    ("task.sensor=[1]", r"task.sensor must be a string, got \[1\]"),
+    ("num_envs=true", "num_envs must be an int, got true"),
+    ("num_envs=1e9", r"num_envs must be an int, got 1000000000.0"),
+    ('curriculum=[{"world": "train-1", "episodes": "x"}]', r'curriculum\[0\].episodes must be an int, got "x"'),
+    ('task.proximity_penalty={"weight": 1, "bnd": 2}', r"task.proximity_penalty has no field 'bnd'"),
+    ('task.proximity_penalty={"band": 2}', r"task.proximity_penalty.weight is missing"),
+]

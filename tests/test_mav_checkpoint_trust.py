@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pytest
@@ -11,19 +10,11 @@ import pytest
 from spikerl.agents.checkpoint import read_checkpoint, save_checkpoint
 
 from mav_nav.experiment.cli import main
+from mav_tiny import refused
 from mav_nav.experiment.training import SPEC_KEY, checkpoint_spec
 
 SHIPPED = Path(__file__).parent.parent / "examples" / "mav_nav" / "policies" / "hddpg-stbp-T5.pt"
 
-
-def refused(capsys, argv: list[str], message: str) -> None:
-    """``main(argv)`` exits 2 after one line on stderr in which ``message`` (a regex) is found."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and re.search(message, err), err
 
 
 def rewritten(tmp_path: Path, change) -> Path:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 import time
@@ -19,7 +18,7 @@ from mav_nav.experiment.cli import main
 from mav_nav.task.task_settings import DEFAULT_HISTORY, TaskSettings
 from mav_nav.experiment.spec import Stage, resolve
 from mav_nav.experiment.training import SPEC_KEY, EvaluationPolicy, checkpoint_spec, hold_run_dir, make_agent, run_spec, train
-from mav_tiny import TINY, tiny_spec, train_args, write_tiny_files
+from mav_tiny import TINY, refused, tiny_spec, train_args, write_tiny_files
 
 
 def stored(run_dir, field: str):
@@ -378,17 +377,6 @@ def test_counts_below_one_are_refused_by_flag_name(files, capsys):
         flag = command[-2]
         assert f"argument {flag}: must be an int >= 1, got {command[-1]}" in capsys.readouterr().err
 
-
-def refused(capsys, argv: list[str], message: str) -> None:
-    """``main(argv)`` exits with status 2 after one line on stderr, ``python -m mav_nav: error: ...``,
-    that ``message`` (a regex) is found in."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert err.startswith("python -m mav_nav: error: ") and err.count("\n") == 1, err
-    assert re.search(message, err), err
 
 
 def test_a_user_error_prints_one_line_and_exits_2(files, capsys):

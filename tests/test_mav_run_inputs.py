@@ -14,22 +14,10 @@ from spikerl.agents.checkpoint import checkpoint_metadata, replace_metadata
 
 from mav_nav.experiment.cli import main
 from mav_nav.experiment.spec import RunSpec, resolve
-from mav_tiny import train_args, write_tiny_files
+from mav_tiny import SET_PROBES, WRONG_TYPED, refused, train_args, write_tiny_files
 
 HISTORY = ("--history", "5")  # shorter than the tiny episodes' 25 steps
 
-
-def refused(capsys, argv: list[str], message: str) -> str:
-    """``main(argv)`` exits 2 after one line on stderr, ``python -m mav_nav: error: ...``, in which
-    ``message`` (a regex) is found; returns the line."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
-    assert err.startswith("python -m mav_nav: error: ") and err.count("\n") == 1, err
-    assert re.search(message, err), err
-    return err
 
 
 def contents(run_dir: Path) -> dict[str, bytes]:
@@ -37,8 +25,6 @@ def contents(run_dir: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in sorted(run_dir.iterdir()) if p.name != "train.lock"}
 
 
-# A value of another JSON type than the field's, by the type of the task preset's value.
-WRONG_TYPED = {bool: 1, int: 1.5, float: "x", str: [1], list: 5, type(None): 5}
 
 
 def test_set_refuses_a_wrong_typed_value_of_every_field_by_its_name(tmp_path, capsys):
@@ -48,19 +34,7 @@ def test_set_refuses_a_wrong_typed_value_of_every_field_by_its_name(tmp_path, ca
     assert not (tmp_path / "r").exists()
 
 
-@pytest.mark.parametrize("assignment, message", [
-    ("config.batch_size=x", 'config.batch_size must be an int, got "x"'),
-    ("config.actor_hidden=5", "config.actor_hidden must be a list of ints, got 5"),
-    ("config.seed=1.5", r"config.seed must be an int or null, got 1.5"),
-    ("config.twin_critics=1", "config.twin_critics must be true or false, got 1"),
-    ("task.history=5", "task.history must be a list of ints, got 5"),
-    ("task.sensor=[1]", r"task.sensor must be a string, got \[1\]"),
-    ("num_envs=true", "num_envs must be an int, got true"),
-    ("num_envs=1e9", r"num_envs must be an int, got 1000000000.0"),
-    ('curriculum=[{"world": "train-1", "episodes": "x"}]', r'curriculum\[0\].episodes must be an int, got "x"'),
-    ('task.proximity_penalty={"weight": 1, "bnd": 2}', r"task.proximity_penalty has no field 'bnd'"),
-    ('task.proximity_penalty={"band": 2}', r"task.proximity_penalty.weight is missing"),
-])
+@pytest.mark.parametrize("assignment, message", SET_PROBES)
 def test_set_of_a_wrong_typed_value_names_the_field_and_the_type(tmp_path, capsys, assignment, message):
     refused(capsys, ["train", "--set", assignment, "--out", str(tmp_path / "r")], message)
     assert not (tmp_path / "r").exists()
