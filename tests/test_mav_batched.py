@@ -100,7 +100,25 @@ def test_a_policy_with_per_row_state_is_told_the_rows_in_flight():
     assert [o.steps for o in outcomes] == [2, 2, 2]
     assert policy.rows == [[0, 1], [0, 1], [2], [2]]  # the third waits for a simulator
     with pytest.raises(ValueError, match="simulators=2 below the batch size 3 needs a policy with an in_flight"):
-        evaluate_pairs(ScriptedPolicy(), "eval-1", PAIRS[:3], max_steps=2, simulators=2)
+        evaluate_pairs(WithoutRows(), "eval-1", PAIRS[:3], max_steps=2, simulators=2)
+
+
+class WithoutRows:
+    """A policy with per-row state (it has ``reset``) that cannot be told the rows in flight."""
+
+    def reset(self, batch_size):
+        pass
+
+    def __call__(self, obs):
+        return np.tile([0.05, 0.0, 0.0], (len(obs), 1))
+
+
+def test_the_scripted_reflexes_fly_each_pair_alike_on_a_bounded_pool():
+    # its side memory is per row: only the rows in flight may advance it
+    pairs = load_pairs("eval-1")[:6]
+    whole = evaluate_pairs(ScriptedPolicy(), "eval-1", pairs, max_steps=150)
+    pooled = evaluate_pairs(ScriptedPolicy(), "eval-1", pairs, max_steps=150, simulators=2)
+    assert [(o.outcome, o.steps, o.total_reward) for o in pooled] == [(o.outcome, o.steps, o.total_reward) for o in whole]
 
 
 def test_stateful_policies_are_reset_per_batch():

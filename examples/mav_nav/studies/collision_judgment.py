@@ -24,13 +24,13 @@ from spikerl.agents.checkpoint import atomic_write_json
 from mav_nav.task.batched import evaluate_pairs, summarize
 from mav_nav.task.collision import COLLISION_RULES
 from mav_nav.task.scripted import ScriptedPolicy
-from mav_nav.experiment.training import EvaluationPolicy, load_for_inference, evaluation_settings
+from mav_nav.experiment.training import SIMULATORS, EvaluationPolicy, load_for_inference, evaluation_settings
 
 
 def judged_at(policy_name: str, make_policy, observation: dict, world: str, distance: float, rule: str = "face") -> dict:
     """One row: ``make_policy()`` flown over ``world``'s stored pairs on the ``observation`` it
     takes (:func:`evaluation_settings`), collisions at ``distance`` under ``rule``."""
-    outcomes = evaluate_pairs(make_policy(), world,
+    outcomes = evaluate_pairs(make_policy(), world, simulators=SIMULATORS,
                               env_kwargs={**observation, "collision_distance": distance, "collision_rule": rule})
     summary = summarize(outcomes)
     return {"policy": policy_name, "world": world, "collision_rule": rule, "collision_distance": distance,

@@ -28,7 +28,7 @@ from spikerl.agents.checkpoint import atomic_write_json
 from mav_nav.task.batched import evaluate_pairs
 from mav_nav.studies.failures import CATEGORIES, clearance, collision_reports, summarize_collisions
 from mav_nav.task.scripted import ScriptedPolicy
-from mav_nav.experiment.training import checkpoint_spec, outcome_record
+from mav_nav.experiment.training import SIMULATORS, checkpoint_spec, outcome_record
 from mav_nav.sim.worlds import load_world
 
 
@@ -55,7 +55,7 @@ def failure_modes(eval_dir: Path) -> list[dict]:
 def scripted_failure_modes(world_name: str) -> dict:
     """The scripted baseline's row on ``world_name``'s stored pairs (its memory as the history)."""
     policy = ScriptedPolicy()
-    episodes = [outcome_record(o) for o in evaluate_pairs(policy, world_name)]
+    episodes = [outcome_record(o) for o in evaluate_pairs(policy, world_name, simulators=SIMULATORS)]
     return failure_row("scripted baseline", world_name, episodes, policy.hold_steps)
 
 

@@ -14,6 +14,7 @@ simulator state), so they show what the sensor makes possible:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 from mav_nav.task.action_map import NeuroPlannerVelocityMap
@@ -105,10 +106,7 @@ class ScriptedPolicy:
     below_distance: float = 1.5  # bottom centre patches closer than this: something is under us
 
     def __post_init__(self) -> None:
-        self._side = np.zeros(0)
-        self._hold = np.zeros(0, dtype=int)
-        self._climb = np.zeros(0, dtype=int)
-        self._level = np.zeros(0, dtype=int)
+        self.reset(0)
 
     def reset(self, batch_size: int) -> None:
         """Forget every row's remembered obstacle."""
@@ -116,6 +114,14 @@ class ScriptedPolicy:
         self._hold = np.zeros(batch_size, dtype=int)
         self._climb = np.zeros(batch_size, dtype=int)
         self._level = np.zeros(batch_size, dtype=int)
+        self._flying = np.ones(batch_size, dtype=bool)
+
+    def in_flight(self, rows: Sequence[int]) -> None:
+        """The rows whose episodes fly at the next call (:func:`~mav_nav.task.batched.evaluate_pairs`
+        on fewer simulators than pairs): only their memory advances, so a waiting row's episode
+        starts from a fresh memory whatever the others did meanwhile."""
+        self._flying = np.zeros(len(self._side), dtype=bool)
+        self._flying[list(rows)] = True
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``[B, 3]`` = (v_xy, v_yaw, v_z) for observations ``obs`` ``[B, 21]``.
@@ -126,6 +132,7 @@ class ScriptedPolicy:
         rows = len(obs)
         if len(self._side) != rows:
             self.reset(rows)
+        flying = self._flying
         mid, top, bottom = goal.depth[:, 1], goal.depth[:, 0], goal.depth[:, 2]
         ahead_col = 1 + mid[:, 1:3].argmin(axis=1)
         ahead = mid[np.arange(rows), ahead_col]
@@ -143,17 +150,17 @@ class ScriptedPolicy:
         seen_low = low_ahead | low_side | (under & ~blocked)
         # Climb on for a while after losing sight of it: the camera sees over a pillar top
         # 0.14 m before the body clears it.
-        self._climb = np.where(seen_low, self.climb_steps, np.maximum(self._climb - 1, 0))
+        self._climb = np.where(flying, np.where(seen_low, self.climb_steps, np.maximum(self._climb - 1, 0)), self._climb)
         climbing = seen_low | (self._climb > 0)
-        self._level = np.where(climbing, self.level_steps, np.maximum(self._level - 1, 0))
+        self._level = np.where(flying, np.where(climbing, self.level_steps, np.maximum(self._level - 1, 0)), self._level)
         turning = blocked & ~low_ahead
         veering = ~blocked & ~climbing & (side_left ^ side_right)
         open_left = mid[:, :2].mean(axis=1) >= mid[:, 2:].mean(axis=1)
 
         # remember which side the obstacle is on
         seen = np.where(turning, np.where(open_left, -1.0, 1.0), np.where(veering, np.where(side_left, 1.0, -1.0), 0.0))
-        self._side = np.where(seen != 0, seen, self._side)
-        self._hold = np.where(seen != 0, self.hold_steps, np.maximum(self._hold - 1, 0))
+        self._side = np.where(flying & (seen != 0), seen, self._side)
+        self._hold = np.where(flying, np.where(seen != 0, self.hold_steps, np.maximum(self._hold - 1, 0)), self._hold)
         holding = self._hold > 0
 
         yaw = np.clip(self.yaw_gain * goal.bearing, -V_YAW_LIMIT, V_YAW_LIMIT)
