@@ -323,15 +323,18 @@ def test_a_pillar_beside_the_mav_reads_its_own_distance_not_the_walls(client):
     assert 1.0 <= columns[0] <= 3.0 and (columns[6:] == KINECT.far_reading).all()
 
 
-def test_the_old_sensor_reproduces_the_old_features_bit_for_bit():
-    """Depth features of a fixed flight, recorded by the code before the cutoff existed."""
+def test_the_old_sensor_reproduces_the_old_features():
+    """Depth features of a fixed flight, recorded by the code before the cutoff existed. Recorded on
+    one CPU: another's vector kernels may round the last bits otherwise, so floats are compared to
+    1e-6 (a feature that changed reads metres apart)."""
     recorded = json.loads(OLD_FEATURES.read_text())
     env = MAVNavEnv(recorded["world"], camera=sensor_camera(OLD_SENSOR))
     try:
         env.reset(options={"pair": recorded["pair"]})
-        for row in recorded["depth_features_hex"]:
+        for step, row in enumerate(recorded["depth_features_hex"]):
             info = env.step(recorded["action"])[-1]
-            assert [float(x).hex() for x in info["state"][6:]] == row
+            np.testing.assert_allclose(info["state"][6:], [float.fromhex(x) for x in row], rtol=1e-6, atol=1e-9,
+                                       err_msg=f"step {step}")
     finally:
         env.close()
 

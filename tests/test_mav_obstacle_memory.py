@@ -199,12 +199,16 @@ def bits(values: np.ndarray, dtype: str) -> str:
 
 
 @pytest.mark.parametrize("sensor, world, pair", RECORDED_FLIGHTS)
-def test_the_memory_gives_the_recorded_features_bit_for_bit(sensor, world, pair):
+def test_the_memory_gives_the_recorded_features(sensor, world, pair):
+    # recorded on one CPU: another's vector kernels may round the last bits otherwise, so the
+    # floats are compared to 1e-6 (a cell that changed moves a channel by a whole cell's worth)
     recorded = json.loads(RECORDED_FEATURES.read_text())[f"{sensor} {world} {pair}"]
     flown = memory_flight(sensor, world, pair)
     assert len(flown) == len(recorded)
     for step, ((channels, clearance), (channels_bits, clearance_bits)) in enumerate(zip(flown, recorded)):
-        assert (bits(channels, "<f4"), bits(clearance, "<f8")) == (channels_bits, clearance_bits), f"step {step}"
+        for value, hexed, dtype in ((channels, channels_bits, "<f4"), (clearance, clearance_bits, "<f8")):
+            np.testing.assert_allclose(value, np.frombuffer(bytes.fromhex(hexed), dtype=dtype), rtol=1e-6, atol=1e-7,
+                                       err_msg=f"step {step}")
 
 
 def plain_memory(world: World, camera: CameraConfig, views: list, position: tuple[float, float, float],
