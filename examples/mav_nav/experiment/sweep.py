@@ -22,7 +22,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -273,15 +275,20 @@ def _fit(tune: Any, pending: Sequence[Cell], root: Path, storage: Path, worlds: 
                                                    scheduler=_scheduler(tune, scheduler, len(pending[0].spec.curriculum))),
                        run_config=tune.RunConfig(name="sweep", storage_path=str(storage), verbose=0,
                                                  failure_config=tune.FailureConfig(max_failures=0)))
+    before = signal.getsignal(signal.SIGINT)
     results = tuner.fit()
-    ended = _ended_by_tune(results)
+    # Tune (2.60, the pinned version) swaps in its own SIGINT handler for the run and puts the one it
+    # replaced back only when a SIGINT (Ctrl-C) ended the run; its trials read TERMINATED either way
+    interrupted = signal.getsignal(signal.SIGINT) is before
+    if threading.current_thread() is threading.main_thread():  # where Tune could swap it at all
+        signal.signal(signal.SIGINT, before)
     for result in results:
         cell = result.config["cell"]["name"]
         if result.error is not None:
             status[cell] = f"failed: {' '.join(str(result.error).split())[:300]} (see {root / cell / 'sweep.log'})"
         elif result.metrics.get("evaluated"):
             status[cell] = "done"
-        elif cell in ended:
+        elif scheduler != "none" and not interrupted:
             status[cell] = "stopped by the scheduler"
             atomic_write_json({"scheduler": scheduler, "stages_done": result.metrics.get("stages_done")},
                               root / cell / STOPPED_FILE)
@@ -289,12 +296,6 @@ def _fit(tune: Any, pending: Sequence[Cell], root: Path, storage: Path, worlds: 
             status[cell] = "interrupted"
         print(f"[sweep] {cell}: {status[cell]}", flush=True)
 
-
-def _ended_by_tune(results: Any) -> set[str]:
-    """The cells whose trials Tune ended itself (a scheduler's stop, or the trial's return), as
-    against those left unfinished when the sweep was interrupted. Ray 2.60 (the pinned version)
-    keeps the trials' states only in the result grid's analysis."""
-    return {trial.config["cell"]["name"] for trial in results._experiment_analysis.trials if trial.status == "TERMINATED"}
 
 
 def stopped_by(run_dir: Path) -> Optional[str]:
