@@ -90,8 +90,9 @@ class BoxNormalizer:
         if bool(unbounded.any()):
             dims = torch.nonzero(unbounded).flatten().tolist()
             raise ValueError(
-                f"observation space must be bounded to be normalized; dims {dims} have infinite bounds. "
-                "Pass your own normalizer for such a space."
+                f"observation space must be bounded to be normalized by its Box; dims {dims} have infinite bounds. "
+                "An agent codes such a space with observation_normalizer='running' (running mean and std, as "
+                "SB3's VecNormalize), or pass a normalizer of your own"
             )
         if bool((high_t <= low_t).any()):
             dims = torch.nonzero(high_t <= low_t).flatten().tolist()
@@ -134,10 +135,13 @@ class BoxNormalizer:
         outside = (obs < self.low) | (obs > self.high)
         if bool(outside.any()):
             if self.out_of_bounds == "raise":
-                dims = torch.nonzero(outside.any(0)).flatten().tolist()
+                row = int(torch.nonzero(outside.any(1))[0])
+                dims = torch.nonzero(outside[row]).flatten()
                 raise ValueError(
-                    f"observation outside its Box bounds in dims {dims}; "
-                    "use out_of_bounds='clip' if this is expected"
+                    f"observation outside its Box bounds: sample {row} has {obs[row, dims].tolist()} in dims "
+                    f"{dims.tolist()}, where the Box allows low {self.low[dims].tolist()} to high "
+                    f"{self.high[dims].tolist()} ({int(outside.any(1).sum())} of {obs.shape[0]} samples outside); "
+                    "set out_of_bounds='clip' (an AgentConfig field) if such observations are expected"
                 )
             obs = torch.maximum(torch.minimum(obs, self.high), self.low)
         return obs
@@ -209,6 +213,112 @@ class PopulationNormalizer:
         return rates.masked_fill(rates < torch.finfo(rates.dtype).tiny, 0.0)
 
 
+class RunningNormalizer:
+    """Standardizes observations by a running mean and variance, as Stable-Baselines3's
+    ``VecNormalize`` does, for spaces without usable bounds; then codes z in [−clip, clip] as
+    eq. 2 codes a symmetric Box (two channels per dim), or by ``population`` Gaussian receptive
+    fields per dim over that interval (:class:`PopulationNormalizer`).
+
+    z = clip((x − mean)/sqrt(var + epsilon), −clip, clip). It is *adaptive*: the agent calls
+    :meth:`update` with every observation it trains on, and since the code of an observation
+    changes as the statistics do, the replay buffer keeps the raw observations and codes each
+    sampled minibatch with the statistics of the moment (as SB3 samples through
+    ``VecNormalize``). Acting and evaluation leave the statistics alone. ``statistics``
+    (``{"mean", "var", "count"}``, as :meth:`spec` writes them) restores a saved normalizer;
+    without it the statistics start at mean 0, variance 1, count 0.
+    """
+
+    def __init__(self, dim: int, clip: float = 5.0, epsilon: float = 1e-8, population: int = 0, width: float = 0.5,
+                 statistics: Optional[dict] = None):
+        self.dim = check_int("dim", dim)
+        self.clip = check_positive("clip", clip)
+        self.epsilon = check_positive("epsilon", epsilon)
+        self.population = check_int("population", population, minimum=0)
+        self.width = check_positive("width", width)
+        if self.population == 1:
+            raise ValueError("population must be 0 (eq. 2's two channels per dim) or >= 2 (receptive fields), got 1")
+        bounds = np.full(self.dim, self.clip)
+        self.code = (PopulationNormalizer(-bounds, bounds, self.population, width, out_of_bounds="clip")
+                      if self.population else BoxNormalizer(-bounds, bounds, out_of_bounds="clip"))
+        self.num_channels = self.code.num_channels
+        self.mean = torch.zeros(self.dim, dtype=torch.float64)
+        self.var = torch.ones(self.dim, dtype=torch.float64)
+        self.count = 0.0
+        if statistics is not None:
+            self.load_statistics(statistics)
+
+    @classmethod
+    def from_space(cls, space, clip: float = 5.0, population: int = 0) -> "RunningNormalizer":
+        """For a gymnasium ``Box`` of any shape and bounds (observations are flattened)."""
+        return cls(int(np.prod(space.shape)), clip, population=population)
+
+    def spec(self) -> dict:
+        """The constructor's arguments as JSON values (:func:`coding_spec`), the statistics included."""
+        return {"dim": self.dim, "clip": self.clip, "epsilon": self.epsilon, "population": self.population,
+                "width": self.width, "statistics": self.statistics()}
+
+    def statistics(self) -> dict:
+        """The running statistics as JSON values (float64 numbers, which JSON keeps exactly)."""
+        return {"mean": self.mean.tolist(), "var": self.var.tolist(), "count": self.count}
+
+    def statistics_problems(self, statistics: object) -> list[str]:
+        """What keeps :meth:`load_statistics` from taking ``statistics`` (empty if nothing)."""
+        if not isinstance(statistics, dict) or set(statistics) != {"mean", "var", "count"}:
+            return [f"statistics must be a dict of mean, var and count, got {statistics!r:.200}"]
+        problems = []
+        for name in ("mean", "var"):
+            value = statistics[name]
+            if not (isinstance(value, list) and len(value) == self.dim
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value)):
+                problems.append(f"statistics {name} must be {self.dim} finite numbers, got {value!r:.200}")
+        if problems == [] and min(statistics["var"]) < 0:
+            problems.append(f"statistics var must be >= 0, got {statistics['var']!r:.200}")
+        count = statistics["count"]
+        if isinstance(count, bool) or not isinstance(count, (int, float)) or not 0 <= count < np.inf:
+            problems.append(f"statistics count must be a number >= 0, got {count!r}")
+        return problems
+
+    def load_statistics(self, statistics: dict) -> None:
+        """Take saved statistics (as :meth:`statistics` returns them); a ValueError naming every problem."""
+        problems = self.statistics_problems(statistics)
+        if problems:
+            raise ValueError("; ".join(problems))
+        self.mean = torch.tensor(statistics["mean"], dtype=torch.float64)
+        self.var = torch.tensor(statistics["var"], dtype=torch.float64)
+        self.count = float(statistics["count"])
+
+    def _flat(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
+        obs = torch.as_tensor(observation, dtype=torch.float64, device="cpu")
+        obs = obs.reshape(obs.shape[0], -1) if obs.dim() > 1 else obs.reshape(1, -1)
+        if obs.shape[1] != self.dim:
+            raise ValueError(f"observation must have {self.dim} values per sample, got {obs.shape[1]}")
+        return check_finite("observation", obs)
+
+    def update(self, observation: torch.Tensor | np.ndarray) -> None:
+        """Fold a ``[B, *shape]`` batch into the statistics (Chan et al.'s parallel mean and variance)."""
+        obs = self._flat(observation)
+        if obs.shape[0] == 0:
+            return
+        n = float(obs.shape[0])
+        batch_mean, batch_var = obs.mean(0), obs.var(0, correction=0)
+        total = self.count + n
+        delta = batch_mean - self.mean
+        m2 = self.var * self.count + batch_var * n + delta * delta * (self.count * n / total)
+        self.mean, self.var, self.count = self.mean + delta * (n / total), m2 / total, total
+
+    def __call__(self, observation: torch.Tensor | np.ndarray) -> torch.Tensor:
+        """The ``[B, num_channels]`` code of ``[B, *shape]`` observations under the current statistics."""
+        obs = self._flat(observation)
+        z = ((obs - self.mean) / torch.sqrt(self.var + self.epsilon)).clamp(-self.clip, self.clip)
+        return self.code(z)
+
+
+def is_adaptive(normalizer: object) -> bool:
+    """Whether ``normalizer`` learns from the observations (it has an ``update`` method): its
+    agent then feeds it every observation it trains on and replays raw observations."""
+    return callable(getattr(normalizer, "update", None))
+
+
 class ActionMap(Protocol):
     """Turns ``[B, channels]`` decoded rates in [0, 1] into ``[B, action_dim]`` environment actions."""
 
@@ -273,7 +383,8 @@ class BoxActionMap:
 
 # Codings that a checkpoint can hold as data, by name: each has ``spec()`` (its constructor's
 # arguments as JSON values) and is rebuilt as ``cls(**spec)``.
-_CODINGS: dict[str, type] = {"box": BoxNormalizer, "population": PopulationNormalizer, "box_action": BoxActionMap}
+_CODINGS: dict[str, type] = {"box": BoxNormalizer, "population": PopulationNormalizer, "running": RunningNormalizer,
+                             "box_action": BoxActionMap}
 
 
 def register_coding(name: str, cls: type) -> None:

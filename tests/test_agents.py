@@ -77,9 +77,10 @@ def test_same_seed_gives_identical_losses(cls, tmp_path):
 
 
 TD3 = dict(twin_critics=True, target_noise_std=0.1, policy_delay=2)
+RUNNING = dict(observation_normalizer="running")
 
 
-@pytest.mark.parametrize("options", [{}, TD3], ids=["ddpg-update", "td3-update"])
+@pytest.mark.parametrize("options", [{}, TD3, RUNNING], ids=["ddpg-update", "td3-update", "running-normalizer"])
 @pytest.mark.parametrize("cls", [DDPG, HDDPG])
 def test_resume_equals_uninterrupted_run(cls, options, tmp_path):
     whole = make(cls, pendulum(), seed=1, **options).learn(pendulum(), 100, progress_bar=False)
@@ -96,6 +97,7 @@ def test_resume_equals_uninterrupted_run(cls, options, tmp_path):
     assert torch.equal(whole.generator.get_state(), resumed.generator.get_state())
     assert whole.rng.bit_generator.state == resumed.rng.bit_generator.state
     np.testing.assert_array_equal(whole.replay.states[:100], resumed.replay.states[:100])
+    assert whole.normalizer.spec() == resumed.normalizer.spec()
 
 
 def test_td_target_terminated_and_truncated():
@@ -338,6 +340,61 @@ def test_refuses_discrete_and_unbounded_spaces():
     agent = HDDPG(gym.spaces.Box(-np.inf, np.inf, (2,)), box, AgentConfig(**TINY),
                   normalizer=lambda_normalizer())
     assert agent.actor.net.sizes[0] == 2
+
+
+class FarOffEnv(gym.Env):
+    """Unbounded observations around 100 ± 30 that no Box bound describes."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), -float(action[0]) ** 2, False, self.t >= 10, {}
+
+
+def test_an_unbounded_space_is_refused_naming_the_running_normalizer():
+    with pytest.raises(ValueError, match=r"infinite bounds\. An agent codes such a space with observation_normalizer='running'"):
+        HDDPG(FarOffEnv.observation_space, FarOffEnv.action_space, AgentConfig(**TINY))
+
+
+@pytest.mark.parametrize("cls", [DDPG, HDDPG])
+def test_the_running_normalizer_learns_from_training_alone_and_codes_replay_when_sampled(cls, tmp_path):
+    agent = make(cls, FarOffEnv(), observation_normalizer="running", observation_clip=3.0)
+    agent.learn(FarOffEnv(), 60, progress_bar=False)
+    normalizer = agent.normalizer
+    assert normalizer.count == 60 + 6  # every step's observation and each episode's first
+    np.testing.assert_allclose(normalizer.mean.numpy(), 100.0, atol=12.0)
+    np.testing.assert_allclose(normalizer.var.sqrt().numpy(), 30.0, rtol=0.35)
+    # the buffer keeps raw observations; their states are coded with the statistics of the moment
+    assert agent.replay.states.shape[1] == 3 and float(agent.replay.states[:60].mean()) > 50
+    batch = agent.replay.sample(4, np.random.default_rng(0))
+    torch.testing.assert_close(agent._replayed_states(batch.states), normalizer(batch.states).float())
+    before = normalizer.statistics()
+    agent.predict(np.full((5, 3), 1e4, np.float32))
+    assert normalizer.statistics() == before  # acting leaves them alone
+    agent.save(tmp_path / "a.pt")
+    fresh = make(cls, FarOffEnv(), observation_normalizer="running", observation_clip=3.0)
+    fresh.load_parameters(tmp_path / "a.pt")  # the statistics are training state: loading takes them
+    assert fresh.normalizer.statistics() == before
+
+
+def test_out_of_bounds_clip_is_a_config_field():
+    space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    obs = np.array([[5.0]], np.float32)
+    with pytest.raises(ValueError, match=r"sample 0 has \[5.0\] in dims \[0\].*out_of_bounds='clip' \(an AgentConfig field\)"):
+        DDPG(space, space, AgentConfig(**TINY)).predict(obs)
+    clipping = DDPG(space, space, AgentConfig(**TINY, out_of_bounds="clip"))
+    np.testing.assert_array_equal(clipping.predict(obs)[0], clipping.predict(np.array([[1.0]], np.float32))[0])
+    with pytest.raises(ValueError, match=r"out_of_bounds must be one of \['raise', 'clip'\], got 'wrap'"):
+        AgentConfig(out_of_bounds="wrap")
+    with pytest.raises(ValueError, match=r"observation_normalizer must be one of \['box', 'running'\], got 'vec'"):
+        AgentConfig(observation_normalizer="vec")
 
 
 class lambda_normalizer:  # noqa: N801 - a tiny user normalizer

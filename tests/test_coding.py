@@ -613,3 +613,81 @@ def test_codings_round_trip_through_their_json_spec():
         coding_from_spec({"kind": "nope"})
     with pytest.raises(ValueError, match="coding 'box' does not take"):
         coding_from_spec({"kind": "box", "low": [0.0], "high": [1.0], "colour": "red"})
+
+
+# --------------------------------------------------------------------------------------------
+# RunningNormalizer (VecNormalize's running mean and std)
+# --------------------------------------------------------------------------------------------
+
+finite_rows = st.lists(st.lists(st.floats(-1e6, 1e6), min_size=3, max_size=3), min_size=1, max_size=12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(finite_rows, min_size=1, max_size=5))
+def test_running_statistics_equal_those_of_all_observations_at_once(batches):
+    from spikerl import RunningNormalizer
+
+    normalizer = RunningNormalizer(3)
+    for batch in batches:
+        normalizer.update(np.array(batch))
+    everything = np.concatenate([np.array(b) for b in batches])
+    assert normalizer.count == len(everything)
+    np.testing.assert_allclose(normalizer.mean.numpy(), everything.mean(0), rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(normalizer.var.numpy(), everything.var(0), rtol=1e-7, atol=1e-3)
+
+
+def test_running_normalizer_codes_z_scores_as_bipolar_channels_and_clips_them():
+    from spikerl import RunningNormalizer
+
+    normalizer = RunningNormalizer(2, clip=4.0, epsilon=1e-12)
+    normalizer.update(np.array([[10.0, -3.0], [30.0, -3.0]]))  # mean (20, -3), std (10, 0)
+    coded = normalizer(np.array([[40.0, -3.0], [-1e9, -3.0]]))
+    # z = (2, 0) → (2/4, 0, 0, 0); z = -2e8 clips to -4 → (0, 1, 0, 0); a constant dim codes 0
+    torch.testing.assert_close(coded, torch.tensor([[0.5, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]]))
+    assert normalizer.num_channels == 4
+    assert RunningNormalizer(2, population=5).num_channels == 10
+
+
+def test_running_normalizer_round_trips_its_statistics_through_json():
+    from spikerl.coding import RunningNormalizer, coding_from_spec, coding_spec
+
+    normalizer = RunningNormalizer(3, clip=3.0, population=4)
+    normalizer.update(np.random.default_rng(0).normal(5.0, 2.0, (50, 3)))
+    copy = coding_from_spec(json.loads(json.dumps(coding_spec(normalizer))))
+    assert copy.count == normalizer.count and torch.equal(copy.mean, normalizer.mean) and torch.equal(copy.var, normalizer.var)
+    obs = np.random.default_rng(1).normal(5.0, 2.0, (7, 3))
+    assert torch.equal(copy(obs), normalizer(obs))
+
+
+@pytest.mark.parametrize("statistics, message", [
+    ({"mean": [0.0], "var": [1.0]}, "dict of mean, var and count"),
+    ({"mean": [0.0, 1.0], "var": [1.0], "count": 3}, "mean must be 1 finite numbers"),
+    ({"mean": [0.0], "var": [-1.0], "count": 3}, "var must be >= 0"),
+    ({"mean": [float("nan")], "var": [1.0], "count": 3}, "mean must be 1 finite"),
+    ({"mean": [0.0], "var": [1.0], "count": -1}, "count must be a number >= 0"),
+])
+def test_running_normalizer_refuses_bad_statistics_by_name(statistics, message):
+    from spikerl import RunningNormalizer
+
+    with pytest.raises(ValueError, match=message):
+        RunningNormalizer(1, statistics=statistics)
+
+
+def test_running_normalizer_refuses_bad_arguments_and_observations():
+    from spikerl import RunningNormalizer
+
+    with pytest.raises(ValueError, match="clip must be finite and > 0"):
+        RunningNormalizer(2, clip=0.0)
+    with pytest.raises(ValueError, match="population must be 0"):
+        RunningNormalizer(2, population=1)
+    with pytest.raises(ValueError, match="2 values per sample, got 3"):
+        RunningNormalizer(2).update(np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="observation must be finite"):
+        RunningNormalizer(2)(np.array([[0.0, np.inf]]))
+
+
+def test_an_observation_outside_the_box_is_reported_with_its_values_and_the_bounds():
+    normalizer = BoxNormalizer([-1.0, 0.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match=r"sample 1 has \[3.5\] in dims \[1\], where the Box allows low \[0.0\] to high "
+                                         r"\[2.0\] \(1 of 2 samples outside\); set out_of_bounds='clip'"):
+        normalizer(np.array([[0.0, 1.0], [0.5, 3.5]]))

@@ -12,7 +12,7 @@ import torch
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from spikerl import BoxActionMap, BoxNormalizer, PopulationNormalizer, SpikingMLP, TSLIF
+from spikerl import BoxActionMap, BoxNormalizer, PopulationNormalizer, RunningNormalizer, SpikingMLP, TSLIF
 from spikerl.deploy import (
     UnsupportedGraphError,
     check_metadata,
@@ -262,6 +262,19 @@ def test_population_coding_metadata_survives_write_and_read_and_recomputes_the_c
     centres, sigma = np.asarray(stored["centres"]).reshape(-1, k), np.asarray(stored["sigma"])[:, None]
     np.testing.assert_allclose(np.exp(-0.5 * ((x[0][:, None] - centres) / sigma) ** 2).flatten(),
                                normalizer(x).numpy()[0], rtol=1e-6)
+
+
+def test_running_normalizer_metadata_holds_its_statistics_and_recomputes_the_code(tmp_path):
+    normalizer = RunningNormalizer(2, clip=3.0)
+    normalizer.update(np.random.default_rng(0).normal([5.0, -40.0], [2.0, 9.0], (200, 2)))
+    save_nir(random_net([4, 3], TSLIF(), seed=0), tmp_path / "actor.nir",
+             metadata=deployment_metadata(5, normalizer=normalizer, action_map=ScaledMap()))
+    stored = nir_metadata(tmp_path / "actor.nir")["encoding"]["normalizer"]
+    assert stored["name"] == "running" and stored["code"]["name"] == "box" and stored["code"]["high"] == [3.0, 3.0]
+    x = np.array([[9.0, -41.0], [-100.0, 0.0]])
+    z = np.clip((x - np.asarray(stored["mean"])) / np.asarray(stored["std"]), -stored["clip"], stored["clip"])
+    recomputed = np.stack([np.maximum(z, 0), np.maximum(-z, 0)], -1).reshape(2, -1) / stored["clip"]
+    np.testing.assert_allclose(recomputed, normalizer(x).numpy(), rtol=1e-6)
 
 
 def test_box_action_map_metadata():

@@ -14,7 +14,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from spikerl.agents import SpikingActor
-from spikerl.coding import BoxActionMap, rate_decode, uniform_encode
+from spikerl.coding import BoxActionMap, BoxNormalizer, RunningNormalizer, rate_decode, uniform_encode
 from spikerl.deploy import deployment_metadata, load_nir, nir_metadata, save_nir
 from spikerl.integrations.sb3 import SpikingTD3Policy, as_agent, make_normalizer
 from spikerl.neurons import TSLIF
@@ -161,7 +161,12 @@ BOX = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
     "observation_space, action_space, kwargs, error, message",
     [
         (gym.spaces.Box(-np.inf, np.inf, (3,), np.float32), BOX, {},
-         ValueError, r"observation_space must be a bounded Box .*got Box\(-inf, inf.*dims \[0, 1, 2\] have infinite bounds"),
+         ValueError, r"observation_space must be a bounded Box .*got Box\(-inf, inf.*dims \[0, 1, 2\] have infinite bounds\. "
+                     r"Wrap the env in SB3's VecNormalize\(venv, clip_obs=c\) and pass normalizer=BoxNormalizer"),
+        (gym.spaces.Box(-np.inf, np.inf, (3,), np.float32), BOX, {"normalizer": RunningNormalizer(3)},
+         ValueError, r"normalizer must be a fixed coding, got an adaptive RunningNormalizer"),
+        (gym.spaces.Box(-np.inf, np.inf, (3,), np.float32), BOX, {"normalizer": BoxNormalizer([-1.0], [1.0])},
+         ValueError, r"normalizer does not take observations of Box\(-inf, inf, \(3,\), float32\): observation must have 1 values"),
         (BOX, gym.spaces.Discrete(3), {}, TypeError, r"action_space must be a gymnasium Box, got Discrete\(3\)"),
         (gym.spaces.Discrete(3), BOX, {}, TypeError, r"observation_space must be a gymnasium Box, got Discrete\(3\)"),
         (BOX, gym.spaces.Box(-np.inf, np.inf, (1,), np.float32), {}, ValueError, r"action_space must be a bounded Box"),
@@ -180,3 +185,36 @@ def test_refusals_name_argument_expected_and_received(observation_space, action_
 def test_unknown_backend_is_refused_through_sb3():
     with pytest.raises(ValueError, match=r"SpikingTD3Policy: backend must be one of the registered backends .* got 'nope'"):
         sb3.TD3(SpikingTD3Policy, pendulum(), device="cpu", policy_kwargs=dict(backend="nope"))
+
+
+class FarOff(gym.Env):
+    """Unbounded observations around 100 ± 30."""
+
+    observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), -float(action[0]) ** 2, False, self.t >= 10, {}
+
+
+def test_an_unbounded_task_trains_through_vecnormalize_with_a_normalizer_of_its_clip_range(tmp_path):
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from spikerl.integrations.sb3_checkpoint import load_model, save_model
+
+    venv = VecNormalize(DummyVecEnv([FarOff]), clip_obs=4.0, norm_reward=False)
+    clip_range = BoxNormalizer(np.full(3, -4.0), np.full(3, 4.0))
+    model = sb3.TD3(SpikingTD3Policy, venv, learning_starts=20, batch_size=8, buffer_size=200, seed=0, device="cpu",
+                    policy_kwargs=dict(TINY, normalizer=clip_range))
+    model.learn(40)
+    assert model.policy.actor.normalizer is clip_range and model.policy.actor_target.normalizer is clip_range
+    loaded = load_model(save_model(model, tmp_path / "m.safetensors"), device="cpu")
+    assert loaded.policy.actor.normalizer.spec() == clip_range.spec()
+    model.save(tmp_path / "m.zip")
+    assert sb3.TD3.load(tmp_path / "m.zip", device="cpu").policy.actor.normalizer.spec() == clip_range.spec()

@@ -33,7 +33,8 @@ from spikerl.agents.metrics import MetricsLogger, training_summary
 from spikerl.agents.networks import AnnActor, Critic, SpikingActor
 from spikerl.agents.replay import FIELDS as REPLAY_FIELDS, ReplayBuffer
 from spikerl.backends.common import use_persistent_compile_cache
-from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer, coding_from_spec, coding_spec
+from spikerl.coding import (ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer, RunningNormalizer,
+                            coding_from_spec, coding_spec, is_adaptive)
 from spikerl.randomness import draw
 from spikerl.validation import check_file_path, check_generator, check_int, check_real_array
 
@@ -93,14 +94,17 @@ class ActorCriticAgent:
     """The shared implementation of :class:`HDDPG` and :class:`DDPG`; use those two.
 
     Args:
-        observation_space: a gymnasium ``Box``; it must be bounded unless ``normalizer`` is given.
+        observation_space: a gymnasium ``Box``; bounded, unless ``observation_normalizer="running"``
+            (a config field) or a ``normalizer`` is given.
         action_space: a gymnasium ``Box``; bounded unless ``action_map`` is given.
         config: an :class:`AgentConfig` (Table I defaults, sized for the MAV task; for a small
             task start from ``AgentConfig.preset("small-task", "hddpg")``).
         **overrides: any AgentConfig field as a keyword (``time_steps=5``, ``actor_lr=1e-3``, ...),
             replacing the config's; ``help(AgentConfig)`` gives each field's meaning.
         normalizer: callable ``obs [B, ...] -> [B, C]`` states in [0, 1] with ``num_channels``;
-            default: :class:`~spikerl.coding.BoxNormalizer` of the observation space.
+            default: the config's ``observation_normalizer`` of the observation space. One with an
+            ``update(observations)`` method (:func:`~spikerl.coding.is_adaptive`) is fed every
+            observation ``learn`` sees, and the replay buffer then keeps raw observations.
         action_map: callable ``rates [B, K] -> actions [B, D]`` with ``channels``; default:
             :class:`~spikerl.coding.BoxActionMap` of the action space.
         critic_observation_space: a bounded ``Box`` of what the critic sees besides the actor's
@@ -145,6 +149,9 @@ class ActorCriticAgent:
             )
         cfg = self.config
         state_dim, rate_dim = self.normalizer.num_channels, self.action_map.channels
+        # an adaptive normalizer's code of an observation changes with its statistics: the buffer
+        # keeps the observations, and each minibatch is coded when it is sampled
+        replay_dim = int(np.prod(self.observation_space.shape)) if is_adaptive(self.normalizer) else state_dim
         extra_dim = 0 if self.critic_normalizer is None else self.critic_normalizer.num_channels
         with torch.random.fork_rng(devices=[]):
             # nn.Linear initialises from the global RNG: seed it locally so that runs repeat
@@ -172,7 +179,7 @@ class ActorCriticAgent:
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=fused)
         self.critic_optimizer = torch.optim.Adam([p for c in self._critics() for p in c.parameters()], lr=cfg.critic_lr,
                                                  fused=fused)
-        self.replay = ReplayBuffer(cfg.buffer_size, state_dim, rate_dim, extra_dim, self.device)
+        self.replay = ReplayBuffer(cfg.buffer_size, replay_dim, rate_dim, extra_dim, self.device)
         # on the device, so that its draws never cross it
         self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)  # encoding, noise, exploration
         self.predict_generator = torch.Generator(device=self.device).manual_seed(cfg.seed + 1)  # predict() only
@@ -203,14 +210,29 @@ class ActorCriticAgent:
         return [self.normalizer.num_channels, *self.config.actor_hidden, self.action_map.channels]
 
     def _default_normalizer(self, space: gym.spaces.Box) -> Callable:
-        if self.config.observation_population:
-            return PopulationNormalizer.from_space(space, self.config.observation_population)
-        return BoxNormalizer.from_space(space)
+        cfg = self.config
+        if cfg.observation_normalizer == "running":
+            return RunningNormalizer.from_space(space, cfg.observation_clip, cfg.observation_population)
+        if cfg.observation_population:
+            return PopulationNormalizer.from_space(space, cfg.observation_population, out_of_bounds=cfg.out_of_bounds)
+        return BoxNormalizer.from_space(space, cfg.out_of_bounds)
 
     # ----------------------------------------------------------------- acting
     def _states(self, observations: np.ndarray) -> torch.Tensor:
         """Normalized states in host memory, where the envs' observations are."""
         return self.normalizer(observations).to(torch.float32)
+
+    def _replay_rows(self, observations: np.ndarray, states: torch.Tensor) -> torch.Tensor:
+        """What the buffer keeps of a step: the states, or an adaptive normalizer's raw observations."""
+        if is_adaptive(self.normalizer):
+            return torch.as_tensor(np.asarray(observations, dtype=np.float32).reshape(len(observations), -1))
+        return states
+
+    def _replayed_states(self, rows: torch.Tensor) -> torch.Tensor:
+        """The states of sampled buffer rows (:meth:`_replay_rows`), on the buffer's device."""
+        if is_adaptive(self.normalizer):
+            return self.normalizer(rows.cpu()).to(self.device, torch.float32)
+        return rows
 
     @property
     def noise_std(self) -> float:
@@ -309,6 +331,8 @@ class ActorCriticAgent:
         update = self.num_updates + 1
         with record_function("update/sample"):
             batch = self.replay.sample(cfg.batch_size, self.rng)
+            batch = batch._replace(states=self._replayed_states(batch.states),
+                                   next_states=self._replayed_states(batch.next_states))
             critic_states = torch.cat((batch.states, batch.critic_extras), dim=1)
         with torch.no_grad(), record_function("update/target"):
             # eq. 10: the target spiking actor sees its own encoding of s′
@@ -425,6 +449,8 @@ class ActorCriticAgent:
             while self.num_timesteps < end:
                 if needs_reset.any():
                     observations, reset_infos = self._reset(envs, needs_reset, observations)
+                    if is_adaptive(self.normalizer):
+                        self.normalizer.update(observations[needs_reset])
                     critic_extras[needs_reset] = self._critic_extras(reset_infos, n)[needs_reset]
                     episode_return[needs_reset], episode_length[needs_reset] = 0.0, 0
                     needs_reset[:] = False
@@ -434,11 +460,13 @@ class ActorCriticAgent:
                 next_observations, rewards, terminated, truncated, infos = envs.step(actions)
                 self._check_step(next_observations, rewards)
                 stored = ~is_reset_step
+                if is_adaptive(self.normalizer):
+                    self.normalizer.update(next_observations)
                 next_states = self._states(next_observations)
                 next_critic_extras = self._critic_extras(infos, n)
                 extras = () if self.critic_normalizer is None else (critic_extras[stored], next_critic_extras[stored])
-                self.replay.add(states[stored], rates[stored], rewards[stored], next_states[stored], terminated[stored],
-                                *extras)
+                self.replay.add(self._replay_rows(observations, states)[stored], rates[stored], rewards[stored],
+                                self._replay_rows(next_observations, next_states)[stored], terminated[stored], *extras)
                 done = (terminated | truncated) & stored
                 episode_return[stored] += rewards[stored]
                 episode_length[stored] += 1
@@ -684,9 +712,10 @@ class ActorCriticAgent:
         if record["agent_class"] != type(self).__name__:
             raise CheckpointError(f"{path} holds a {record['agent_class']} agent, not {type(self).__name__}")
         mine = self._description()
+        # an adaptive normalizer's statistics are training state that loading takes, not identity
         problems = [f"{key} is {record.get(key)!r} in the checkpoint but {value!r} here"
-                    for key, value in mine.items() if key != "config" and record.get(key) != value]
-        config = record["config"] if isinstance(record["config"], dict) else {}
+                    for key, value in mine.items() if key != "config" and _identity(record.get(key)) != _identity(value)]
+        config = AgentConfig.recorded(record["config"]) if isinstance(record["config"], dict) else {}
         problems += [f"config field {name} is {config.get(name)!r} in the checkpoint but {mine['config'][name]!r} here"
                      for name in AgentConfig.POLICY_FIELDS if config.get(name) != mine["config"][name]]
         if problems:
@@ -708,7 +737,7 @@ class ActorCriticAgent:
             plan = self._checked(record, tensors)
         except (TypeError, KeyError, AttributeError, ValueError, IndexError) as error:  # a record of the wrong shape
             raise CheckpointError(f"{path} has a malformed record: {type(error).__name__}: {error}") from None
-        problems, names, states, optimizer_states, replay = plan
+        problems, names, states, optimizer_states, replay, statistics = plan
         if problems:
             raise CheckpointError(f"{path} does not fit this {type(self).__name__}: " + "; ".join(problems))
         # every check passed: from here on nothing can fail half-way
@@ -731,6 +760,8 @@ class ActorCriticAgent:
         # a checkpoint saved without its buffer resumes with an empty one (and refills it)
         if replay is not None:
             self.replay.load_state_dict(replay)
+        if statistics is not None:
+            self.normalizer.load_statistics(statistics)
 
     def _checked(self, record: dict, tensors: dict[str, torch.Tensor]) -> tuple:
         """The problems of a checkpoint for this agent, and what to load from it if there are none."""
@@ -779,7 +810,11 @@ class ActorCriticAgent:
         if record.get("replay") is not None:
             replay = {**record["replay"], **{k: t.numpy() for k, t in _prefixed(tensors, "replay/").items()}}
             problems += self.replay.state_problems(replay)
-        return problems, names, states, optimizer_states, replay
+        statistics = None
+        if isinstance(self.normalizer, RunningNormalizer):
+            statistics = record["normalizer"].get("statistics")
+            problems += [f"normalizer {problem}" for problem in self.normalizer.statistics_problems(statistics)]
+        return problems, names, states, optimizer_states, replay, statistics
 
     def _optimizer_states(self, groups: Any, tensors: dict[str, torch.Tensor], problems: list[str]) -> dict[str, dict]:
         """The optimizers' ``state_dict``s rebuilt from a checkpoint, each checked against its own."""
@@ -865,6 +900,13 @@ def _check_header(record: dict, path: str | Path) -> None:
                       "normalizer", "action_map", "modules", "optimizers", "rng", "counters", "replay"} - set(record))
     if missing:
         raise CheckpointError(f"{path} lacks {missing} in its record")
+
+
+def _identity(coding_record: Any) -> Any:
+    """A coding's record without the statistics an adaptive normalizer learns."""
+    if isinstance(coding_record, dict):
+        return {k: v for k, v in coding_record.items() if k != "statistics"}
+    return coding_record
 
 
 def _prefixed(tensors: dict[str, torch.Tensor], prefix: str) -> dict[str, torch.Tensor]:

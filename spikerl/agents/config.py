@@ -122,6 +122,13 @@ class AgentConfig:
         detach_reset: leave the reset path out of the gradient (the paper keeps it).
         observation_population: 0 codes the state by eq. 2's bipolar channels; K >= 2 by K Gaussian
             receptive fields per observation dimension.
+        observation_normalizer: how observations become [0, 1] channels: ``"box"`` by the
+            observation space's bounds (eq. 2, or its population code), which it must have;
+            ``"running"`` by a running mean and std, clipped to ±``observation_clip``, as SB3's
+            ``VecNormalize`` (:class:`~spikerl.coding.RunningNormalizer`; for unbounded spaces).
+        observation_clip: the z-score bound of ``"running"`` (the code of ±clip is a full rate).
+        out_of_bounds: what ``"box"`` does with an observation outside the Box: ``"raise"``, or
+            ``"clip"`` it to the bounds.
         action_population: rate channels per action polarity (their mean is the rate).
         noise_std: σ of the exploration noise of eq. 8 at the start, in rate units.
         noise_std_final: σ after ``noise_decay_steps``.
@@ -157,6 +164,9 @@ class AgentConfig:
     surrogate: str = "rectangular"
     detach_reset: bool = False  # gradient without the reset path (TSLIF.detach_reset); the paper keeps it
     observation_population: int = 0  # 0: eq. 2's channels; K ≥ 2: K Gaussian receptive fields per dim
+    observation_normalizer: str = "box"  # "box": eq. 2 by the space's bounds; "running": VecNormalize's mean and std
+    observation_clip: float = 5.0  # z-score bound of the "running" normalizer
+    out_of_bounds: str = "raise"  # "box" on an observation outside the space: "raise" or "clip"
     action_population: int = 1  # rate channels per action polarity (BoxActionMap's population)
     noise_std: float = 0.5
     noise_std_final: float = 0.05
@@ -214,6 +224,10 @@ class AgentConfig:
             raise ValueError(f"backend must be one of the registered backends {backends.available()}, got {self.backend!r}") from None
         object.__setattr__(self, "backend", backend)
         object.__setattr__(self, "compile", compile)
+        for name, allowed in (("observation_normalizer", ("box", "running")), ("out_of_bounds", ("raise", "clip"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
+        check_positive("observation_clip", self.observation_clip)
         if self.observation_population == 1:
             raise ValueError("observation_population must be 0 (eq. 2 channels) or >= 2 (a population), got 1")
         self.neuron()  # validates decay_current, decay_voltage, threshold, surrogate, detach_reset
@@ -221,8 +235,16 @@ class AgentConfig:
 
     # Fields that shape the policy a checkpoint holds: a loaded agent must keep them.
     POLICY_FIELDS = ("actor_hidden", "critic_hidden", "time_steps", "decay_current", "decay_voltage", "threshold",
-                     "surrogate", "detach_reset", "observation_population", "action_population", "buffer_size",
+                     "surrogate", "detach_reset", "observation_population", "observation_normalizer", "observation_clip",
+                     "action_population", "buffer_size",
                      "twin_critics")
+
+    @classmethod
+    def recorded(cls, data: dict) -> dict:
+        """A config dict as written by :meth:`to_dict`, with the fields an older version did not
+        write at their defaults (which are what that version did), for comparing field by field."""
+        defaults = {f.name: f.default for f in dataclasses.fields(cls) if f.default is not dataclasses.MISSING}
+        return {**defaults, **data}
 
     def neuron(self) -> TSLIF:
         """The TS-LIF parameters of every actor layer."""

@@ -29,6 +29,8 @@ FIELDS = ("states", "rates", "rewards", "next_states", "terminated", "critic_ext
 class ReplayBuffer:
     """Stores (s, a, r, s′, terminated) with s already normalized and a as action rates, and the
     ``critic_extra_dim`` normalized channels of s and s′ that only an asymmetric critic reads.
+    (An agent whose normalizer adapts stores raw observations as s and s′ and codes them when it
+    samples them: the buffer holds whatever rows it is given.)
 
     The transitions live on ``device``, where the updates run: each vector step's transitions
     move there once, and a minibatch is gathered there. The indices are drawn on the host by

@@ -19,8 +19,9 @@ import math
 from typing import Any, Mapping, Optional, Union
 
 import numpy as np
+import torch
 
-from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer
+from spikerl.coding import ActionMap, BoxActionMap, BoxNormalizer, PopulationNormalizer, RunningNormalizer
 from spikerl.validation import check_int
 
 MetadataValue = Union[str, bool, int, float, list, dict]
@@ -105,9 +106,20 @@ def plain_metadata(metadata: Mapping[str, Any]) -> dict[str, Any]:
     return _plain(metadata) if isinstance(metadata, Mapping) else {}
 
 
-def normalizer_metadata(normalizer: Union[BoxNormalizer, PopulationNormalizer]) -> dict[str, MetadataValue]:
-    """The record of a :class:`~spikerl.coding.BoxNormalizer` (eq. 2 generalised) or a
-    :class:`~spikerl.coding.PopulationNormalizer`."""
+def normalizer_metadata(normalizer: Union[BoxNormalizer, PopulationNormalizer, RunningNormalizer]) -> dict[str, MetadataValue]:
+    """The record of a :class:`~spikerl.coding.BoxNormalizer` (eq. 2 generalised), a
+    :class:`~spikerl.coding.PopulationNormalizer`, or a :class:`~spikerl.coding.RunningNormalizer`
+    (its statistics as they stand, then the coding of the clipped z-scores)."""
+    if isinstance(normalizer, RunningNormalizer):
+        return {
+            "name": "running",
+            "mean": normalizer.mean.tolist(),
+            "std": torch.sqrt(normalizer.var + normalizer.epsilon).tolist(),
+            "clip": normalizer.clip,
+            "channels": normalizer.num_channels,
+            "equation": "z = clip((x - mean)/std, -clip, clip), then z coded as 'code' describes",
+            "code": normalizer_metadata(normalizer.code),
+        }
     if isinstance(normalizer, PopulationNormalizer):
         return {
             "name": "population",
@@ -162,7 +174,8 @@ def deployment_metadata(
     Args:
         time_steps: T, the number of simulation steps per observation.
         normalizer: how an observation becomes the [0, 1] state the encoder takes: a
-            :class:`~spikerl.coding.BoxNormalizer` or a dict describing your own (omitted if None).
+            :class:`~spikerl.coding.BoxNormalizer`, :class:`~spikerl.coding.PopulationNormalizer` or
+            :class:`~spikerl.coding.RunningNormalizer`, or a dict describing your own (omitted if None).
         action_map: how decoded rates become actions: a
             :class:`~spikerl.coding.BoxActionMap`, a map with a ``metadata()`` method (e.g. the MAV task's
             eq. 7 map) or a dict describing your own (omitted if None).
@@ -173,12 +186,12 @@ def deployment_metadata(
     check_int("time_steps", time_steps)
     encoding: dict[str, Any] = dict(UNIFORM_ENCODING)
     if normalizer is not None:
-        if isinstance(normalizer, (BoxNormalizer, PopulationNormalizer)):
+        if isinstance(normalizer, (BoxNormalizer, PopulationNormalizer, RunningNormalizer)):
             encoding["normalizer"] = normalizer_metadata(normalizer)
         elif isinstance(normalizer, Mapping):
             encoding["normalizer"] = dict(normalizer)
         else:
-            raise TypeError(f"normalizer must be a BoxNormalizer, a PopulationNormalizer or a dict, got {type(normalizer).__name__}")
+            raise TypeError(f"normalizer must be a BoxNormalizer, a PopulationNormalizer, a RunningNormalizer or a dict, got {type(normalizer).__name__}")
     record: dict[str, Any] = {"time_steps": time_steps, "encoding": encoding, "decoding": dict(RATE_DECODING)}
     if action_map is not None:
         record["action_map"] = dict(action_map) if isinstance(action_map, Mapping) else action_map_metadata(action_map)

@@ -60,7 +60,7 @@ except ImportError as error:  # pragma: no cover - exercised only without the ex
 
 from spikerl.agents.config import AgentConfig
 from spikerl.agents.networks import SpikingActor
-from spikerl.coding import BoxActionMap, BoxNormalizer, PopulationNormalizer, rate_decode, uniform_encode
+from spikerl.coding import BoxActionMap, BoxNormalizer, PopulationNormalizer, is_adaptive, rate_decode, uniform_encode
 from spikerl.networks import SpikingMLP
 from spikerl.neurons import TSLIF
 from spikerl.neurons.surrogates import SurrogateLike
@@ -123,6 +123,24 @@ def _require_box(argument: str, space: Any, who: str) -> spaces.Box:
     return space
 
 
+def _check_normalizer(who: str, normalizer: Any, observation_space: spaces.Box) -> None:
+    """Refuse a ``normalizer`` a spiking actor cannot use for ``observation_space``, naming why."""
+    if is_adaptive(normalizer):
+        raise ValueError(f"{who}: normalizer must be a fixed coding, got an adaptive {type(normalizer).__name__} that SB3 "
+                         "would never update: normalize in SB3's VecNormalize and pass a BoxNormalizer of its clip range")
+    if not callable(normalizer) or not isinstance(getattr(normalizer, "num_channels", None), int):
+        raise TypeError(f"{who}: normalizer must be callable with an int num_channels, as spikerl.coding's are, "
+                        f"got {type(normalizer).__name__}")
+    probe = observation_space.sample()[None] * 0  # zeros of the space's shape: inside any clipped range
+    try:
+        coded = normalizer(probe)
+    except ValueError as error:
+        raise ValueError(f"{who}: normalizer does not take observations of {observation_space!r}: {error}") from None
+    if tuple(coded.shape) != (1, normalizer.num_channels):
+        raise ValueError(f"{who}: normalizer must return [B, num_channels={normalizer.num_channels}] states, "
+                         f"got shape {list(coded.shape)} for one observation")
+
+
 def make_normalizer(observation_space: spaces.Box, settings: SpikingActorSettings) -> Normalizer:
     """The normalizer HDDPG would build for ``observation_space`` (population coding if asked)."""
     if settings.observation_population:
@@ -149,12 +167,13 @@ class SpikingTD3Actor(BasePolicy):
         settings: SpikingActorSettings,
         generator: torch.Generator,
         normalize_images: bool = True,
+        normalizer: Optional[Normalizer] = None,
     ):
         super().__init__(observation_space, action_space, features_extractor=None,
                          normalize_images=normalize_images, squash_output=True)
         self.settings = settings
         self.generator = generator
-        self.normalizer = make_normalizer(observation_space, settings)
+        self.normalizer = normalizer if normalizer is not None else make_normalizer(observation_space, settings)
         # onto SB3's squashed space, and (for deployment) onto the env's Box: SB3's rescaling of
         # [-1, 1] to [low, high] is the same affine map, so the two give the same action
         self.action_dim = int(np.prod(action_space.shape))
@@ -187,7 +206,7 @@ class SpikingTD3Actor(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(settings=self.settings, generator=self.generator)
+        data.update(settings=self.settings, generator=self.generator, normalizer=self.normalizer)
         return data
 
 
@@ -206,7 +225,13 @@ class SpikingTD3Policy(TD3Policy):
     - ``decay_current``, ``decay_voltage``, ``threshold``, ``surrogate``, ``detach_reset``: the
       TS-LIF neuron (AgentConfig's defaults); ``out_of_bounds`` ["raise"]: or "clip";
     - ``encoder_seed`` [None]: the seed of :attr:`generator`; None draws it from torch's global
-      RNG (seeded by SB3's ``seed=``).
+      RNG (seeded by SB3's ``seed=``);
+    - ``normalizer`` [None]: the observations' coding into [0, 1] channels, for a space the
+      default cannot code from its bounds. For an unbounded ``Box``, wrap the env in SB3's
+      ``VecNormalize(venv, clip_obs=c)`` and pass ``normalizer=BoxNormalizer(-c * ones, c * ones)``
+      (:class:`~spikerl.coding.BoxNormalizer` over the clipped range). It must be a fixed coding:
+      an adaptive one (:class:`~spikerl.coding.RunningNormalizer`) would never be updated here,
+      since SB3 normalizes in ``VecNormalize`` instead.
 
     The other arguments are ``TD3Policy``'s. ``net_arch`` is a list or ``dict(qf=[...])``; a
     ``"pi"`` entry is refused (the actor's widths are ``hidden``), and so is
@@ -245,6 +270,7 @@ class SpikingTD3Policy(TD3Policy):
         detach_reset: bool = False,
         out_of_bounds: str = "raise",
         encoder_seed: Optional[int] = None,
+        normalizer: Optional[Normalizer] = None,
     ):
         who = type(self).__name__
         _require_box("observation_space", observation_space, who)
@@ -268,11 +294,16 @@ class SpikingTD3Policy(TD3Policy):
         except (TypeError, ValueError) as error:
             raise type(error)(f"{who}: {error}") from None
         # the spaces' problems, named now rather than deep inside SB3's constructor
-        try:
-            make_normalizer(observation_space, settings)
-        except ValueError as error:
-            raise ValueError(f"{who}: observation_space must be a bounded Box to be encoded as spikes, got "
-                             f"{observation_space!r}: {error}") from None
+        if normalizer is None:
+            try:
+                make_normalizer(observation_space, settings)
+            except ValueError as error:
+                raise ValueError(f"{who}: observation_space must be a bounded Box to be encoded as spikes, got "
+                                 f"{observation_space!r}: {error.args[0].split('. ')[0]}. Wrap the env in SB3's "
+                                 "VecNormalize(venv, clip_obs=c) and pass normalizer=BoxNormalizer(-c * ones, c * ones) "
+                                 "in policy_kwargs") from None
+        else:
+            _check_normalizer(who, normalizer, observation_space)
         try:
             BoxActionMap.from_space(action_space, settings.action_population)
         except ValueError as error:
@@ -285,6 +316,7 @@ class SpikingTD3Policy(TD3Policy):
         # Plain attributes may be set before nn.Module.__init__; these must be, because
         # TD3Policy.__init__ ends by calling _build, which makes the actors from them.
         self.settings = settings
+        self.normalizer = normalizer
         self.encoder_seed = int(encoder_seed)
         self.generator = torch.Generator().manual_seed(self.encoder_seed)
         super().__init__(observation_space, action_space, lr_schedule, net_arch, activation_fn, features_extractor_class,
@@ -296,7 +328,7 @@ class SpikingTD3Policy(TD3Policy):
         if features_extractor is not None:
             raise ValueError("the spiking actor takes no features extractor (share_features_extractor must be False)")
         return SpikingTD3Actor(self.observation_space, self.action_space, self.settings, self.generator,
-                               self.normalize_images).to(self.device)
+                               self.normalize_images, self.normalizer).to(self.device)
 
     def seed_encoder(self, seed: int) -> None:
         """Reseed :attr:`generator`, the encoder stream of the actor and its target (e.g. before evaluating)."""
@@ -320,7 +352,7 @@ class SpikingTD3Policy(TD3Policy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         # the generator's state travels in the state_dict; the seed only avoids a global draw on load
-        data.update(self.settings.to_kwargs(), encoder_seed=self.encoder_seed)
+        data.update(self.settings.to_kwargs(), encoder_seed=self.encoder_seed, normalizer=self.normalizer)
         return data
 
 

@@ -39,6 +39,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.td3.policies import TD3Policy
 
 from spikerl.agents.checkpoint import CheckpointError, box_from_record, box_record, read_checkpoint, save_checkpoint
+from spikerl.coding import coding_from_spec, coding_spec
 
 FORMAT = "spikerl-sb3/1"
 ALGORITHMS: dict[str, type] = {"TD3": TD3, "DDPG": DDPG}
@@ -117,8 +118,11 @@ def _description(model: Any) -> dict:
         raise ValueError(f"the policy must be one of {sorted(POLICIES)} (MlpPolicy is TD3Policy), got {policy}")
     if callable(model.learning_rate):
         raise ValueError("learning_rate must be a constant to be stored, got a schedule")
+    policy_kwargs = dict(model.policy_kwargs)
+    if policy_kwargs.get("normalizer") is not None:  # a coding is stored as its data (coding_spec)
+        policy_kwargs["normalizer"] = coding_spec(policy_kwargs["normalizer"])
     try:
-        policy_kwargs = json.loads(json.dumps(model.policy_kwargs, allow_nan=False))
+        policy_kwargs = json.loads(json.dumps(policy_kwargs, allow_nan=False))
     except (TypeError, ValueError) as error:
         raise ValueError(f"policy_kwargs must hold JSON values only to be stored (a class such as activation_fn "
                          f"cannot be): {error}") from None
@@ -193,7 +197,10 @@ def _rebuilt(record: dict, device: str) -> Any:
     if record["algorithm"] == "DDPG":  # DDPG fixes these (TD3 with one critic, no delay, no smoothing)
         for name in ("policy_delay", "target_policy_noise", "target_noise_clip"):
             hyper.pop(name)
-    model = algorithm(POLICIES[record["policy"]], None, policy_kwargs=record["policy_kwargs"], device=device,
+    policy_kwargs = dict(record["policy_kwargs"])
+    if policy_kwargs.get("normalizer") is not None:
+        policy_kwargs["normalizer"] = coding_from_spec(policy_kwargs["normalizer"])
+    model = algorithm(POLICIES[record["policy"]], None, policy_kwargs=policy_kwargs, device=device,
                       train_freq=tuple(record["train_freq"]), action_noise=_noise_from_record(record["action_noise"]),
                       _init_setup_model=False, **hyper)
     model.observation_space = box_from_record(record["observation_space"])

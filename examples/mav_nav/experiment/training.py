@@ -725,7 +725,7 @@ def spec_record_problems(spec: RunSpec, record: dict) -> list[str]:
     expected_class = AGENTS[spec.agent].__name__
     if record.get("agent_class") != expected_class:
         return [f"agent is {spec.agent!r} ({expected_class}), but the file holds a {record.get('agent_class')!r}"]
-    config = record.get("config") if isinstance(record.get("config"), dict) else {}
+    config = AgentConfig.recorded(record["config"]) if isinstance(record.get("config"), dict) else {}
     mine = spec.config.to_dict()
     return [f"config.{name} is {mine[name]!r} in the spec but {config.get(name)!r} in the file"
             for name in AgentConfig.POLICY_FIELDS if mine[name] != config.get(name)]
