@@ -68,7 +68,7 @@ def sb3_settings(config: AgentConfig) -> dict:
         "target_noise_clip": config.target_noise_clip * to_action,
         "policy_kwargs": {
             "hidden": list(config.actor_hidden), "net_arch": list(config.critic_hidden), "n_critics": 2,
-            "time_steps": config.time_steps, "backend": config.backend,
+            "time_steps": config.time_steps, "backend": config.backend, "encoder": config.encoder,
             "observation_population": config.observation_population, "action_population": config.action_population,
             "decay_current": config.decay_current, "decay_voltage": config.decay_voltage,
             "threshold": config.threshold, "surrogate": config.surrogate, "detach_reset": config.detach_reset,

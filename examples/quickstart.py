@@ -1,6 +1,6 @@
 """Quickstart: train a spiking actor (HDDPG, STBP backend, T = 5) on gymnasium's Pendulum-v1.
 
-    python examples/quickstart.py                 # 10 000 steps: -130 in 5.2 CPU minutes (README)
+    python examples/quickstart.py                 # 10 000 steps: -126 in 4.7 CPU minutes (README)
     python examples/quickstart.py --steps 2000    # shorter
 
 Prints the mean return of 5 deterministic evaluation episodes before and after training, a

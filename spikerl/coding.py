@@ -45,6 +45,37 @@ def uniform_encode(
     return (normalized_state.unsqueeze(0) > draws).to(normalized_state.dtype).contiguous()
 
 
+def regular_encode(
+    normalized_state: torch.Tensor,
+    time_steps: int,
+    generator: Optional[torch.Generator | Sequence[torch.Generator]] = None,
+) -> torch.Tensor:
+    """Deterministically encode a ``[B, N]`` state in [0, 1] into ``[T, B, N]`` spikes (not the
+    paper's: eq. 3 draws them).
+
+    Each channel is an integrate-and-fire neuron driven by its value s: it starts at ½, adds s
+    every step and fires, subtracting 1, whenever it reaches 1, so that it has fired
+    floor(½ + t·s) times by step t, evenly spaced, and round(T·s) times in all (halves round up).
+    The same state always gives the same spikes, where Bernoulli draws give a value of s a
+    spread of sqrt(s(1 − s)/T) in its rate (0.22 at s = ½, T = 5). (PopSAN's deterministic
+    encoder works so.) ``generator`` is taken, checked and unused, so that the two encoders are
+    called alike.
+    """
+    check_int("time_steps", time_steps)
+    check_rates("normalized_state", normalized_state)
+    batch, channels = normalized_state.shape
+    check_generator("generator", generator, batch)
+    check_fits("time_steps", time_steps, (time_steps + 1, batch, channels), normalized_state.dtype,
+               normalized_state.device, "the [T, B, N] spike train")
+    steps = torch.arange(time_steps + 1, dtype=normalized_state.dtype, device=normalized_state.device)
+    fired = torch.floor(0.5 + steps[:, None, None] * normalized_state.unsqueeze(0))  # spikes by step t
+    return (fired[1:] - fired[:-1]).contiguous()
+
+
+ENCODERS = {"bernoulli": uniform_encode, "regular": regular_encode}
+"""Spike encoders by name (``AgentConfig.encoder``): each is ``f(state [B, N], T, generator) -> [T, B, N]``."""
+
+
 def rate_decode(spikes: torch.Tensor) -> torch.Tensor:
     """Spike-count decoding, eq. 6: the ``[B, N]`` mean over t of ``[T, B, N]`` spikes, in [0, 1]."""
     check_spikes("spikes", spikes)

@@ -790,3 +790,29 @@ def test_an_agent_of_an_unbounded_observation_space_saves_and_loads(cls, tmp_pat
     obs = np.array([[-30.0, 0.5, 2.0], [3.0, -0.2, 9.0]], np.float32)
     seeded = lambda: torch.Generator().manual_seed(0)
     np.testing.assert_array_equal(loaded.predict(obs, generator=seeded())[0], agent.predict(obs, generator=seeded())[0])
+
+
+def test_a_regular_encoder_makes_the_spiking_actor_deterministic_and_is_kept_by_its_checkpoint(tmp_path):
+    from spikerl.deploy import deployment_metadata
+
+    env = pendulum()
+    agent = make(HDDPG, env, encoder="regular")
+    obs = np.array([[1.0, 0.0, 0.3], [0.2, -0.9, -4.0]], np.float32)
+    first = agent.predict(obs, generator=torch.Generator().manual_seed(0))[0]
+    np.testing.assert_array_equal(agent.predict(obs, generator=torch.Generator().manual_seed(1))[0], first)
+    states = agent._states(obs)
+    spikes = agent.actor.encode(states, torch.Generator().manual_seed(0))
+    assert torch.equal(agent.actor.encode(states, torch.Generator().manual_seed(1)), spikes)
+    bernoulli = make(HDDPG, env).actor
+    assert not torch.equal(bernoulli.encode(states, torch.Generator().manual_seed(0)),
+                           bernoulli.encode(states, torch.Generator().manual_seed(1)))  # eq. 3's draws vary
+    agent.learn(env, 40, progress_bar=False)
+    agent.save(tmp_path / "regular.pt")
+    loaded = HDDPG.load(tmp_path / "regular.pt")
+    assert loaded.config.encoder == "regular" and loaded.actor.encoder == "regular"
+    np.testing.assert_array_equal(loaded.predict(obs)[0], agent.predict(obs)[0])
+    with pytest.raises(ValueError, match=r"cannot override \['encoder'\]"):
+        HDDPG.load(tmp_path / "regular.pt", encoder="bernoulli")
+    assert deployment_metadata(3, encoder=loaded.config.encoder)["encoding"]["name"] == "regular"
+    with pytest.raises(ValueError, match=r"encoder must be one of \['bernoulli', 'regular'\], got 'poisson'"):
+        AgentConfig(encoder="poisson")

@@ -691,3 +691,31 @@ def test_an_observation_outside_the_box_is_reported_with_its_values_and_the_boun
     with pytest.raises(ValueError, match=r"sample 1 has \[3.5\] in dims \[1\], where the Box allows low \[0.0\] to high "
                                          r"\[2.0\] \(1 of 2 samples outside\); set out_of_bounds='clip'"):
         normalizer(np.array([[0.0, 1.0], [0.5, 3.5]]))
+
+
+# --------------------------------------------------------------------------------------------
+# regular_encode (deterministic integrate-and-fire spikes)
+# --------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=8), st.integers(1, 12))
+def test_regular_encoder_fires_round_half_up_of_t_times_s_spikes_evenly(values, time_steps):
+    from spikerl.coding import regular_encode
+
+    state = torch.tensor([values], dtype=F64)
+    spikes = regular_encode(state, time_steps)
+    assert spikes.shape == (time_steps, 1, len(values)) and set(spikes.unique().tolist()) <= {0.0, 1.0}
+    for t in range(1, time_steps + 1):  # by every step t it has fired floor(1/2 + t·s) times: evenly spaced
+        np.testing.assert_array_equal(spikes[:t].sum(0)[0].numpy(), np.floor(0.5 + t * np.array(values)))
+    # the same state gives the same spikes whatever generator is passed
+    assert torch.equal(regular_encode(state, time_steps, torch.Generator().manual_seed(5)), spikes)
+
+
+def test_regular_encoder_refuses_what_the_bernoulli_encoder_refuses():
+    from spikerl.coding import regular_encode
+
+    with pytest.raises(ValueError, match="normalized_state"):
+        regular_encode(torch.tensor([[1.5]]), 5)
+    with pytest.raises(ValueError, match="time_steps"):
+        regular_encode(torch.tensor([[0.5]]), 0)

@@ -218,3 +218,12 @@ def test_an_unbounded_task_trains_through_vecnormalize_with_a_normalizer_of_its_
     assert loaded.policy.actor.normalizer.spec() == clip_range.spec()
     model.save(tmp_path / "m.zip")
     assert sb3.TD3.load(tmp_path / "m.zip", device="cpu").policy.actor.normalizer.spec() == clip_range.spec()
+
+
+def test_a_regular_encoder_makes_the_sb3_spiking_actor_deterministic():
+    model = sb3.TD3(SpikingTD3Policy, pendulum(), device="cpu", policy_kwargs=dict(TINY, encoder="regular", compile=False))
+    assert model.policy.actor.spiking.encoder == "regular" and model.policy.settings.agent_config().encoder == "regular"
+    model.policy.seed_encoder(1)
+    first = model.predict(OBS, deterministic=True)[0]
+    model.policy.seed_encoder(2)
+    np.testing.assert_array_equal(model.predict(OBS, deterministic=True)[0], first)

@@ -168,6 +168,7 @@ def test_help_shows_every_config_field_and_that_the_agents_take_them_as_keywords
 def test_the_small_task_preset_is_a_named_config_for_each_agent():
     spiking, plain = AgentConfig.preset("small-task"), AgentConfig.preset("small-task", "ddpg", seed=4)
     assert spiking.actor_hidden == (256, 256) and spiking.observation_population == 10 and spiking.action_population == 5
+    assert spiking.encoder == "regular" and AgentConfig().encoder == "bernoulli"  # Table I's default keeps eq. 3
     assert plain.seed == 4 and plain.observation_population == 0 and plain.actor_lr == 1e-3
     with pytest.raises(ValueError, match=r"preset must be one of \['small-task'\], got 'tiny'"):
         AgentConfig.preset("tiny")
@@ -176,7 +177,7 @@ def test_the_small_task_preset_is_a_named_config_for_each_agent():
 
 
 def test_the_energy_of_a_spiking_agent_on_an_env_is_one_call_and_agrees_with_the_counter():
-    from spikerl.coding import uniform_encode
+    from spikerl.coding import regular_encode, uniform_encode
     from spikerl.deploy import actor_energy, energy_report, episode_energy
 
     agent = make(HDDPG, compile=False)
@@ -188,6 +189,10 @@ def test_the_energy_of_a_spiking_agent_on_an_env_is_one_call_and_agrees_with_the
     assert report.sops == energy_report(agent.actor.net, spikes).sops == actor_energy(agent, np.stack(seen), 3).sops
     with pytest.raises(TypeError, match="agent must have a spiking actor \\(HDDPG\\), got DDPG"):
         episode_energy(make(DDPG), ReachEnv())
+    regular = make(HDDPG, compile=False, encoder="regular")  # its own encoder's spikes are what it counts
+    observations = np.stack(seen)
+    spikes = regular_encode(regular._states(observations), regular.config.time_steps)
+    assert actor_energy(regular, observations).sops == energy_report(regular.actor.net, spikes).sops
 
 
 def test_an_env_returning_an_observation_of_another_shape_is_named():

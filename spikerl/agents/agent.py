@@ -943,7 +943,7 @@ class HDDPG(ActorCriticAgent):
 
     def _make_actor(self, sizes: list[int]) -> torch.nn.Module:
         cfg = self.config
-        return SpikingActor(sizes, cfg.neuron(), cfg.backend, cfg.time_steps, cfg.check_inputs, cfg.compile)
+        return SpikingActor(sizes, cfg.neuron(), cfg.backend, cfg.time_steps, cfg.check_inputs, cfg.compile, cfg.encoder)
 
 
 class DDPG(ActorCriticAgent):

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from spikerl import backends
+from spikerl.coding import ENCODERS
 from spikerl.neurons import TSLIF
 from spikerl.validation import check_int, check_positive, check_unit_interval
 
@@ -111,6 +112,9 @@ class AgentConfig:
         critic_lr: Adam's learning rate for the critic(s).
         gamma: the discount γ of eq. 10.
         time_steps: T, the spiking actor's simulation steps per control step (eq. 3-6).
+        encoder: how the spiking actor turns a state into input spikes: ``"bernoulli"``, eq. 3's
+            draws (the paper's), or ``"regular"``, a deterministic integrate-and-fire code that
+            fires round(T·s) evenly spaced spikes (:func:`~spikerl.coding.regular_encode`).
         backend: the spiking layers' gradient method: ``"stbp"``, ``"bptt"`` or ``"slayer"``.
         compile: run the backend's fused (torch.compile) form where it has one: the same spikes and
             gradient, faster; ``False`` runs the eager loops.
@@ -156,6 +160,7 @@ class AgentConfig:
     critic_lr: float = 1e-4
     gamma: float = 0.99
     time_steps: int = 5  # T of the spiking actor
+    encoder: str = "bernoulli"  # "bernoulli": eq. 3's draws; "regular": deterministic integrate-and-fire spikes
     backend: str = "stbp"
     compile: bool = True  # the backend's fused (torch.compile) form where it has one: same spikes and gradient
     decay_current: float = 0.5
@@ -224,7 +229,8 @@ class AgentConfig:
             raise ValueError(f"backend must be one of the registered backends {backends.available()}, got {self.backend!r}") from None
         object.__setattr__(self, "backend", backend)
         object.__setattr__(self, "compile", compile)
-        for name, allowed in (("observation_normalizer", ("box", "running")), ("out_of_bounds", ("raise", "clip"))):
+        for name, allowed in (("observation_normalizer", ("box", "running")), ("out_of_bounds", ("raise", "clip")),
+                              ("encoder", tuple(ENCODERS))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {list(allowed)}, got {getattr(self, name)!r}")
         check_positive("observation_clip", self.observation_clip)
@@ -235,7 +241,7 @@ class AgentConfig:
 
     # Fields that shape the policy a checkpoint holds: a loaded agent must keep them.
     POLICY_FIELDS = ("actor_hidden", "critic_hidden", "time_steps", "decay_current", "decay_voltage", "threshold",
-                     "surrogate", "detach_reset", "observation_population", "observation_normalizer", "observation_clip",
+                     "surrogate", "detach_reset", "encoder", "observation_population", "observation_normalizer", "observation_clip",
                      "action_population", "buffer_size",
                      "twin_critics")
 

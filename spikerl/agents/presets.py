@@ -4,9 +4,11 @@ AgentConfig's own defaults are Table I's, sized for the MAV task (3 × 512 units
 1e-5 / 1e-4): on a small control task they run at about 110 ms a step and learn slowly. The
 ``"small-task"`` preset is for tasks the size of gymnasium's Pendulum-v1: 2 × 256 units, learning
 rates of 1e-3, 1 000 random steps first, constant exploration noise. Its spiking actor codes each
-observation dimension with 10 Gaussian receptive fields and reads each action polarity from 5
-output neurons: with eq. 2's plain bipolar channels and one neuron per polarity, T = 5 Bernoulli
-encoding is too noisy and 6-level rates too coarse to balance the pendulum (docs/benchmarks.md).
+observation dimension with 10 Gaussian receptive fields, encodes them as regular (deterministic)
+spikes rather than eq. 3's Bernoulli draws, and reads each action polarity from 5 output neurons:
+with eq. 2's plain bipolar channels and one neuron per polarity, T = 5 Bernoulli encoding is too
+noisy and 6-level rates too coarse to balance the pendulum, and with Bernoulli-encoded fields the
+actor balances 0.23 rad off upright for want of resolution there (docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ _SMALL_TASK = {
 PRESETS: dict[str, dict[str, dict]] = {
     "small-task": {
         "ddpg": _SMALL_TASK,
-        "hddpg": {**_SMALL_TASK, "time_steps": 5, "backend": "stbp", "observation_population": 10,
+        "hddpg": {**_SMALL_TASK, "time_steps": 5, "backend": "stbp", "encoder": "regular", "observation_population": 10,
                   "action_population": 5},
     },
 }

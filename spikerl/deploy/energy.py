@@ -175,15 +175,13 @@ def energy_report(
 
 def actor_energy(agent: "ActorCriticAgent", observations: np.ndarray, seed: int = 0, **energy: float) -> EnergyReport:
     """:func:`energy_report` of a spiking agent's actor on ``observations`` ``[N, *obs_shape]``,
-    coded as the agent codes them (its normalizer, then eq. 3 with a generator seeded ``seed``).
-    ``energy``: ``pj_per_sop`` / ``pj_per_mac`` as for :func:`energy_report`."""
-    from spikerl.coding import uniform_encode
-
+    coded as the agent codes them (its normalizer, then its encoder, eq. 3's draws from a generator
+    seeded ``seed`` by default). ``energy``: ``pj_per_sop`` / ``pj_per_mac`` as for :func:`energy_report`."""
     if not getattr(agent, "spiking", False):
         raise TypeError(f"agent must have a spiking actor (HDDPG), got {type(agent).__name__}: an ANN actor's cost is "
                         "its MACs, ann_macs(agent.actor_sizes)")
     states = agent._states(np.asarray(observations))
-    spikes = uniform_encode(states, agent.config.time_steps, torch.Generator(device=states.device).manual_seed(seed))
+    spikes = agent.actor.encode(states, torch.Generator(device=states.device).manual_seed(seed))
     return energy_report(agent.actor.net, spikes, **energy)
 
 

@@ -33,6 +33,12 @@ UNIFORM_ENCODING = {
     "equation": "O_in[t, i] = 1 if s[i] > M[t, i] else 0, M[t, i] ~ U(0, 1) i.i.d. (eq. 3)",
     "input": "normalized state s in [0, 1], one value per input channel",
 }
+REGULAR_ENCODING = {
+    "name": "regular",
+    "equation": "O_in[t, i] = floor(0.5 + t*s[i]) - floor(0.5 + (t-1)*s[i]) for t = 1..T (deterministic)",
+    "input": "normalized state s in [0, 1], one value per input channel",
+}
+ENCODINGS = {"bernoulli": UNIFORM_ENCODING, "regular": REGULAR_ENCODING}
 RATE_DECODING = {
     "name": "rate",
     "equation": "a[i] = (1/T) * sum_t O_out[t, i] (eq. 6), a in [0, 1]",
@@ -168,6 +174,7 @@ def deployment_metadata(
     time_steps: int,
     normalizer: Optional[Union[BoxNormalizer, Mapping[str, Any]]] = None,
     action_map: Optional[Union[ActionMap, Mapping[str, Any]]] = None,
+    encoder: str = "bernoulli",
 ) -> dict[str, MetadataValue]:
     """The metadata a deployment needs to feed a spiking actor and read its action.
 
@@ -179,12 +186,16 @@ def deployment_metadata(
         action_map: how decoded rates become actions: a
             :class:`~spikerl.coding.BoxActionMap`, a map with a ``metadata()`` method (e.g. the MAV task's
             eq. 7 map) or a dict describing your own (omitted if None).
+        encoder: the actor's spike encoder (``AgentConfig.encoder``): ``"bernoulli"`` (eq. 3,
+            recorded as ``"uniform"``) or ``"regular"``.
 
     Returns ``{"time_steps", "encoding", "decoding"[, "action_map"]}``, ready for
     ``to_nir(net, dt, metadata=...)``; the normalizer sits inside ``"encoding"``.
     """
     check_int("time_steps", time_steps)
-    encoding: dict[str, Any] = dict(UNIFORM_ENCODING)
+    if encoder not in ENCODINGS:
+        raise ValueError(f"encoder must be one of {sorted(ENCODINGS)}, got {encoder!r}")
+    encoding: dict[str, Any] = dict(ENCODINGS[encoder])
     if normalizer is not None:
         if isinstance(normalizer, (BoxNormalizer, PopulationNormalizer, RunningNormalizer)):
             encoding["normalizer"] = normalizer_metadata(normalizer)

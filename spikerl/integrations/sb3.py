@@ -33,7 +33,8 @@ are exported from::
     from spikerl.deploy import deployment_metadata, save_nir
     agent = as_agent(model)
     save_nir(agent.actor.net, "actor.nir", dt=1e-3,
-             metadata=deployment_metadata(agent.config.time_steps, agent.normalizer, agent.action_map))
+             metadata=deployment_metadata(agent.config.time_steps, agent.normalizer, agent.action_map,
+                                          agent.config.encoder))
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ except ImportError as error:  # pragma: no cover - exercised only without the ex
 
 from spikerl.agents.config import AgentConfig
 from spikerl.agents.networks import SpikingActor
-from spikerl.coding import BoxActionMap, BoxNormalizer, PopulationNormalizer, is_adaptive, rate_decode, uniform_encode
+from spikerl.coding import BoxActionMap, BoxNormalizer, PopulationNormalizer, is_adaptive, rate_decode
 from spikerl.networks import SpikingMLP
 from spikerl.neurons import TSLIF
 from spikerl.neurons.surrogates import SurrogateLike
@@ -85,6 +86,7 @@ class SpikingActorSettings:
     time_steps: int = 5
     backend: str = "stbp"
     compile: bool = True
+    encoder: str = "bernoulli"
     observation_population: int = 0
     action_population: int = 1
     decay_current: float = 0.5
@@ -182,7 +184,7 @@ class SpikingTD3Actor(BasePolicy):
         sizes = [self.normalizer.num_channels, *settings.hidden, self.squashed_map.channels]
         # check_inputs off: the only input is this actor's own encoder's 0/1 spikes
         self.spiking = SpikingActor(sizes, settings.neuron(), settings.backend, settings.time_steps, check_inputs=False,
-                                    compile=settings.compile)
+                                    compile=settings.compile, encoder=settings.encoder)
 
     @property
     def net(self) -> SpikingMLP:
@@ -195,7 +197,7 @@ class SpikingTD3Actor(BasePolicy):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """``[B, *shape]`` observations → ``[B, action_dim]`` squashed actions in [-1, 1]."""
-        spikes = uniform_encode(self.states(obs), self.settings.time_steps, self.generator)
+        spikes = self.spiking.encode(self.states(obs), self.generator)
         # SpikingActor.forward, with the spike train moved to the network's device
         rates = rate_decode(self.spiking.net(spikes.to(self.net.layers[0].weight.device)))
         return self.squashed_map(rates)
@@ -220,6 +222,7 @@ class SpikingTD3Policy(TD3Policy):
     - ``hidden`` [(256, 256)]: the actor's hidden widths (``net_arch`` sizes the critics only);
     - ``time_steps`` [5]: T; ``backend`` ["stbp"]: a name from :func:`spikerl.backends.available`
       (registered in the process that loads the model, too); ``compile`` [True]: its fused form where it has one;
+      ``encoder`` ["bernoulli"]: eq. 3's draws, or ``"regular"`` deterministic spikes;
     - ``observation_population`` [0]: 0 for eq. 2's channels, K ≥ 2 for K Gaussian receptive
       fields per dimension; ``action_population`` [1]: rate channels per action polarity;
     - ``decay_current``, ``decay_voltage``, ``threshold``, ``surrogate``, ``detach_reset``: the
@@ -261,6 +264,7 @@ class SpikingTD3Policy(TD3Policy):
         time_steps: int = 5,
         backend: str = "stbp",
         compile: bool = True,
+        encoder: str = "bernoulli",
         observation_population: int = 0,
         action_population: int = 1,
         decay_current: float = 0.5,
@@ -287,7 +291,7 @@ class SpikingTD3Policy(TD3Policy):
             net_arch = list(net_arch["qf"])
         try:
             settings = SpikingActorSettings(
-                hidden=hidden, time_steps=time_steps, backend=backend, compile=compile,
+                hidden=hidden, time_steps=time_steps, backend=backend, compile=compile, encoder=encoder,
                 observation_population=observation_population,
                 action_population=action_population, decay_current=decay_current, decay_voltage=decay_voltage,
                 threshold=threshold, surrogate=surrogate, detach_reset=detach_reset, out_of_bounds=out_of_bounds)

@@ -114,7 +114,7 @@ def _export(args: argparse.Namespace) -> None:
     agent = load_agent(args.checkpoint)
     if not agent.spiking:
         raise SystemExit(f"{args.checkpoint} holds an ANN actor; only spiking actors export to NIR")
-    metadata = deployment_metadata(agent.config.time_steps, agent.normalizer, agent.action_map)
+    metadata = deployment_metadata(agent.config.time_steps, agent.normalizer, agent.action_map, agent.config.encoder)
     save_nir(agent.actor.net, args.out, dt=args.dt, metadata=metadata)
     print(f"wrote {args.out}: {list(agent.actor.net.sizes)} TS-LIF network, T = {agent.config.time_steps}, dt = {args.dt} s")
 

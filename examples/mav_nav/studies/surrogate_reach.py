@@ -34,7 +34,7 @@ import torch
 from spikerl import backends
 from spikerl.agents.losses import actor_loss
 from spikerl.backends.common import affine_current, tslif_forward
-from spikerl.coding import rate_decode, uniform_encode
+from spikerl.coding import rate_decode
 from spikerl.neurons import ExponentialPDF, Rectangular
 
 from mav_nav.experiment.training import load_for_inference
@@ -82,7 +82,7 @@ def reach(checkpoint: Path, count: int, seed: int, observations: Optional[Observ
     if not agent.spiking:
         raise SystemExit(f"{checkpoint} holds a {type(agent).__name__}: this measures spiking actors only")
     states, critic_inputs = probe_states(agent, checkpoint, count, seed, observations, needs_critic=True)
-    encoded = uniform_encode(states, agent.actor.time_steps, torch.Generator().manual_seed(seed))
+    encoded = agent.actor.encode(states, torch.Generator().manual_seed(seed))
     net = agent.actor.net
     outside, spikes = [], encoded
     with torch.no_grad():
