@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 import safetensors.torch
 
 import spikerl.agents.agent as agent_module
+from toy_envs import FarOffEnv
 from spikerl.agents.checkpoint import CheckpointError, read_checkpoint
 from spikerl.agents import (CRITIC_OBSERVATION_KEY, DDPG, HDDPG, AgentConfig, actor_loss, clipped_double_q, critic_loss, inverted_gradients,
                            smoothed_rates, soft_update_, td_target)
@@ -340,22 +341,6 @@ def test_refuses_discrete_and_unbounded_spaces():
     agent = HDDPG(gym.spaces.Box(-np.inf, np.inf, (2,)), box, AgentConfig(**TINY),
                   normalizer=lambda_normalizer())
     assert agent.actor.net.sizes[0] == 2
-
-
-class FarOffEnv(gym.Env):
-    """Unbounded observations around 100 ± 30 that no Box bound describes."""
-
-    observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
-    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.t = 0
-        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), {}
-
-    def step(self, action):
-        self.t += 1
-        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), -float(action[0]) ** 2, False, self.t >= 10, {}
 
 
 def test_an_unbounded_space_is_refused_naming_the_running_normalizer():

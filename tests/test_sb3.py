@@ -14,6 +14,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 from spikerl.agents import SpikingActor
+from toy_envs import FarOffEnv
 from spikerl.coding import BoxActionMap, BoxNormalizer, RunningNormalizer, rate_decode, uniform_encode
 from spikerl.deploy import deployment_metadata, load_nir, nir_metadata, save_nir
 from spikerl.integrations.sb3 import SpikingTD3Policy, as_agent, make_normalizer
@@ -187,28 +188,12 @@ def test_unknown_backend_is_refused_through_sb3():
         sb3.TD3(SpikingTD3Policy, pendulum(), device="cpu", policy_kwargs=dict(backend="nope"))
 
 
-class FarOff(gym.Env):
-    """Unbounded observations around 100 ± 30."""
-
-    observation_space = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
-    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.t = 0
-        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), {}
-
-    def step(self, action):
-        self.t += 1
-        return self.np_random.normal(100.0, 30.0, 3).astype(np.float32), -float(action[0]) ** 2, False, self.t >= 10, {}
-
-
 def test_an_unbounded_task_trains_through_vecnormalize_with_a_normalizer_of_its_clip_range(tmp_path):
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     from spikerl.integrations.sb3_checkpoint import load_model, save_model
 
-    venv = VecNormalize(DummyVecEnv([FarOff]), clip_obs=4.0, norm_reward=False)
+    venv = VecNormalize(DummyVecEnv([FarOffEnv]), clip_obs=4.0, norm_reward=False)
     clip_range = BoxNormalizer(np.full(3, -4.0), np.full(3, 4.0))
     model = sb3.TD3(SpikingTD3Policy, venv, learning_starts=20, batch_size=8, buffer_size=200, seed=0, device="cpu",
                     policy_kwargs=dict(TINY, normalizer=clip_range))
